@@ -1,0 +1,38 @@
+"""Network data, bus admittance matrix and power flow.
+
+* :mod:`~etadesign.network.case` -- validated case data (:class:`Case`, :class:`Bus`,
+  :class:`Branch`, :class:`Load`, :class:`Generator`);
+* :mod:`~etadesign.network.ybus` -- :func:`build_ybus` and the branch blocks ``Yf``, ``Yt``;
+* :mod:`~etadesign.network.powerflow` -- Newton–Raphson :func:`solve_power_flow`.
+"""
+
+from .case import BUS_KINDS, Branch, Bus, BusKind, Case, Generator, Load
+from .powerflow import (
+    PowerFlowError,
+    PowerFlowResult,
+    power_flow_jacobian,
+    power_flow_to_dict,
+    power_mismatch,
+    solve_power_flow,
+)
+from .ybus import BranchAdmittances, branch_admittances, build_branch_ybus, build_ybus
+
+__all__ = [
+    "BUS_KINDS",
+    "Branch",
+    "BranchAdmittances",
+    "Bus",
+    "BusKind",
+    "Case",
+    "Generator",
+    "Load",
+    "PowerFlowError",
+    "PowerFlowResult",
+    "branch_admittances",
+    "build_branch_ybus",
+    "build_ybus",
+    "power_flow_jacobian",
+    "power_flow_to_dict",
+    "power_mismatch",
+    "solve_power_flow",
+]
