@@ -168,11 +168,13 @@ def wscc9(original: bool = False) -> Case:
         ``p`` is 0: its output is a power-flow result.
     """
     kv = {1: 16.5, 2: 18.0, 3: 13.8}
+    names = {1: "Gen 1", 2: "Gen 2" if original else "IBR", 3: "Gen 3", 5: "Load A",
+             6: "Load B", 8: "Load C"}
     buses = [
-        Bus(1, "slack", v_set=1.04, base_kv=kv[1], name="Bus 1"),
-        Bus(2, "pv", v_set=1.025, base_kv=kv[2], name="Bus 2"),
-        Bus(3, "pv", v_set=1.025, base_kv=kv[3], name="Bus 3"),
-        *(Bus(n, "pq", base_kv=230.0, name=f"Bus {n}") for n in range(4, 10)),
+        Bus(1, "slack", v_set=1.04, base_kv=kv[1], name=names[1]),
+        Bus(2, "pv", v_set=1.025, base_kv=kv[2], name=names[2]),
+        Bus(3, "pv", v_set=1.025, base_kv=kv[3], name=names[3]),
+        *(Bus(n, "pq", base_kv=230.0, name=names.get(n, "")) for n in range(4, 10)),
     ]
     branches = [
         Branch(1, 4, r=0.0, x=0.0576, name="T1-4"),
