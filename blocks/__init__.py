@@ -1,0 +1,1 @@
+"""blocks: reusable nonlinear I/O blocks (python-control) for IBR control design."""

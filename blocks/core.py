@@ -1,0 +1,440 @@
+"""The block definition: parameters declared once, equations written once.
+
+Every block of the library is a :class:`BlockSpec`: named states, inputs and
+outputs, a tuple of :class:`Param` declarations (default, unit, description,
+accepted range) and two Python functions that write the block's equations,
+
+    dynamics(x, u, p, m) -> {state: dx/dt}        output(x, u, p, m) -> {output: y}
+
+where ``x``, ``u`` and ``p`` give the states, inputs and parameters by name
+and ``m`` is the math namespace :mod:`blocks.ops`.  The functions are only
+ever evaluated on sympy symbols: the trace is the single definition from
+which every numerical form is generated,
+
+* the python-control system (:class:`Block`, a ``NonlinearIOSystem`` whose
+  update and output functions are ``sympy.lambdify`` of the trace),
+* the symbolic expressions used by the verification layer, with the
+  parameters kept as symbols,
+* any fused right-hand side and Jacobian of an interconnection of blocks.
+
+No equation exists in a second, hand-written copy.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import numbers
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import control as ct
+import numpy as np
+import sympy as sp
+
+__all__ = ["Param", "BlockSpec", "Block", "Cx", "factory", "check_choice", "check_positive_int"]
+
+
+# --------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one block parameter.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name (a Python identifier).
+    default : float or complex
+        Default value.
+    unit : str
+        Unit ("s", "pu", "rad/s", "-", ...), shown in the generated docs.
+    description : str
+        One-line description.
+    low, high : float
+        Bounds of the accepted range (real parameters).
+    low_open, high_open : bool
+        Whether the bound itself is excluded.
+    kind : {"real", "complex"}
+        Real parameters must be finite real numbers in range; complex
+        parameters must be finite, and nonzero when ``nonzero`` is set.
+    nonzero : bool
+        Reject zero (complex parameters such as admittances).
+    """
+
+    name: str
+    default: float | complex
+    unit: str
+    description: str
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    kind: str = "real"
+    nonzero: bool = False
+
+    def range_text(self) -> str:
+        """The accepted range in interval notation."""
+        if self.kind == "complex":
+            return "finite complex, nonzero" if self.nonzero else "finite complex"
+        lo = "(" if (self.low_open or math.isinf(self.low)) else "["
+        hi = ")" if (self.high_open or math.isinf(self.high)) else "]"
+        text = f"{lo}{_fmt(self.low)}, {_fmt(self.high)}{hi}"
+        return text + (", nonzero" if self.nonzero else "")
+
+    def validate(self, value: Any, owner: str) -> float | complex:
+        """Return ``value`` as float/complex or raise a descriptive error."""
+        where = f"{owner}: parameter {self.name!r}"
+        accepted = f"accepted range {self.range_text()} {self.unit}".rstrip()
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Number):
+            raise TypeError(
+                f"{where} = {value!r} has type {type(value).__name__}; expected a "
+                f"{'complex' if self.kind == 'complex' else 'real'} number ({accepted})"
+            )
+        if self.kind == "complex":
+            z = complex(value)
+            if not (math.isfinite(z.real) and math.isfinite(z.imag)):
+                raise ValueError(f"{where} = {value!r} is not finite; {accepted}")
+            if self.nonzero and z == 0:
+                raise ValueError(f"{where} = {value!r} must be nonzero; {accepted}")
+            return z
+        if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
+            if complex(value).imag != 0:
+                raise TypeError(f"{where} = {value!r} is complex; expected a real number ({accepted})")
+            value = complex(value).real
+        v = float(value)
+        ok = math.isfinite(v)
+        ok = ok and (v > self.low if self.low_open else v >= self.low)
+        ok = ok and (v < self.high if self.high_open else v <= self.high)
+        ok = ok and not (self.nonzero and v == 0.0)
+        if not ok:
+            raise ValueError(f"{where} = {value!r} is outside the {accepted}")
+        return v
+
+
+def _fmt(x: float) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:g}"
+
+
+def check_choice(owner: str, name: str, value: Any, choices: Sequence[Any]) -> Any:
+    """Validate a structural option against its accepted values."""
+    if value not in choices:
+        raise ValueError(f"{owner}: option {name!r} = {value!r} is not one of {list(choices)}")
+    return value
+
+
+def check_positive_int(owner: str, name: str, value: Any, low: int = 1) -> int:
+    """Validate an integer structural option ``value >= low``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{owner}: option {name!r} = {value!r} must be an integer >= {low}")
+    if value < low:
+        raise ValueError(f"{owner}: option {name!r} = {value!r} is outside the accepted range "
+                         f"[{low}, inf)")
+    return int(value)
+
+
+# --------------------------------------------------------------------------- complex pairs
+class Cx:
+    """A complex quantity held as a (d, q) pair of real expressions.
+
+    Blocks write complex (Park-vector) arithmetic with this class so that the
+    traced expressions stay real, one per ``_d``/``_q`` signal.
+    """
+
+    __slots__ = ("d", "q")
+
+    def __init__(self, d: Any, q: Any = 0):
+        self.d = d
+        self.q = q
+
+    @staticmethod
+    def of(z: Any) -> Cx:
+        if isinstance(z, Cx):
+            return z
+        if isinstance(z, complex):
+            return Cx(z.real, z.imag)
+        return Cx(z, 0)
+
+    def __add__(self, o: Any) -> Cx:
+        o = Cx.of(o)
+        return Cx(self.d + o.d, self.q + o.q)
+
+    __radd__ = __add__
+
+    def __sub__(self, o: Any) -> Cx:
+        o = Cx.of(o)
+        return Cx(self.d - o.d, self.q - o.q)
+
+    def __rsub__(self, o: Any) -> Cx:
+        return Cx.of(o) - self
+
+    def __neg__(self) -> Cx:
+        return Cx(-self.d, -self.q)
+
+    def __mul__(self, o: Any) -> Cx:
+        o = Cx.of(o)
+        return Cx(self.d * o.d - self.q * o.q, self.d * o.q + self.q * o.d)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o: Any) -> Cx:
+        o = Cx.of(o)
+        den = o.d**2 + o.q**2
+        return Cx((self.d * o.d + self.q * o.q) / den, (self.q * o.d - self.d * o.q) / den)
+
+    def conj(self) -> Cx:
+        return Cx(self.d, -self.q)
+
+    def abs2(self) -> Any:
+        return self.d**2 + self.q**2
+
+    def scale(self, k: Any) -> Cx:
+        """Multiply by a real scalar expression."""
+        return Cx(k * self.d, k * self.q)
+
+    def __repr__(self) -> str:
+        return f"Cx({self.d!r}, {self.q!r})"
+
+
+J = Cx(0, 1)
+
+
+# --------------------------------------------------------------------------- namespaces
+class _Vars:
+    """Attribute access to a block's symbols by name (states, inputs or params)."""
+
+    def __init__(self, owner: str, kind: str, values: Mapping[str, Any]):
+        object.__setattr__(self, "_owner", owner)
+        object.__setattr__(self, "_kind", kind)
+        object.__setattr__(self, "_values", dict(values))
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(f"{self._owner}: no {self._kind} named {name!r}") from None
+
+    def cx(self, stem: str) -> Cx:
+        """The complex signal ``stem_d + j stem_q``."""
+        return Cx(getattr(self, stem + "_d"), getattr(self, stem + "_q"))
+
+
+def _symbol(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+# --------------------------------------------------------------------------- block spec
+@dataclass
+class BlockSpec:
+    """Single definition of a block: ports, parameters and equations.
+
+    See the module docstring for the form of ``dynamics`` and ``output``.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    params: tuple[Param, ...]
+    output: Callable[..., Mapping[str, Any]]
+    dynamics: Callable[..., Mapping[str, Any]] | None = None
+    init: Callable[..., Mapping[str, Any]] | None = None
+    description: str = ""
+    constants: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = list(self.states) + list(self.inputs)
+        if len(set(names)) != len(names):
+            raise ValueError(f"{self.name}: state and input names must be distinct: {names}")
+        if len(set(self.outputs)) != len(self.outputs):
+            raise ValueError(f"{self.name}: duplicate output names {self.outputs}")
+        if self.states and self.dynamics is None:
+            raise ValueError(f"{self.name}: states declared but no dynamics given")
+        self._by_name = {p.name: p for p in self.params}
+
+    # -- parameters -------------------------------------------------------
+    def resolve(self, values: Mapping[str, Any], owner: str | None = None) -> dict[str, Any]:
+        """Validated parameter values: defaults overridden by ``values``."""
+        owner = owner or self.name
+        unknown = sorted(set(values) - set(self._by_name))
+        if unknown:
+            raise TypeError(
+                f"{owner}: unknown parameter(s) {unknown}; accepted: {sorted(self._by_name)}"
+            )
+        out = {}
+        for p in self.params:
+            out[p.name] = p.validate(values.get(p.name, p.default), owner)
+        return out
+
+    # -- tracing ------------------------------------------------------------
+    def symbols(self) -> tuple[list[sp.Symbol], list[sp.Symbol], dict[str, Any]]:
+        """Sympy symbols of the states, inputs and parameters."""
+        xs = [_symbol(n) for n in self.states]
+        us = [_symbol(n) for n in self.inputs]
+        ps: dict[str, Any] = {}
+        for p in self.params:
+            if p.kind == "complex":
+                ps[p.name] = Cx(_symbol(p.name + "_re"), _symbol(p.name + "_im"))
+            else:
+                ps[p.name] = _symbol(p.name)
+        return xs, us, ps
+
+    def trace(self, params: Mapping[str, Any] | None = None) -> Trace:
+        """Evaluate the equations on symbols.
+
+        ``params=None`` keeps the parameters symbolic; otherwise the given
+        (validated) values are substituted.
+        """
+        from blocks import ops
+
+        xs, us, psyms = self.symbols()
+        if params is None:
+            pvals: dict[str, Any] = dict(psyms)
+        else:
+            pvals = {k: (Cx.of(v) if isinstance(v, complex) else v) for k, v in params.items()}
+        pvals.update(self.constants)
+        xv = _Vars(self.name, "state", dict(zip(self.states, xs, strict=True)))
+        uv = _Vars(self.name, "input", dict(zip(self.inputs, us, strict=True)))
+        pv = _Vars(self.name, "parameter", pvals)
+        f = self._collect("dynamics", self.states, self.dynamics, xv, uv, pv, ops) \
+            if self.states else []
+        g = self._collect("output", self.outputs, self.output, xv, uv, pv, ops)
+        return Trace(xs, us, f, g, psyms)
+
+    def _collect(self, what, names, fn, xv, uv, pv, ops) -> list[sp.Expr]:
+        res = fn(xv, uv, pv, ops)
+        if set(res) != set(names):
+            raise ValueError(f"{self.name}: {what} returned {sorted(res)}, expected {list(names)}")
+        return [sp.sympify(res[n]) for n in names]
+
+    def build(self, name: str | None = None, **values: Any) -> Block:
+        """Validate ``values`` and return the python-control system."""
+        return Block(self, self.resolve(values, owner=name or self.name), name or self.name)
+
+    def doc_tables(self) -> str:
+        """Port and parameter tables (numpydoc 'Notes' text)."""
+        rows = ["Ports", "-----", ""]
+        rows.append("=========  " + " ".join(["=" * 24]))
+        rows.append("kind       signals")
+        rows.append("=========  " + " ".join(["=" * 24]))
+        for kind, names in (("inputs", self.inputs), ("outputs", self.outputs),
+                            ("states", self.states)):
+            rows.append(f"{kind:<9}  {', '.join(names) if names else '(none)'}")
+        rows.append("=========  " + " ".join(["=" * 24]))
+        if self.params:
+            rows += ["", "Block parameters", "----------------", ""]
+            for p in self.params:
+                rows.append(f"``{p.name}`` = {p.default!r} {p.unit}, range {p.range_text()}")
+                rows.append(f"    {p.description}")
+        return "\n".join(rows)
+
+
+@dataclass
+class Trace:
+    """Symbols and expressions of a traced block."""
+
+    x: list[sp.Symbol]
+    u: list[sp.Symbol]
+    f: list[sp.Expr]
+    g: list[sp.Expr]
+    p: dict[str, Any]
+
+
+# --------------------------------------------------------------------------- the system
+class Block(ct.NonlinearIOSystem):
+    """A python-control nonlinear I/O system generated from a :class:`BlockSpec`.
+
+    Attributes
+    ----------
+    spec : BlockSpec
+        The definition the system was generated from.
+    values : dict
+        The validated parameter values.
+    trace : Trace
+        Symbolic states, inputs and the right-hand side / output expressions
+        with the parameter values substituted.
+    """
+
+    def __init__(self, spec: BlockSpec, values: Mapping[str, Any], name: str):
+        self.spec = spec
+        self.values = dict(values)
+        self.trace = spec.trace(self.values)
+        args = [self.trace.x, self.trace.u]
+        g_num = sp.lambdify(args, self.trace.g, modules="math", cse=True)
+        outfcn = _wrap(g_num)
+        updfcn = None
+        if spec.states:
+            f_num = sp.lambdify(args, self.trace.f, modules="math", cse=True)
+            updfcn = _wrap(f_num)
+        super().__init__(
+            updfcn, outfcn, inputs=list(spec.inputs), outputs=list(spec.outputs),
+            states=list(spec.states) if spec.states else None, name=name,
+        )
+
+    def initial_state(self, u: Sequence[float]) -> np.ndarray | None:
+        """Steady-state states for constant inputs ``u``, or None if the block has no rule.
+
+        The rule (``spec.init``) solves dx/dt = 0 for the states given the
+        inputs; free integrators (whose equilibrium any value satisfies) start
+        at zero.  Closed-loop initialisation checks the result against the
+        right-hand side, so a wrong rule cannot pass unnoticed.
+        """
+        if not self.spec.states:
+            return np.zeros(0)
+        if self.spec.init is None:
+            return None
+        uv = _Vars(self.name, "input", dict(zip(self.spec.inputs, map(float, u), strict=True)))
+        pv = _Vars(self.name, "parameter", {**self.values, **self.spec.constants})
+        res = self.spec.init(uv, pv)
+        return np.array([float(res[n]) for n in self.spec.states])
+
+    def evaluate(self, x: Sequence[float], u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Right-hand side and outputs at ``(x, u)`` (time-invariant blocks)."""
+        return self._rhs(0.0, np.asarray(x, float), np.asarray(u, float)), \
+            self._out(0.0, np.asarray(x, float), np.asarray(u, float))
+
+
+def _wrap(fn: Callable) -> Callable:
+    def call(t, x, u, params):  # noqa: ARG001 - python-control signature
+        return np.array(fn(x, u), dtype=float)
+    return call
+
+
+# --------------------------------------------------------------------------- factories
+def factory(make_spec: Callable[..., BlockSpec], *, options: Mapping[str, Any] | None = None):
+    """Decorate a block factory: signature and docs generated from its spec.
+
+    ``make_spec(**options)`` returns the block's spec for the given
+    structural options.  The decorated factory accepts ``name``, the
+    structural options and every declared parameter as keywords; its
+    ``__signature__`` lists them with their defaults and its docstring gains
+    the port and parameter tables, so each parameter is declared once.
+    """
+    options = dict(options or {})
+
+    def decorate(fn: Callable) -> Callable:
+        default_spec = make_spec(**options)
+        default_name = default_spec.name
+
+        def build(*args: Any, name: str | None = None, **kwargs: Any) -> Block:
+            if args:
+                raise TypeError(f"{default_name}: parameters must be given by keyword")
+            opts = {k: kwargs.pop(k) for k in list(kwargs) if k in options}
+            spec = make_spec(**{**options, **opts})
+            return spec.build(name=name or spec.name, **kwargs)
+
+        build.__name__ = fn.__name__
+        build.__qualname__ = fn.__qualname__
+        build.__module__ = fn.__module__
+        build.__doc__ = (inspect.cleandoc(fn.__doc__ or "") + "\n\n" + default_spec.doc_tables())
+        kw = inspect.Parameter.KEYWORD_ONLY
+        sig = [inspect.Parameter("name", kw, default=None, annotation="str | None")]
+        sig += [inspect.Parameter(k, kw, default=v) for k, v in options.items()]
+        sig += [inspect.Parameter(p.name, kw, default=p.default) for p in default_spec.params]
+        build.__signature__ = inspect.Signature(sig, return_annotation="Block")
+        build.spec = make_spec
+        return build
+
+    return decorate

@@ -1,0 +1,330 @@
+"""IBR assemblies: an inverter composed of swappable parts, closed around a plant.
+
+An IBR is the composition of
+
+* an **outer control** (frequency droop + voltage PI, giving the slow
+  reference :math:`\\bar\\imath^{ref_o}`), or the REGFM_A1 voltage controller;
+* an optional **eta-control** adding :math:`\\bar\\imath_\\eta` to the reference;
+* a **limiter** (circle limiter with back-calculation);
+* an **inner control** (current-loop lags);
+* **estimators** of the complex frequency at the buses it measures;
+* optionally a **delay** on the remote measurement.
+
+The three ready assemblies are ``"standard"`` (droop + PI), ``"eta"``
+(Standard's outer loops plus eta-control, K_eta = 1, T_wo = 50 s) and
+``"regfm_a1"`` (grid-forming voltage source behind X_L).  Signal flow of the
+current-source assemblies (network frame ``_net``, control frame ``_c``)::
+
+     plant.v_h --[est_h]--omega_h--[droop]--i_d_o--+
+     plant.|v_h| ---------------[voltage PI]--i_q_o-+--(+)--i_ref_c--[limiter]--i_lim--[inner]--i_c--> plant
+     plant.v_k --[delay]--[est_k]--eta_k--[eta]--i_eta_net--[rotate to c]--+       |
+                                             ^--------------- i_wu ----------------+
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from blocks.converter import inner_current_loop
+from blocks.core import check_choice
+from blocks.estimators import cf_filter, cf_pll
+from blocks.eta import eta_control
+from blocks.limiter import circle_limiter
+from blocks.outer import frequency_droop, voltage_pi
+from blocks.regfm import regfm_a1
+from blocks.signals import complex_sum, pade_delay, rotation
+
+__all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop"]
+
+CONTROLS = ("standard", "eta", "regfm_a1")
+ESTIMATORS = ("filter", "pll")
+
+#: Time constant of the CF meters that give the "measured" mu variant (s).
+METER_T = 0.01
+
+
+@dataclass
+class IBRConfig:
+    """Choice of parts and their parameters for one IBR.
+
+    Parameters
+    ----------
+    control : {"standard", "eta", "regfm_a1"}
+        Assembly.
+    estimator : {"filter", "pll"}
+        CF estimator of the controls: the derivative filter ``cf_filter``
+        (an "ideal" measurement of bandwidth 1/T_m) or the SRF-PLL pair
+        ``cf_pll``.
+    delay : float
+        Delay of the remote measurement (s); 0 for none.  Represented by a
+        Padé approximation of order ``delay_order`` in this closed loop.
+    droop, vpi, eta, limiter, inner, estimator_params, regfm : dict
+        Parameter overrides of each part (see the block factories).
+    backcalc : {"eta", "reference"}
+        Back-calculation form of the limiter.
+    """
+
+    control: str = "eta"
+    estimator: str = "filter"
+    delay: float = 0.0
+    delay_order: int = 3
+    droop: Mapping[str, Any] = field(default_factory=dict)
+    vpi: Mapping[str, Any] = field(default_factory=dict)
+    eta: Mapping[str, Any] = field(default_factory=dict)
+    eta_options: Mapping[str, Any] = field(default_factory=dict)
+    limiter: Mapping[str, Any] = field(default_factory=dict)
+    backcalc: str = "eta"
+    inner: Mapping[str, Any] = field(default_factory=dict)
+    estimator_params: Mapping[str, Any] = field(default_factory=dict)
+    regfm: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_choice("IBRConfig", "control", self.control, CONTROLS)
+        check_choice("IBRConfig", "estimator", self.estimator, ESTIMATORS)
+        check_choice("IBRConfig", "backcalc", self.backcalc, ("eta", "reference"))
+        if not (isinstance(self.delay, (int, float)) and np.isfinite(self.delay)
+                and self.delay >= 0):
+            raise ValueError(f"IBRConfig: parameter 'delay' = {self.delay!r} is outside the "
+                             "accepted range [0, inf) s")
+
+
+@dataclass
+class ClosedLoop:
+    """An IBR closed around a plant, with its equilibrium.
+
+    Attributes
+    ----------
+    sys : control.InterconnectedSystem
+        The interconnection, with external inputs ``dG_load``, ``dB_load``.
+    x0 : ndarray
+        Equilibrium state (``max |dx/dt| < 1e-9`` is checked on construction).
+    u0 : ndarray
+        Nominal external input (zeros).
+    config : IBRConfig
+    plant : Block
+    buses : tuple of str
+        Buses whose voltages are outputs ``v_<bus>_d``, ``v_<bus>_q``.
+    """
+
+    sys: ct.InterconnectedSystem
+    x0: np.ndarray
+    u0: np.ndarray
+    config: IBRConfig
+    plant: Any
+    buses: tuple[str, ...] = ("h", "k")
+    residual: float = float("nan")
+
+    def rhs(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+        """dx/dt of the closed loop."""
+        return self.sys._rhs(0.0, x, self.u0 if u is None else u)
+
+    def outputs(self, x: np.ndarray, u: np.ndarray | None = None) -> dict[str, float]:
+        """Named outputs at state ``x``."""
+        y = self.sys._out(0.0, x, self.u0 if u is None else u)
+        return dict(zip(self.sys.output_labels, y, strict=True))
+
+    def state_index(self, name: str) -> int:
+        """Index of a state given as ``'<subsystem>_<state>'``."""
+        return self.sys.state_labels.index(name)
+
+
+def _estimator(kind: str, name: str, params: Mapping[str, Any]):
+    return (cf_filter if kind == "filter" else cf_pll)(name=name, **params)
+
+
+def build_closed_loop(plant, config: IBRConfig | None = None, *,
+                      meters: bool = True) -> ClosedLoop:
+    """Close an IBR assembly around a plant and initialise it.
+
+    Parameters
+    ----------
+    plant : Block
+        A plant with the interface of :func:`etadesign.plants.thevenin_plant`
+        (``source="current"`` for Standard/eta, ``"voltage"`` for REGFM_A1).
+    config : IBRConfig
+        Parts and parameters (default: eta-control, ideal estimator).
+    meters : bool
+        Add CF meters (``cf_filter`` with T_m = 10 ms) on every bus voltage;
+        their outputs ``rho_meas_<bus>``, ``omega_meas_<bus>`` give the
+        measured mu variant.  They observe only and never feed back.
+
+    Returns
+    -------
+    ClosedLoop
+    """
+    cfg = config or IBRConfig()
+    op = plant.operating_point
+    want = "voltage" if cfg.control == "regfm_a1" else "current"
+    if plant.source != want:
+        raise ValueError(f"build_closed_loop: control {cfg.control!r} needs a plant with "
+                         f"source={want!r}, got {plant.source!r}")
+    systems = [plant]
+    conn: list[list[str]] = []
+    outs: list[tuple[str, str]] = [
+        ("plant.v_h_d", "v_h_d"), ("plant.v_h_q", "v_h_q"), ("plant.v_k_d", "v_k_d"),
+        ("plant.v_k_q", "v_k_q"), ("plant.v_h_mag", "v_h_mag"), ("plant.P", "P"),
+        ("plant.Q", "Q"), ("plant.i_mag", "i_mag"), ("plant.omega_g", "omega_g"),
+        ("plant.i_hk_d", "i_net_d"), ("plant.i_hk_q", "i_net_q"), ("plant.solvable", "solvable"),
+    ]
+
+    def link(dst: str, src: str) -> None:
+        conn.append([dst, src])
+
+    if cfg.control == "regfm_a1":
+        v_h = op.v_h
+        e0 = v_h + 1j * plant.values["X_L"] * op.i
+        gfm = regfm_a1(name="gfm", **{"P_ref": op.P, "Q_ref": op.Q, "V_ref": abs(v_h),
+                                      "E0": abs(e0), "delta0": float(np.angle(e0)),
+                                      **cfg.regfm})
+        systems.append(gfm)
+        link("plant.e_d", "gfm.e_d")
+        link("plant.e_q", "gfm.e_q")
+        link("gfm.P", "plant.P")
+        link("gfm.Q", "plant.Q")
+        link("gfm.v_mag", "plant.v_h_mag")
+        outs += [("gfm.omega", "omega_ctrl"), ("gfm.E", "E")]
+    else:
+        i_c0 = op.i  # control frame = network frame at the operating point (v_h on the d axis)
+        est_h = _estimator(cfg.estimator, "est_h", cfg.estimator_params)
+        droop = frequency_droop(name="droop", **{"i_d0": i_c0.real, **cfg.droop})
+        vpi = voltage_pi(name="vpi", **{"v_ref": abs(op.v_h), "i_q0": i_c0.imag, **cfg.vpi})
+        lim = circle_limiter(name="limiter", backcalc=cfg.backcalc, **cfg.limiter)
+        inner = inner_current_loop(name="inner", **cfg.inner)
+        systems += [est_h, droop, vpi, lim, inner]
+        link("est_h.v_d", "plant.v_h_d")
+        link("est_h.v_q", "plant.v_h_q")
+        link("droop.omega", "est_h.omega")
+        link("vpi.v_mag", "plant.v_h_mag")
+        link("inner.i_ref_d", "limiter.i_lim_d")
+        link("inner.i_ref_q", "limiter.i_lim_q")
+        link("plant.i_d", "inner.i_d")
+        link("plant.i_q", "inner.i_q")
+        outs += [("inner.i_d", "i_d"), ("inner.i_q", "i_q"), ("est_h.omega", "omega_ctrl"),
+                 ("limiter.sigma", "sigma")]
+        if cfg.control == "standard":
+            link("limiter.i_ref_d", "droop.i_d_ref")
+            link("limiter.i_ref_q", "vpi.i_q_ref")
+            if cfg.backcalc == "eta":
+                # no eta integrator to act on: feed a zero eta current
+                systems.append(_zero_source())
+                link("limiter.i_eta_d", "zero.y")
+                link("limiter.i_eta_q", "zero.y")
+        else:
+            eta = eta_control(name="eta", **cfg.eta_options, **cfg.eta)
+            if eta.spec.inputs.count("rho_k") != 1:
+                raise ValueError("build_closed_loop: the Thevenin assembly takes the "
+                                 "single-branch local eta-control (n_branches=1, target=0)")
+            est_k = _estimator(cfg.estimator, "est_k", cfg.estimator_params)
+            rot = rotation(name="rot_eta", direction="to_frame")
+            add = complex_sum(name="iref_sum", n_terms=2)
+            systems += [eta, est_k, rot, add]
+            vk = ("plant.v_k_d", "plant.v_k_q")
+            if cfg.delay > 0:
+                dly = pade_delay(tau=cfg.delay, order=cfg.delay_order, n_signals=2,
+                                 name="delay", signals=["v_d", "v_q"])
+                systems.append(dly)
+                link("delay.v_d", "plant.v_k_d")
+                link("delay.v_q", "plant.v_k_q")
+                vk = ("delay.v_d_del", "delay.v_q_del")
+            link("est_k.v_d", vk[0])
+            link("est_k.v_q", vk[1])
+            link("eta.v_k_d", vk[0])
+            link("eta.v_k_q", vk[1])
+            for a in ("d", "q"):
+                link(f"eta.v_h_{a}", f"plant.v_h_{a}")
+                link(f"eta.i_hk_{a}", f"plant.i_hk_{a}")
+                link(f"eta.i_wu_{a}", f"limiter.i_wu_{a}")
+                link(f"rot_eta.x_{a}", f"eta.i_eta_{a}")
+                link(f"iref_sum.x2_{a}", f"rot_eta.y_{a}")
+                link(f"limiter.i_ref_{a}", f"iref_sum.y_{a}")
+                if cfg.backcalc == "eta":
+                    link(f"limiter.i_eta_{a}", f"eta.i_eta_{a}")
+            link("eta.rho_k", "est_k.rho")
+            link("eta.omega_k", "est_k.omega")
+            link("rot_eta.cos", "plant.cos")
+            link("rot_eta.sin", "plant.sin")
+            link("iref_sum.x1_d", "droop.i_d_ref")
+            link("iref_sum.x1_q", "vpi.i_q_ref")
+            if cfg.backcalc == "reference":
+                raise ValueError("build_closed_loop: backcalc='reference' acts in the control "
+                                 "frame; use backcalc='eta' with eta-control")
+            outs += [("eta.i_eta_d", "i_eta_d"), ("eta.i_eta_q", "i_eta_q")]
+    if meters:
+        for bus in ("h", "k"):
+            mt = cf_filter(name=f"meter_{bus}", T_m=METER_T)
+            systems.append(mt)
+            link(f"meter_{bus}.v_d", f"plant.v_{bus}_d")
+            link(f"meter_{bus}.v_q", f"plant.v_{bus}_q")
+            outs += [(f"meter_{bus}.rho", f"rho_meas_{bus}"),
+                     (f"meter_{bus}.omega", f"omega_meas_{bus}")]
+    sys = ct.interconnect(
+        systems, connections=conn,
+        inplist=["plant.dG_load", "plant.dB_load"], inputs=["dG_load", "dB_load"],
+        outlist=[o[0] for o in outs], outputs=[o[1] for o in outs],
+        name=f"{cfg.control}_closed_loop", check_unused=False,
+    )
+    cl = ClosedLoop(sys=sys, x0=np.zeros(sys.nstates), u0=np.zeros(sys.ninputs),
+                    config=cfg, plant=plant)
+    if cfg.control == "regfm_a1":
+        seed = {"gfm_P_f": op.P, "gfm_Q_f": op.Q, "gfm_V_f": abs(op.v_h),
+                "gfm_delta": gfm.values["delta0"]}
+    else:
+        seed = {"inner_i_d": op.i.real, "inner_i_q": op.i.imag}
+    initialise(cl, seed)
+    return cl
+
+
+def _zero_source():
+    from blocks.core import BlockSpec
+    spec = BlockSpec(name="zero", states=(), inputs=(), outputs=("y",), params=(),
+                     output=lambda x, u, p, m: {"y": 0})
+    return spec.build(name="zero")
+
+
+def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: float = 1e-9,
+               sweeps: int = 20) -> None:
+    """Set ``cl.x0`` to the equilibrium by propagating each block's steady-state rule.
+
+    ``seed`` holds states known from the plant's power flow (the converter
+    current): they are kept, which cuts the algebraic loops of the steady
+    state (propagating through a proportional gain above one would diverge).
+    The other blocks are visited in order and each block's states are set
+    from its present inputs (``Block.initial_state``, Gauss-Seidel: later
+    blocks see the updates of earlier ones); sweeps repeat until the states
+    stop changing.  The result is checked:
+    ``max |dx/dt| < tol``, otherwise a ``RuntimeError`` names the worst state.
+    """
+    sys = cl.sys
+    x = np.zeros(sys.nstates)
+    fixed = np.zeros(sys.nstates, dtype=bool)
+    for name, val in (seed or {}).items():
+        x[sys.state_labels.index(name)] = val
+        fixed[sys.state_labels.index(name)] = True
+    blocks, off, iu = [], 0, 0
+    for s in sys.syslist:
+        blocks.append((s, off, iu))
+        off, iu = off + s.nstates, iu + s.ninputs
+    for _ in range(sweeps):
+        x_old = x.copy()
+        for s, off, iu in blocks:
+            if not s.nstates:
+                continue
+            ulist, _ = sys._compute_static_io(0.0, x, cl.u0)
+            xs = s.initial_state(ulist[iu:iu + s.ninputs])
+            if xs is None:
+                raise RuntimeError(f"initialise: block {s.name!r} has no steady-state rule")
+            keep = fixed[off:off + s.nstates]
+            x[off:off + s.nstates] = np.where(keep, x[off:off + s.nstates], xs)
+        if np.max(np.abs(x - x_old)) < 1e-15:
+            break
+    res = np.abs(sys._rhs(0.0, x, cl.u0))
+    worst = int(np.argmax(res)) if res.size else 0
+    cl.x0, cl.residual = x, float(res.max() if res.size else 0.0)
+    if cl.residual > tol:
+        raise RuntimeError(f"initialise: no equilibrium; max |dx/dt| = {cl.residual:.3g} at "
+                           f"state {sys.state_labels[worst]!r}")
