@@ -100,7 +100,8 @@ class Param:
             return z
         if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
             if complex(value).imag != 0:
-                raise TypeError(f"{where} = {value!r} is complex; expected a real number ({accepted})")
+                raise TypeError(f"{where} = {value!r} is complex; expected a real number "
+                                f"({accepted})")
             value = complex(value).real
         v = float(value)
         ok = math.isfinite(v)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from blocks.core import BlockSpec, Cx, Param, factory
+from blocks.core import BlockSpec, Param, factory
 from blocks.outer import OMEGA_O
 
 __all__ = ["cf_filter", "srf_pll", "rho_pll", "cf_pll"]

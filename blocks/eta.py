@@ -163,7 +163,8 @@ def eta_control():
 
     ::
 
-        v_h, v_k, i_hk, eta_k --> [ L ] --> [ sT_wo/(1+sT_wo) ] --> [ K_eta ] --(+)--> [ 1/s ] --> i_eta
-                                                                                ^
-                                                                       i_wu ----+
+        v_h, v_k, i_hk, eta_k --> [ L ] --> [ sT_wo/(1+sT_wo) ] --> [ K_eta ] --(+)--+
+                                                                            ^    |
+                                                                  i_wu -----+    v
+                                                                      i_eta <-- [ 1/s ]
     """

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from blocks.core import BlockSpec, Cx, Param, check_choice, factory
+from blocks.core import BlockSpec, Param, check_choice, factory
 
 __all__ = ["circle_limiter", "BACKCALC_FORMS"]
 
@@ -33,7 +33,8 @@ def _limiter_spec(backcalc: str = "eta") -> BlockSpec:
     return BlockSpec(
         name="limiter", states=(), inputs=inputs,
         outputs=("i_lim_d", "i_lim_q", "i_wu_d", "i_wu_q", "sigma"),
-        params=(Param("i_max", 2.0, "pu", "maximum current magnitude", low=0.0, low_open=True),
+        params=(Param("i_max", 3.0, "pu", "maximum current magnitude (default inactive in "
+                      "the base studies)", low=0.0, low_open=True),
                 Param("K_wu", 100.0, "1/s", "back-calculation gain", low=0.0)),
         output=output,
     )

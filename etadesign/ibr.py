@@ -16,9 +16,10 @@ The three ready assemblies are ``"standard"`` (droop + PI), ``"eta"``
 current-source assemblies (network frame ``_net``, control frame ``_c``)::
 
      plant.v_h --[est_h]--omega_h--[droop]--i_d_o--+
-     plant.|v_h| ---------------[voltage PI]--i_q_o-+--(+)--i_ref_c--[limiter]--i_lim--[inner]--i_c--> plant
-     plant.v_k --[delay]--[est_k]--eta_k--[eta]--i_eta_net--[rotate to c]--+       |
-                                             ^--------------- i_wu ----------------+
+     plant.|v_h| --------------[voltage PI]--i_q_o-+--(+)--i_ref_c--[limiter]--i_lim
+     plant.v_k --[delay]--[est_k]--eta_k--[eta]--i_eta--[to c]--+       |        |
+                                            ^------- i_wu ---------------+   [inner]
+                                                                              i_c --> plant
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Reduced Thevenin plant: the IBR bus h, its transformer, bus k and the grid behind it.
+r"""Reduced Thevenin plant: the IBR bus h, its transformer, bus k and the grid behind it.
 
 ::
 

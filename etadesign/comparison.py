@@ -1,0 +1,100 @@
+"""Time-domain comparison of the three IBR controls on a plant and a scenario."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.metrics import frequency_nadir, rocof, value_at
+from etadesign.plants import thevenin_plant
+from etadesign.scenario import Scenario, load_step_scenario
+from etadesign.simulate import simulate
+
+__all__ = ["ControlSummary", "compare_controls", "summarise", "CONTROL_LABELS"]
+
+CONTROL_LABELS = {"standard": "Standard", "regfm_a1": "REGFM_A1", "eta": "η-control"}
+
+
+@dataclass
+class ControlSummary:
+    """Figures of one control's response (mu at ``t_mu``, normalised later)."""
+
+    control: str
+    mu_h: float
+    mu: float
+    mu_meas_h: float
+    mu_meas: float
+    nadir_hz: float
+    rocof_hz_s: float
+    peak_current_pu: float
+    max_eta_deviation: float
+    t_mu: float
+    wall_time_s: float
+    ratios: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def summarise(control: str, resp: ct.TimeResponseData, t_mu: float = 5.0,
+              t_event: float = 0.0) -> ControlSummary:
+    """Figures of a response: mu (both variants) at ``t_mu``, grid nadir and RoCoF, peak |i|.
+
+    The nadir and RoCoF are those of the grid source speed (the frequency of
+    the rest of the system); the RoCoF over a 100 ms window.  The largest
+    |eta_h - eta_ref| (rad/s scale) after the event is reported too.
+    """
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    t = resp.time
+    omega_o = resp.omega_o
+    sel = t >= t_event
+    eta_dev = np.hypot(y["rho_h"][sel], y["omega_h"][sel] - omega_o)
+    return ControlSummary(
+        control=control,
+        mu_h=value_at(t, y["mu_h"], t_mu), mu=value_at(t, y["mu"], t_mu),
+        mu_meas_h=value_at(t, y["mu_meas_h"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
+        nadir_hz=frequency_nadir(t, y["omega_g"], t_from=t_event),
+        rocof_hz_s=rocof(t, y["omega_g"]),
+        peak_current_pu=float(np.max(y["i_mag"])),
+        max_eta_deviation=float(np.max(eta_dev)),
+        t_mu=t_mu, wall_time_s=resp.wall_time,
+    )
+
+
+def compare_controls(controls: Sequence[str] = ("standard", "regfm_a1", "eta"), *,
+                     scenario: Scenario | None = None,
+                     plant_factory: Callable[..., Any] = thevenin_plant,
+                     plant_params: Mapping[str, Any] | None = None,
+                     configs: Mapping[str, Mapping[str, Any]] | None = None,
+                     t_mu: float = 5.0, progress: bool = False,
+                     ) -> tuple[dict[str, ct.TimeResponseData], list[ControlSummary]]:
+    """Simulate each control through ``scenario`` and summarise.
+
+    mu ratios (``summary.ratios``) are normalised to the Standard control
+    when it is among ``controls``.
+    """
+    scenario = scenario or load_step_scenario()
+    t_event = scenario.events[0].t if scenario.events else 0.0
+    responses, summaries = {}, []
+    iterator: Any = controls
+    if progress:
+        from tqdm.auto import tqdm
+        iterator = tqdm(controls, desc="simulating controls", unit="run")
+    for c in iterator:
+        plant = plant_factory(source="voltage" if c == "regfm_a1" else "current",
+                              **(plant_params or {}))
+        cl = build_closed_loop(plant, IBRConfig(control=c, **(configs or {}).get(c, {})))
+        resp = simulate(cl, scenario)
+        responses[c] = resp
+        summaries.append(summarise(c, resp, t_mu=min(t_mu, scenario.t_final), t_event=t_event))
+    ref = next((s for s in summaries if s.control == "standard"), None)
+    if ref is not None:
+        for s in summaries:
+            s.ratios = {k: getattr(s, k) / getattr(ref, k)
+                        for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}
+    return responses, summaries

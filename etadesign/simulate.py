@@ -1,0 +1,179 @@
+"""Simulation of a closed loop through a scenario, split at its events.
+
+The run is integrated piecewise between event times with
+``control.input_output_response`` (the reference engine), each event
+applied between segments with the state carried over.  At an event time the
+result holds two samples, the left and the right values of the algebraic
+signals.  The result is a ``control.TimeResponseData`` whose outputs are the
+closed loop's outputs followed by derived signals:
+
+* ``rho_<bus>``, ``omega_<bus>``: the exact CF of each bus voltage, from the
+  directional derivative of the output map along the vector field,
+  :math:`\\dot{\\bar v} = (\\partial \\bar v/\\partial x) f(x, u)` (central
+  differences, step scaled to |f|), in 1/s and rad/s;
+* ``mu_<bus>``, ``mu`` (exact) and ``mu_meas_<bus>``, ``mu_meas`` (measured
+  by the 10 ms CF meters), cumulative; see :mod:`etadesign.metrics`.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from etadesign.ibr import ClosedLoop
+from etadesign.metrics import cumulative_mu, log_voltage
+from etadesign.scenario import Scenario
+
+__all__ = ["simulate", "SimulationError", "output_grid", "ENGINES"]
+
+ENGINES = ("python-control",)
+
+
+class SimulationError(RuntimeError):
+    """The solver failed or the network lost its solution during a run."""
+
+
+@dataclass(frozen=True)
+class OutputGrid:
+    """Output sampling after each event: fine first, coarser later (s)."""
+
+    fine: float = 5e-4
+    fine_span: float = 0.05
+    medium: float = 2e-3
+    medium_span: float = 1.0
+    coarse: float = 1e-2
+
+
+def output_grid(t0: float, t1: float, grid: OutputGrid = OutputGrid()) -> np.ndarray:
+    """Sample times of a segment [t0, t1] (both ends included)."""
+    parts = [np.arange(t0, min(t1, t0 + grid.fine_span), grid.fine),
+             np.arange(t0 + grid.fine_span, min(t1, t0 + grid.medium_span), grid.medium),
+             np.arange(t0 + grid.medium_span, t1, grid.coarse), [t1]]
+    t = np.concatenate(parts)
+    return np.unique(t[(t >= t0) & (t <= t1)])
+
+
+def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-control",
+             method: str = "LSODA", rtol: float = 1e-6, atol: float = 1e-8,
+             grid: OutputGrid = OutputGrid()) -> ct.TimeResponseData:
+    """Simulate ``cl`` from its equilibrium through ``scenario``.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+        Closed loop from :func:`etadesign.ibr.build_closed_loop`.
+    scenario : Scenario
+        Events and final time.
+    engine : {"python-control"}
+        Integration engine.
+    method : str
+        ``scipy.integrate.solve_ivp`` method (LSODA: the stiff 1 ms current
+        loops beside the 50 s wash-out make it the fastest of scipy's).
+    rtol, atol : float
+        Solver tolerances.
+    grid : OutputGrid
+        Output sampling.
+
+    Returns
+    -------
+    control.TimeResponseData
+        With named outputs, states and inputs; ``resp.sysname``, and extra
+        attributes ``resp.events`` (descriptions), ``resp.wall_time``,
+        ``resp.frame`` (the IBR synchronisation frame).
+
+    Raises
+    ------
+    SimulationError
+        If the solver fails or the network has no solution (voltage
+        collapse) at some sample.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"simulate: engine {engine!r} is not one of {list(ENGINES)}")
+    t_start = _time.perf_counter()
+    sys = cl.sys
+    x, u = cl.x0.copy(), cl.u0.copy()
+    bounds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
+    T, X, U, Y = [], [], [], []
+    ev_iter = iter(scenario.events)
+    for k in range(len(bounds) - 1):
+        if k > 0:
+            u = next(ev_iter).apply(cl, u)
+        t0, t1 = bounds[k], bounds[k + 1]
+        if t1 <= t0:
+            continue
+        tk = output_grid(t0, t1, grid)
+        Uk = np.tile(u[:, None], (1, tk.size))
+        try:
+            r = ct.input_output_response(
+                sys, tk, Uk, x, solve_ivp_method=method,
+                solve_ivp_kwargs={"rtol": rtol, "atol": atol}, return_x=True)
+        except (RuntimeError, ValueError) as err:
+            raise SimulationError(f"simulate: segment [{t0}, {t1}] s failed: {err}") from err
+        if not r.success:
+            raise SimulationError(f"simulate: solver failed in [{t0}, {t1}] s: {r.message}")
+        T.append(r.time)
+        X.append(np.atleast_2d(r.states))
+        U.append(Uk)
+        Y.append(np.atleast_2d(r.outputs))
+        x = X[-1][:, -1].copy()
+    t = np.concatenate(T)
+    xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
+    labels = list(sys.output_labels)
+    if "solvable" in labels and np.any(ys[labels.index("solvable")] < 0.5):
+        bad = t[ys[labels.index("solvable")] < 0.5][0]
+        raise SimulationError(f"simulate: the network has no solution from t = {bad:.4f} s "
+                              "(voltage collapse at the IBR bus)")
+    extra, extra_labels = _derived(cl, t, xs, us, ys, labels)
+    resp = ct.TimeResponseData(
+        t, np.vstack([ys, extra]), xs, us,
+        output_labels=labels + extra_labels, state_labels=list(sys.state_labels),
+        input_labels=list(sys.input_labels), sysname=sys.name,
+        title=f"{cl.config.control}: {scenario.name}", issiso=False, squeeze=False)
+    resp.events = [ev.describe() for ev in scenario.events]
+    resp.wall_time = _time.perf_counter() - t_start
+    resp.frame = getattr(cl.plant, "frame", None)
+    resp.omega_o = float(cl.plant.values["omega_o"])
+    return resp
+
+
+def _derived(cl: ClosedLoop, t, xs, us, ys, labels):
+    """Exact CF and mu of every bus, and the measured mu."""
+    sys = cl.sys
+    omega_o = float(cl.plant.values["omega_o"])
+    n = t.size
+    dy = np.empty_like(ys)
+    for i in range(n):
+        f = sys._rhs(t[i], xs[:, i], us[:, i])
+        h = 1e-6 / max(1.0, float(np.max(np.abs(f))))
+        dy[:, i] = (sys._out(t[i], xs[:, i] + h * f, us[:, i])
+                    - sys._out(t[i], xs[:, i] - h * f, us[:, i])) / (2 * h)
+    out, names = [], []
+    mu_tot = np.zeros(n)
+    mu_meas_tot = np.zeros(n)
+    have_meters = all(f"rho_meas_{b}" in labels for b in cl.buses)
+    for bus in cl.buses:
+        jd, jq = labels.index(f"v_{bus}_d"), labels.index(f"v_{bus}_q")
+        vd, vq = ys[jd], ys[jq]
+        den = vd**2 + vq**2
+        rho = (vd * dy[jd] + vq * dy[jq]) / den
+        dw = (vd * dy[jq] - vq * dy[jd]) / den
+        chords = np.abs(np.diff(log_voltage(vd, vq)))
+        mu = cumulative_mu(t, rho, dw, jumps=chords)
+        out += [rho, omega_o + dw, mu]
+        names += [f"rho_{bus}", f"omega_{bus}", f"mu_{bus}"]
+        mu_tot += mu
+        if have_meters:
+            mm = cumulative_mu(t, ys[labels.index(f"rho_meas_{bus}")],
+                               ys[labels.index(f"omega_meas_{bus}")] - omega_o)
+            out.append(mm)
+            names.append(f"mu_meas_{bus}")
+            mu_meas_tot += mm
+    out.append(mu_tot)
+    names.append("mu")
+    if have_meters:
+        out.append(mu_meas_tot)
+        names.append("mu_meas")
+    return np.vstack(out), names
