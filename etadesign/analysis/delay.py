@@ -337,9 +337,11 @@ def _default_nodes(n: int, n_roots: int) -> int:
     :math:`|s|\tau_{\max} \approx \pi\, n_{\rm roots}/n`; a degree-:math:`N`
     Chebyshev interpolant resolves :math:`e^{s\theta}` on
     :math:`[-\tau_{\max}, 0]` for :math:`|s|\tau_{\max} \lesssim 2N` minus a
-    margin, hence :math:`N \approx 16 + \tfrac{\pi}{2} n_{\rm roots}/n`.
+    margin of about 16 (measured: for :math:`\dot x = -x - 2x(t-1)` the roots
+    with :math:`|s| \le 1.9(N - 16)` are reproduced to 1e-6 relative), hence
+    :math:`N + 1 = 17 + \lceil \tfrac{\pi}{2} n_{\rm roots}/n \rceil` nodes.
     """
-    return max(_MIN_NODES, 17 + math.ceil(0.5 * math.pi * n_roots / n))
+    return 17 + math.ceil(0.5 * math.pi * n_roots / n)
 
 
 def _sort_roots(roots: np.ndarray) -> np.ndarray:
@@ -431,11 +433,16 @@ def delay_eigenvalues(
         Number of Chebyshev collocation nodes :math:`N+1` on
         :math:`[-\tau_{\max}, 0]` (>= 3); the discretised generator has size
         :math:`n(N+1)`. ``None`` selects it automatically: starting from
-        :math:`N = \max(16, 17 + \lceil \tfrac{\pi}{2} n_{\rm roots}/n\rceil)`
-        the number of nodes is increased by half until every returned root is
-        resolved by the discretisation (a discretisation eigenvalue within
-        relative distance 1e-6 of it), up to 240 nodes or a generator of size
-        2400. With an explicit ``n_nodes`` no adaptation takes place.
+        :math:`17 + \lceil \tfrac{\pi}{2} n_{\rm roots}/n\rceil` nodes (about
+        :math:`n` roots per strip of height :math:`2\pi/\tau_{\max}`; a
+        degree-:math:`N` interpolant resolves :math:`|s|\tau_{\max} \lesssim
+        2(N - 16)`), the number of nodes is increased by half until the
+        result is resolved by the discretisation: every returned root has a
+        discretisation eigenvalue within relative distance 1e-6 and every
+        discretisation eigenvalue right of the last returned root is within
+        that distance of a returned root. The growth stops at 1000 nodes or a
+        generator of size 2400 (with a warning if still unresolved). With an
+        explicit ``n_nodes`` no adaptation takes place.
     tol : float, default 1e-12
         Newton stops when the step is below ``tol * max(1, |s|)``. A refined
         point is accepted as a root if its relative backward error (see
@@ -450,8 +457,9 @@ def delay_eigenvalues(
         Distinct roots sorted by real part, largest first (ties: larger
         imaginary part first). For real data conjugate pairs are returned
         exactly conjugate, and both members are present. Multiplicities are
-        not reported. Without (nonzero-delay) delayed terms the eigenvalues
-        of ``A0 + sum(A_i)`` are returned with multiplicity (at most ``n``).
+        not reported. Without (nonzero-delay) delayed terms the ``n_roots``
+        rightmost eigenvalues of ``A0 + sum(A_i)`` are returned, with
+        multiplicity (at most ``n``).
 
     Raises
     ------
@@ -505,6 +513,14 @@ def delay_eigenvalues(
     :math:`\operatorname{Re} s \ge \gamma` lie in
     :math:`|s| \le \|A_0\|_2 + \sum_i \|A_i\|_2 e^{-\gamma\tau_i}`, which
     gives the scale that the discretisation has to resolve.
+
+    Accuracy: simple roots are obtained to a few units of round-off relative
+    to :math:`|s|`; a defective double root only to about
+    :math:`\sqrt{\epsilon}`, as for any method. For degenerate systems in
+    which :math:`\det\Delta` has only finitely many zeros (e.g. a nilpotent
+    :math:`A_1` acting on a chain), far-left points where
+    :math:`|e^{-s\tau}|` is huge can pass the backward-error test: they are
+    roots of a system perturbed by round-off, not of the given one.
     """
     A0, terms = _validate_system(A0, delays)
     n_roots = _as_int(n_roots, "n_roots", 1)
