@@ -33,6 +33,7 @@ class ControlSummary:
     rocof_hz_s: float
     peak_current_pu: float
     max_eta_deviation: float
+    rms_eta_deviation: float
     t_mu: float
     wall_time_s: float
     ratios: dict[str, float] = field(default_factory=dict)
@@ -43,17 +44,24 @@ class ControlSummary:
 
 def summarise(control: str, resp: ct.TimeResponseData, t_mu: float = 5.0,
               t_event: float = 0.0) -> ControlSummary:
-    """Figures of a response: mu (both variants) at ``t_mu``, grid nadir and RoCoF, peak |i|.
+    r"""Figures of a response: mu (both variants) at ``t_mu``, grid nadir and RoCoF, peak |i|.
 
     The nadir and RoCoF are those of the grid source speed (the frequency of
-    the rest of the system); the RoCoF over a 100 ms window.  The largest
-    |eta_h - eta_ref| (rad/s scale) after the event is reported too.
+    the rest of the system); the RoCoF over a 100 ms window.  The CF deviation
+    of bus h after the event, :math:`|\eta_h - \eta^{ref}|` (rad/s scale), is
+    reported as the largest value a 10 ms meter sees and as the RMS of the
+    exact CF over the rest of the run.  The meter's peak is set by the
+    algebraic jump of the voltage at the event, which the control cannot
+    change (the converter current is a state); the RMS measures the tracking.
     """
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
     t = resp.time
     omega_o = resp.omega_o
     sel = t >= t_event
-    eta_dev = np.hypot(y["rho_h"][sel], y["omega_h"][sel] - omega_o)
+    eta_meas = np.hypot(y["rho_meas_h"][sel], y["omega_meas_h"][sel] - omega_o)
+    eta_exact = np.hypot(y["rho_h"][sel], y["omega_h"][sel] - omega_o)
+    span = max(t[-1] - t_event, 1e-12)
+    rms = float(np.sqrt(np.trapezoid(eta_exact**2, t[sel]) / span))
     return ControlSummary(
         control=control,
         mu_h=value_at(t, y["mu_h"], t_mu), mu=value_at(t, y["mu"], t_mu),
@@ -61,7 +69,7 @@ def summarise(control: str, resp: ct.TimeResponseData, t_mu: float = 5.0,
         nadir_hz=frequency_nadir(t, y["omega_g"], t_from=t_event),
         rocof_hz_s=rocof(t, y["omega_g"]),
         peak_current_pu=float(np.max(y["i_mag"])),
-        max_eta_deviation=float(np.max(eta_dev)),
+        max_eta_deviation=float(np.max(eta_meas)), rms_eta_deviation=rms,
         t_mu=t_mu, wall_time_s=resp.wall_time,
     )
 

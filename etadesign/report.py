@@ -26,7 +26,7 @@ __all__ = ["write_report", "TABLE_COLUMNS"]
 #: Columns of the comparison table (CSV header and JSON keys).
 TABLE_COLUMNS = ("control", "mu_h", "mu", "mu_meas_h", "mu_meas", "mu_h_ratio", "mu_ratio",
                  "mu_meas_h_ratio", "mu_meas_ratio", "nadir_hz", "rocof_hz_s",
-                 "peak_current_pu", "max_eta_deviation")
+                 "peak_current_pu", "max_eta_deviation", "rms_eta_deviation")
 
 
 def _rows(summaries) -> list[dict[str, Any]]:

@@ -40,10 +40,10 @@ class SimulationError(RuntimeError):
 class OutputGrid:
     """Output sampling after each event: fine first, coarser later (s)."""
 
-    fine: float = 5e-4
-    fine_span: float = 0.05
-    medium: float = 2e-3
-    medium_span: float = 1.0
+    fine: float = 1e-4
+    fine_span: float = 0.02
+    medium: float = 1e-3
+    medium_span: float = 0.5
     coarse: float = 1e-2
 
 
