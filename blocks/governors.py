@@ -1,0 +1,191 @@
+r"""Turbine-governors and the automatic generation control (AGC).
+
+The eta-control study states that its machines carry "turbine governors" and that "an AGC ...
+exclusively linked to the SMs governors" restores the frequency, but gives no model or value
+for either.  This module supplies standard choices, with every value documented:
+
+* :func:`tgov1` -- the TGOV1 steam turbine-governor (PSS/E; IEC 61970-302 ``GovSteam0``);
+* :func:`agc` -- a single-area integral AGC on the centre-of-inertia (CoI) frequency, acting
+  on the governors' load set points only.
+
+Values not given by the study (all of them)
+-------------------------------------------
+TGOV1, on the machine's own MVA rating (converted to the 100 MVA system base by
+:func:`tgov1_values`):
+
+========  =======  ===========================================================================
+R         0.05     5 % permanent droop: the usual primary-control setting, and the typical
+                   value of IEC 61970-302 GovSteam0 / PSS/E TGOV1 data
+T_1       0.5 s    steam-chest / valve time constant (same typical data)
+T_2       3.0 s    lead of the reheat lead-lag (same typical data)
+T_3       10.0 s   reheater time constant (same typical data)
+V_max     1.0      valve limits in pu of the rating (same typical data); at the 9-bus
+V_min     0.0      operating point (P/rating 0.29 for G1, 0.66 for G3) neither limit is active
+D_t       0.0      turbine damping (typical 0; the study's machines have no damping either)
+========  =======  ===========================================================================
+
+The WSCC 9-bus machine ratings are 247.5, 192 and 128 MVA (Anderson & Fouad, table 2.1; the
+inertia constants of :data:`etadesign.cases.WSCC9_MACHINES` are those machines' H on 247.5,
+192, 128 MVA times rating/100, which confirms them).  Anderson & Fouad give G1 as a hydro
+unit; a steam model is used for both remaining machines because the study names only
+"turbine governors", and the hydro water-column (non-minimum-phase) response is then not
+represented.  With the ratings, R on the system base is 0.05*100/247.5 = 0.0202 for G1 and
+0.05*100/128 = 0.0391 for G3.
+
+AGC: frequency bias :math:`B = \sum_i 1/R_i` on the system base (the natural primary
+response of the governed units, the standard bias setting; 75.1 pu for G1 + G3), integral
+time :math:`T_I = 30` s, participation factors proportional to the units' ratings.
+Reason for 30 s: secondary control must be much slower than the primary response (a few
+seconds with the TGOV1 constants above) so the two do not interact, and fast enough that the
+recovery of the frequency is visible within the study's 30 s window, as its figure shows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from blocks.core import BlockSpec, Param, check_positive_int, factory
+
+__all__ = ["tgov1", "agc", "tgov1_values", "TGOV1_TYPICAL", "AGC_T_I"]
+
+_POS = dict(low=0.0, low_open=True)
+
+#: TGOV1 typical data on the machine rating (see the module docstring for the sources).
+TGOV1_TYPICAL: Mapping[str, float] = {"R": 0.05, "T_1": 0.5, "T_2": 3.0, "T_3": 10.0,
+                                      "V_max": 1.0, "V_min": 0.0, "D_t": 0.0}
+
+#: AGC integral time (s), see the module docstring.
+AGC_T_I = 30.0
+
+
+def _tgov1_spec() -> BlockSpec:
+    def dynamics(x, u, p, m):
+        f_v = (u.P_ref - (u.omega - 1) / p.R - x.x_v) / p.T_1
+        at_limit = ((x.x_v >= p.V_max) & (f_v > 0)) | ((x.x_v <= p.V_min) & (f_v < 0))
+        return {"x_v": m.where(at_limit, 0, f_v), "x_t": (x.x_v - x.x_t) / p.T_3}
+
+    def output(x, u, p, m):
+        return {"P_m": x.x_t + p.T_2 / p.T_3 * (x.x_v - x.x_t) - p.D_t * (u.omega - 1),
+                "x_v": x.x_v}
+
+    def init(u, p):
+        x_v = u.P_ref - (u.omega - 1) / p.R
+        return {"x_v": x_v, "x_t": x_v}
+
+    return BlockSpec(
+        name="governor", states=("x_v", "x_t"), inputs=("omega", "P_ref"),
+        outputs=("P_m", "x_v"),
+        params=(
+            Param("R", 0.05, "pu/pu", "permanent droop, pu speed per pu power", **_POS),
+            Param("T_1", 0.5, "s", "valve / steam-chest time constant", **_POS),
+            Param("T_2", 3.0, "s", "lead time constant of the reheat lead-lag", low=0.0),
+            Param("T_3", 10.0, "s", "lag (reheater) time constant", **_POS),
+            Param("V_max", 1.0, "pu", "upper valve limit"),
+            Param("V_min", 0.0, "pu", "lower valve limit"),
+            Param("D_t", 0.0, "pu/pu", "turbine damping, pu power per pu speed", low=0.0),
+        ),
+        dynamics=dynamics, output=output, init=init,
+    )
+
+
+@factory(_tgov1_spec)
+def tgov1():
+    r"""TGOV1 steam turbine-governor: droop, valve lag with non-windup limits, reheat lead-lag.
+
+    .. math::
+
+        T_1\,\dot x_v = P_{ref} - \frac{\omega - 1}{R} - x_v
+        \quad (V_{min} \le x_v \le V_{max},\ \text{non-windup}),
+
+        T_3\,\dot x_t = x_v - x_t, \qquad
+        P_m = x_t + \frac{T_2}{T_3}(x_v - x_t) - D_t(\omega - 1),
+
+    so that :math:`P_m = \frac{1 + sT_2}{1 + sT_3}\,x_v - D_t\Delta\omega`.  ``omega`` is the
+    rotor speed in pu, ``P_ref`` the load set point (pu of the block's power base), ``P_m``
+    the mechanical power, which the plant applies as the mechanical torque :math:`T_M`
+    (Sauer & Pai's governor convention, exact at :math:`\omega = 1`).  At steady state
+    :math:`x_v = x_t = P_{ref} - (\omega - 1)/R`.  Values: module docstring.
+
+    ::
+
+                                           V_max
+        P_ref --(+)--> [ 1/(1 + sT_1) ] --x_v--> [ (1 + sT_2)/(1 + sT_3) ] --(+)--> P_m
+                 ^ (-)     V_min                                           ^ (-)
+        omega --(-1)--> [ 1/R ]                          omega - 1 --[ D_t ]+
+    """
+
+
+def tgov1_values(rating_mva: float, base_mva: float = 100.0,
+                 **overrides: float) -> dict[str, float]:
+    """TGOV1 parameters on the system base from data on the machine rating.
+
+    The droop scales as :math:`R_{sys} = R\\,S_{base}/S_{rating}` and the valve limits as
+    :math:`V_{sys} = V\\,S_{rating}/S_{base}`; time constants are unchanged and ``D_t`` scales
+    like a power, :math:`D_{t,sys} = D_t S_{rating}/S_{base}`.  ``overrides`` are given on
+    the machine rating, before the conversion.
+    """
+    if not (rating_mva > 0 and base_mva > 0):
+        raise ValueError(f"tgov1_values: ratings must be > 0, got rating_mva={rating_mva!r}, "
+                         f"base_mva={base_mva!r}")
+    unknown = sorted(set(overrides) - set(TGOV1_TYPICAL))
+    if unknown:
+        raise TypeError(f"tgov1_values: unknown parameter(s) {unknown}; accepted: "
+                        f"{sorted(TGOV1_TYPICAL)}")
+    v = {**TGOV1_TYPICAL, **overrides}
+    k = rating_mva / base_mva
+    return {"R": v["R"] / k, "T_1": v["T_1"], "T_2": v["T_2"], "T_3": v["T_3"],
+            "V_max": v["V_max"] * k, "V_min": v["V_min"] * k, "D_t": v["D_t"] * k}
+
+
+def _agc_spec(n_units: int = 2) -> BlockSpec:
+    n = check_positive_int("agc", "n_units", n_units)
+
+    def ace(u: Any, p: Any) -> Any:
+        return p.B * (u.omega_coi - p.omega_ref)
+
+    def dynamics(x, u, p, m):
+        return {"z": -ace(u, p) / p.T_I}
+
+    def output(x, u, p, m):
+        out = {f"dP_ref_{j}": getattr(p, f"alpha_{j}") * x.z for j in range(1, n + 1)}
+        return {**out, "z": x.z, "ace": ace(u, p)}
+
+    params = [Param("B", 1.0, "pu/pu", "frequency bias, pu power per pu frequency "
+                    "(set from the governors' droops)", **_POS),
+              Param("T_I", AGC_T_I, "s", "integral time of the secondary control", **_POS),
+              Param("omega_ref", 1.0, "pu", "frequency set point", **_POS)]
+    params += [Param(f"alpha_{j}", 1.0 / n, "-", f"participation factor of unit {j}", low=0.0)
+               for j in range(1, n + 1)]
+    return BlockSpec(
+        name="agc", states=("z",), inputs=("omega_coi",),
+        outputs=tuple(f"dP_ref_{j}" for j in range(1, n + 1)) + ("z", "ace"),
+        params=tuple(params), dynamics=dynamics, output=output,
+        init=lambda u, p: {"z": 0.0},
+    )
+
+
+@factory(_agc_spec, options={"n_units": 2})
+def agc():
+    r"""Single-area integral AGC on the centre-of-inertia frequency.
+
+    .. math::
+
+        \mathrm{ACE} = B\,(\omega_{coi} - \omega_{ref}), \qquad
+        T_I\,\dot z = -\mathrm{ACE}, \qquad \Delta P_{ref,j} = \alpha_j z,
+
+    with :math:`\omega_{coi} = \sum_i H_i\omega_i / \sum_i H_i` (pu) over the synchronous
+    machines, computed by the plant.  One area and no tie lines: the ACE is the frequency
+    term alone.  The outputs ``dP_ref_j`` are added to the governors' load set points and to
+    nothing else (the IBR is not on AGC).  With primary control settled
+    (:math:`\Delta\omega \approx -(\Delta P_L - z)/B`), :math:`z` closes on a load change
+    :math:`\Delta P_L` as :math:`1/(1 + sT_I)`: ``T_I`` is the secondary-control time
+    constant.  The start value is :math:`z = 0` (the set points carry the operating point).
+    Option ``n_units``: number of governed units.  Values: module docstring.
+
+    ::
+
+        omega_coi --(+)--> [ B ] --ACE--> [ -1/(s T_I) ] --z--+--> [ alpha_1 ] --> dP_ref_1
+                     ^ (-)                                     +--> [ alpha_2 ] --> dP_ref_2
+        omega_ref ---+                                         +--> ...
+    """
