@@ -20,6 +20,25 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _powerflow(args: argparse.Namespace) -> int:
+    import json
+
+    from etadesign.cases import wscc9
+    from etadesign.network import power_flow_to_dict, solve_power_flow
+
+    if args.case != "wscc9":
+        raise SystemExit(f"etadesign powerflow: unknown case {args.case!r}; accepted: wscc9")
+    res = power_flow_to_dict(solve_power_flow(wscc9(original=args.original)))
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        for b in res["buses"]:
+            print(f"bus {b['bus']}: |V| = {b['vm_pu']:.4f} pu, angle = {b['va_deg']:8.3f} deg")
+        for g in res["generators"]:
+            print(f"{g['name']}: P = {g['p_pu']:.4f} pu, Q = {g['q_pu']:.4f} pu")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``etadesign`` console command."""
     parser = argparse.ArgumentParser(prog="etadesign", description=__doc__)
@@ -31,6 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--t-mu", type=float, default=5.0, help="time at which mu is read (s)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_report)
+    pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case")
+    pf.add_argument("--case", default="wscc9")
+    pf.add_argument("--original", action="store_true", help="the all-machine original system")
+    pf.add_argument("--json", action="store_true", help="print JSON")
+    pf.set_defaults(func=_powerflow)
     args = parser.parse_args(argv)
     if args.command is None:
         args = parser.parse_args(["report", *(argv or [])])
