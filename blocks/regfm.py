@@ -11,9 +11,6 @@ _POS = dict(low=0.0, low_open=True)
 
 
 def _regfm_spec() -> BlockSpec:
-    def omega_dev(x, p):
-        return x.d_omega
-
     def dynamics(x, u, p, m):
         e_v = p.V_ref + p.m_q * (p.Q_ref - x.Q_f) - x.V_f
         return {
@@ -21,7 +18,7 @@ def _regfm_spec() -> BlockSpec:
             "Q_f": (u.Q - x.Q_f) / p.T_Qf,
             "V_f": (u.v_mag - x.V_f) / p.T_Vf,
             "d_omega": (p.m_p * (p.P_ref - x.P_f) - x.d_omega) / p.T_omega,
-            "delta": p.omega_o * omega_dev(x, p),
+            "delta": p.omega_o * x.d_omega,
             "xi_v": p.K_i * e_v,
         }
 
@@ -29,7 +26,7 @@ def _regfm_spec() -> BlockSpec:
         e_v = p.V_ref + p.m_q * (p.Q_ref - x.Q_f) - x.V_f
         E = p.E0 + p.K_p * e_v + x.xi_v
         return {"e_d": E * m.cos(x.delta), "e_q": E * m.sin(x.delta), "E": E,
-                "omega": p.omega_o * (1 + omega_dev(x, p)), "delta": x.delta}
+                "omega": p.omega_o * (1 + x.d_omega), "delta": x.delta}
 
     def init(u, p):
         return {"P_f": u.P, "Q_f": u.Q, "V_f": u.v_mag,
