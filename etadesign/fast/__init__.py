@@ -1,0 +1,19 @@
+"""Fast path: an interconnection of blocks compiled into one right-hand side.
+
+:func:`compile_system` fuses a python-control interconnection of
+:class:`blocks.core.Block` into a :class:`FusedSystem` (right-hand side,
+outputs and analytic Jacobians generated from the block traces, compiled
+with numba when available); :mod:`etadesign.fast.integrate` integrates it.
+"""
+
+from etadesign.fast.compile import (
+    BACKENDS,
+    AlgebraicLoopError,
+    CompileStats,
+    FusedSystem,
+    compile_system,
+    numba_available,
+)
+
+__all__ = ["compile_system", "FusedSystem", "CompileStats", "AlgebraicLoopError", "BACKENDS",
+           "numba_available"]

@@ -1,0 +1,1125 @@
+"""Compile an interconnection of blocks into one fused right-hand side.
+
+A python-control :class:`~control.InterconnectedSystem` evaluates its
+right-hand side by sweeping over its subsystems until the internal signals
+stop changing (DESIGN.md §7): the per-call cost grows with the number of
+blocks and is paid at every solver step.  Every subsystem of this library is
+a :class:`blocks.core.Block` whose equations were traced on sympy symbols,
+so the whole interconnection can instead be written as one set of
+expressions and compiled once:
+
+1. **Substitution.**  Each subsystem input is
+   :math:`s_i = \\sum_j C_{ij} y_j + \\sum_k B_{ik} u_k` (``connect_map`` and
+   ``input_map``), and each subsystem output :math:`y_j = g_j(x, s)` depends
+   on the inputs that appear in its traced expression (its direct
+   feedthrough).  The signals are resolved depth first, i.e. in the
+   topological order of that dependency; a cycle is an algebraic loop and
+   raises :class:`AlgebraicLoopError` naming its signals.  Substitution is
+   memoised on the shared expression graph, so its cost is the number of
+   distinct subexpressions, not the size of the expanded trees.  The result
+   is the closed system's :math:`f(x, u)` and :math:`y(x, u)` (``output_map``
+   over the subsystem outputs and inputs) as sympy expressions in the global
+   states and external inputs only (``FusedSystem.f_expr``, ``y_expr``).
+2. **Common subexpressions.**  ``sympy.cse`` (``optimizations=None``, input
+   order) turns the shared graph into a straight-line program of small
+   assignments.
+3. **Jacobians.**  Forward-mode differentiation of that program: the
+   derivative of each assignment is the sum over its arguments of the small
+   partial derivative times the argument's derivative, kept as sparse rows.
+   This costs one ``diff`` of a small expression per assignment argument;
+   ``diff`` of the expanded expressions revisits every shared subtree once
+   per path (11 s for the plant block alone, against well under a second
+   here).  Only structurally nonzero entries are generated; their pattern
+   is the sparse Jacobian.
+4. **Evaluation.**  Three backends run the same programs:
+
+   * ``"numba"`` (the default when numba is installed): the programs are
+     encoded as instruction tapes (``op, dst, a, b, c`` over a register file
+     holding x, u, the constants and the temporaries) executed by one
+     ``numba.njit`` interpreter.  The interpreter is compiled once per
+     process (about 2 s), after which a system of any size costs no
+     compilation at all, and it can be called from other compiled code.  It
+     runs at about 6 ns per operation plus 1.3 µs per call.
+   * ``"numba-source"``: the programs printed as scalar Python (below) and
+     compiled by ``numba.njit`` as straight-line code: the fastest to run
+     (about 1 µs for the eta loop's right-hand side) but numba's front end
+     costs 3-5 ms per scalar operation, i.e. 10-20 s for a 20-state closed
+     loop with its Jacobian.  For long runs of one large model.
+   * ``"numpy"``: the printed scalar Python executed with ``exec`` (no numba
+     needed; inputs and outputs are numpy arrays, the arithmetic is Python
+     floats).
+
+   Printed code uses :class:`sympy.printing.pycode.PythonCodePrinter`
+   (``math`` functions, ``Piecewise`` as conditional expressions, floats
+   printed exactly).  All backends follow IEEE arithmetic where Python
+   would raise: a division by zero or ``sqrt`` of a negative number in a
+   branch that a ``Piecewise`` then discards leaves the result finite (the
+   ``"numpy"`` backend re-evaluates with numpy scalars when Python raises).
+
+No equation is written here: every expression comes from the block traces.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import control as ct
+import numpy as np
+import scipy.sparse as sps
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+from blocks.core import Block
+
+__all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
+           "numba_available"]
+
+BACKENDS = ("auto", "numba", "numba-source", "numpy")
+
+#: Density of the state Jacobian below which (and from this many states on) the
+#: sparse form is recommended to the integrators.
+SPARSE_DENSITY = 0.2
+SPARSE_MIN_STATES = 60
+
+
+class AlgebraicLoopError(ValueError):
+    """The interconnection has a loop of direct feedthrough (an algebraic loop)."""
+
+
+def numba_available() -> bool:
+    """Whether numba can be imported."""
+    return _import_numba() is not None
+
+
+def _import_numba() -> Any:
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - depends on the environment
+        return None
+    return numba
+
+
+# --------------------------------------------------------------------------- statistics
+@dataclass
+class CompileStats:
+    """Sizes and timings of one compilation.
+
+    Attributes
+    ----------
+    backend : str
+        Backend used (``"numba"``, ``"numba-source"`` or ``"numpy"``).
+    t_substitute, t_cse, t_jacobian, t_codegen, t_backend, t_total : float
+        Wall time of each phase (s).  ``t_backend`` includes the one-time
+        compilation of the tape interpreter when this call triggered it.
+    n_assign_rhs, n_assign_out, n_assign_jac : int
+        Assignments of the straight-line programs (after cse and pruning).
+    n_ops_rhs, n_ops_out, n_ops_jac : int
+        Tape instructions (numba backend; 0 otherwise).
+    nnz_jac_x, nnz_jac_u : int
+        Structural nonzeros of the state and input Jacobians.
+    """
+
+    backend: str = ""
+    t_substitute: float = 0.0
+    t_cse: float = 0.0
+    t_jacobian: float = 0.0
+    t_codegen: float = 0.0
+    t_backend: float = 0.0
+    t_total: float = 0.0
+    n_assign_rhs: int = 0
+    n_assign_out: int = 0
+    n_assign_jac: int = 0
+    n_ops_rhs: int = 0
+    n_ops_out: int = 0
+    n_ops_jac: int = 0
+    nnz_jac_x: int = 0
+    nnz_jac_u: int = 0
+
+    def summary(self) -> str:
+        """One-line human-readable summary."""
+        ops = (f"; tape ops rhs={self.n_ops_rhs} out={self.n_ops_out} jac={self.n_ops_jac}"
+               if self.n_ops_rhs else "")
+        return (f"backend={self.backend} total={self.t_total:.2f}s (substitute "
+                f"{self.t_substitute:.2f}, cse {self.t_cse:.2f}, jacobian {self.t_jacobian:.2f}, "
+                f"codegen {self.t_codegen:.2f}, backend {self.t_backend:.2f}); assignments rhs="
+                f"{self.n_assign_rhs} out={self.n_assign_out} jac={self.n_assign_jac}{ops}; "
+                f"nnz(df/dx)={self.nnz_jac_x} nnz(df/du)={self.nnz_jac_u}")
+
+
+# --------------------------------------------------------------------------- the product
+Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
+
+
+@dataclass(eq=False)
+class FusedSystem:
+    """The compiled right-hand side, outputs and Jacobians of an interconnection.
+
+    Built by :func:`compile_system`.  Evaluation methods take ``x`` (states,
+    ``state_labels`` order) and ``u`` (external inputs, ``input_labels``
+    order) as float arrays; the system is time invariant (time enters only
+    through the inputs).
+
+    Attributes
+    ----------
+    state_labels, input_labels, output_labels : list of str
+        Signal names of the interconnection (python-control's labels).
+    x_symbols, u_symbols : list of sympy.Symbol
+        Symbols of the states and inputs in ``f_expr`` and ``y_expr``.
+    f_expr, y_expr : list of sympy.Expr
+        The closed system's right-hand side and outputs.
+    backend : str
+    stats : CompileStats
+    jac_pattern_x, jac_pattern_u : scipy.sparse.csc_matrix or None
+        Structural nonzero pattern (ones) of df/dx and df/du (None when
+        compiled without Jacobians).
+    n_rhs, n_out, n_jac : int
+        Evaluation counters: one per :meth:`rhs` call, one per output point
+        (:meth:`out`, :meth:`out_many`), one per Jacobian evaluation (any of
+        :meth:`jac_x`, :meth:`jac_u`, :meth:`jac_x_sparse`,
+        :meth:`linearize`).  :meth:`reset_counters` zeroes them.
+    """
+
+    state_labels: list[str]
+    input_labels: list[str]
+    output_labels: list[str]
+    x_symbols: list[sp.Symbol]
+    u_symbols: list[sp.Symbol]
+    f_expr: list[sp.Expr]
+    y_expr: list[sp.Expr]
+    backend: str
+    stats: CompileStats
+    _rhs: Kernel = field(repr=False)
+    _out: Kernel = field(repr=False)
+    _jac: Kernel | None = field(repr=False, default=None)
+    _sources: Callable[[], dict[str, str]] | None = field(repr=False, default=None)
+    jac_pattern_x: sps.csc_matrix | None = None
+    jac_pattern_u: sps.csc_matrix | None = None
+    tapes: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
+    n_rhs: int = 0
+    n_out: int = 0
+    n_jac: int = 0
+
+    def __post_init__(self) -> None:
+        self.nx, self.nu, self.ny = (len(self.state_labels), len(self.input_labels),
+                                     len(self.output_labels))
+        self._source_cache: dict[str, str] | None = None
+        if self.jac_pattern_x is not None:
+            px, pu = self.jac_pattern_x, self.jac_pattern_u
+            self._nnz_x = px.nnz
+            self._nvals = px.nnz + pu.nnz
+            self._rows_x, self._cols_x = _csc_coords(px)
+            self._rows_u, self._cols_u = _csc_coords(pu)
+
+    # -- evaluation --------------------------------------------------------
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """dx/dt at ``(x, u)``, shape (nx,)."""
+        self.n_rhs += 1
+        out = np.empty(self.nx)
+        self._rhs(_vec(x), _vec(u), out)
+        return out
+
+    def out(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Outputs at ``(x, u)``, shape (ny,)."""
+        self.n_out += 1
+        y = np.empty(self.ny)
+        self._out(_vec(x), _vec(u), y)
+        return y
+
+    def out_many(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Outputs along a trajectory.
+
+        Parameters
+        ----------
+        X : ndarray, shape (nx, nt)
+            States, one column per time.
+        U : ndarray, shape (nu, nt) or (nu,)
+            Inputs per column, or one input vector for all columns.
+
+        Returns
+        -------
+        ndarray, shape (ny, nt)
+        """
+        X = np.asarray(X, dtype=float)
+        nt = X.shape[1]
+        U = np.broadcast_to(np.asarray(U, dtype=float).reshape(self.nu, -1), (self.nu, nt))
+        Xt = np.array(X.T, dtype=np.float64, order="C")
+        Ut = np.array(U.T, dtype=np.float64, order="C")
+        Yt = np.empty((nt, self.ny))
+        if self.tapes and (self.nx or self.nu):      # the interpreter loops over rows itself
+            self._out(Xt.ravel(), Ut.ravel(), Yt.ravel())
+        else:
+            for k in range(nt):
+                self._out(Xt[k], Ut[k], Yt[k])
+        self.n_out += nt
+        return Yt.T.copy()
+
+    def _jac_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self._jac is None:
+            raise RuntimeError("FusedSystem: compiled without Jacobians (jacobian=False)")
+        self.n_jac += 1
+        vals = np.empty(self._nvals)
+        self._jac(_vec(x), _vec(u), vals)
+        return vals
+
+    def jac_x(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Dense state Jacobian df/dx, shape (nx, nx)."""
+        vals = self._jac_values(x, u)
+        J = np.zeros((self.nx, self.nx))
+        J[self._rows_x, self._cols_x] = vals[:self._nnz_x]
+        return J
+
+    def jac_u(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Dense input Jacobian df/du, shape (nx, nu)."""
+        vals = self._jac_values(x, u)
+        J = np.zeros((self.nx, self.nu))
+        J[self._rows_u, self._cols_u] = vals[self._nnz_x:]
+        return J
+
+    def jac_x_sparse(self, x: np.ndarray, u: np.ndarray) -> sps.csc_matrix:
+        """Sparse state Jacobian df/dx (CSC, the pattern ``jac_pattern_x``)."""
+        vals = self._jac_values(x, u)
+        p = self.jac_pattern_x
+        return sps.csc_matrix((vals[:self._nnz_x], p.indices.copy(), p.indptr.copy()),
+                              shape=p.shape)
+
+    def linearize(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """State and input Jacobians ``(A, B)`` from one evaluation."""
+        vals = self._jac_values(x, u)
+        A = np.zeros((self.nx, self.nx))
+        B = np.zeros((self.nx, self.nu))
+        A[self._rows_x, self._cols_x] = vals[:self._nnz_x]
+        B[self._rows_u, self._cols_u] = vals[self._nnz_x:]
+        return A, B
+
+    # -- structure -----------------------------------------------------------
+    @property
+    def sources(self) -> dict[str, str]:
+        """Generated scalar Python of ``"rhs"``, ``"out"`` and ``"jac"`` (printed on demand)."""
+        if self._source_cache is None:
+            self._source_cache = self._sources() if self._sources else {}
+        return self._source_cache
+
+    @property
+    def has_jacobian(self) -> bool:
+        """Whether Jacobian functions were generated."""
+        return self._jac is not None
+
+    @property
+    def nnz(self) -> int:
+        """Structural nonzeros of df/dx."""
+        return self.stats.nnz_jac_x
+
+    @property
+    def jac_density(self) -> float:
+        """nnz(df/dx) / nx^2."""
+        return self.nnz / max(self.nx * self.nx, 1)
+
+    @property
+    def sparse_pays(self) -> bool:
+        """Whether a sparse LU is expected to beat a dense one for df/dx.
+
+        True from ``SPARSE_MIN_STATES`` states on when the density is below
+        ``SPARSE_DENSITY``; below that size LAPACK's dense LU is faster than
+        SuperLU whatever the pattern.
+        """
+        return self.has_jacobian and self.nx >= SPARSE_MIN_STATES \
+            and self.jac_density < SPARSE_DENSITY
+
+    def reset_counters(self) -> None:
+        """Zero ``n_rhs``, ``n_out`` and ``n_jac``."""
+        self.n_rhs = self.n_out = self.n_jac = 0
+
+    def index(self, label: str, kind: str = "state") -> int:
+        """Index of a ``"state"``, ``"input"`` or ``"output"`` label."""
+        labels = {"state": self.state_labels, "input": self.input_labels,
+                  "output": self.output_labels}[kind]
+        return labels.index(label)
+
+
+def _vec(a: Any) -> np.ndarray:
+    v = np.ascontiguousarray(a, dtype=np.float64)
+    return v if v.flags.writeable else v.copy()      # compiled kernels take writable arrays
+
+
+def _csc_coords(p: sps.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    cols = np.repeat(np.arange(p.shape[1]), np.diff(p.indptr))
+    return p.indices.astype(np.intp), cols
+
+
+# --------------------------------------------------------------------------- substitution
+@dataclass
+class _Layout:
+    """Offsets of each subsystem's states, inputs and outputs in the global vectors."""
+
+    blocks: list[Block]
+    x_off: list[int]
+    u_off: list[int]
+    in_names: list[str]
+    out_names: list[str]
+    owner_out: list[tuple[int, int]]
+
+
+def _layout(sys: ct.InterconnectedSystem) -> _Layout:
+    if not isinstance(sys, ct.InterconnectedSystem):
+        raise TypeError(f"compile_system: expected a control.InterconnectedSystem, got "
+                        f"{type(sys).__name__} {getattr(sys, 'name', '')!r}")
+    lay = _Layout([], [], [], [], [], [])
+    nx = nu = 0
+    for b, sub in enumerate(sys.syslist):
+        if not isinstance(sub, Block):
+            raise TypeError(
+                f"compile_system: subsystem {sub.name!r} of {sys.name!r} is a "
+                f"{type(sub).__name__}, not a blocks.core.Block; only traced blocks can be "
+                "fused (a linear system can be built with blocks.signals.linear_block)")
+        tr = sub.trace
+        if (len(tr.x), len(tr.u), len(tr.g)) != (sub.nstates, sub.ninputs, sub.noutputs):
+            raise ValueError(f"compile_system: the trace of subsystem {sub.name!r} does not "
+                             "match its python-control signals")
+        lay.blocks.append(sub)
+        lay.x_off.append(nx)
+        lay.u_off.append(nu)
+        lay.in_names += [f"{sub.name}.{s}" for s in sub.input_labels]
+        lay.out_names += [f"{sub.name}.{s}" for s in sub.output_labels]
+        lay.owner_out += [(b, k) for k in range(sub.noutputs)]
+        nx, nu = nx + sub.nstates, nu + sub.ninputs
+    if nx != sys.nstates:
+        raise ValueError("compile_system: subsystem states do not add up to the system's")
+    return lay
+
+
+def _weight(c: float) -> sp.Expr:
+    return sp.Integer(int(c)) if float(c).is_integer() else sp.Float(float(c))
+
+
+def _linear(terms: Iterable[tuple[float, sp.Expr]]) -> sp.Expr:
+    parts = [e if c == 1 else _weight(c) * e for c, e in terms if c != 0]
+    return sp.Add(*parts) if parts else sp.Integer(0)
+
+
+def _replace(e: sp.Basic, mapping: dict[sp.Basic, sp.Basic], memo: dict[sp.Basic, sp.Basic]
+             ) -> sp.Basic:
+    """``e.xreplace(mapping)`` memoised on the shared expression graph."""
+    try:
+        return memo[e]
+    except KeyError:
+        pass
+    if e in mapping:
+        r = mapping[e]
+    elif not e.args:
+        r = e
+    else:
+        args = [_replace(a, mapping, memo) for a in e.args]
+        r = e.func(*args) if any(n is not o for n, o in zip(args, e.args, strict=True)) else e
+    memo[e] = r
+    return r
+
+
+def _symbols_in(*exprs: sp.Basic) -> set[sp.Basic]:
+    """Free symbols of expressions, visiting each shared subexpression once.
+
+    ``Basic.free_symbols`` walks the expanded tree, which for the substituted
+    interconnection is exponentially larger than its graph.
+    """
+    seen: set[int] = set()
+    found: set[sp.Basic] = set()
+    stack = list(exprs)
+    while stack:
+        e = stack.pop()
+        if id(e) in seen:
+            continue
+        seen.add(id(e))
+        if e.is_Symbol:
+            found.add(e)
+        else:
+            stack.extend(e.args)
+    return found
+
+
+class _Resolver:
+    """Depth-first resolution of internal signals in feedthrough order."""
+
+    def __init__(self, sys: ct.InterconnectedSystem, lay: _Layout,
+                 X: Sequence[sp.Symbol], U: Sequence[sp.Symbol]):
+        self.sys, self.lay, self.U = sys, lay, U
+        # per block: symbol -> global expression (states now, inputs as they resolve),
+        # and the memo of the replacement (valid because entries never change)
+        self.maps: list[dict[sp.Basic, sp.Basic]] = []
+        self.memos: list[dict[sp.Basic, sp.Basic]] = []
+        for b, blk in enumerate(lay.blocks):
+            off = lay.x_off[b]
+            self.maps.append({s: X[off + k] for k, s in enumerate(blk.trace.x)})
+            self.memos.append({})
+        self.inp: dict[int, sp.Expr] = {}
+        self.out: dict[int, sp.Expr] = {}
+        self._open: set[tuple[str, int]] = set()
+        self._path: list[tuple[str, int]] = []
+
+    def _enter(self, key: tuple[str, int]) -> None:
+        if key in self._open:
+            names = [self._name(k) for k in self._path[self._path.index(key):]]
+            raise AlgebraicLoopError(
+                f"compile_system: algebraic loop in {self.sys.name!r} through direct "
+                f"feedthrough: {' -> '.join(names + [self._name(key)])} (a signal depends "
+                "on itself without a state in between; break the loop with a state or solve "
+                "it inside one block)")
+        self._open.add(key)
+        self._path.append(key)
+
+    def _leave(self, key: tuple[str, int]) -> None:
+        self._open.discard(key)
+        self._path.pop()
+
+    def _name(self, key: tuple[str, int]) -> str:
+        kind, i = key
+        return self.lay.in_names[i] if kind == "in" else self.lay.out_names[i]
+
+    def input(self, i: int) -> sp.Expr:
+        """Expression of global subsystem input ``i``."""
+        if i not in self.inp:
+            key = ("in", i)
+            self._enter(key)
+            row_c, row_b = self.sys.connect_map[i], self.sys.input_map[i]
+            terms = [(row_c[j], self.output(j)) for j in np.flatnonzero(row_c)]
+            terms += [(row_b[k], self.U[k]) for k in np.flatnonzero(row_b)]
+            self.inp[i] = _linear(terms)
+            self._leave(key)
+        return self.inp[i]
+
+    def _bind_inputs(self, b: int, used: Iterable[sp.Basic]) -> dict[sp.Basic, sp.Basic]:
+        blk = self.lay.blocks[b]
+        mapping = self.maps[b]
+        for k, s in enumerate(blk.trace.u):
+            if s in used and s not in mapping:
+                mapping[s] = self.input(self.lay.u_off[b] + k)
+        return mapping
+
+    def output(self, j: int) -> sp.Expr:
+        """Expression of global subsystem output ``j``."""
+        if j not in self.out:
+            key = ("out", j)
+            self._enter(key)
+            b, k = self.lay.owner_out[j]
+            g = self.lay.blocks[b].trace.g[k]
+            g = sp.sympify(g)
+            mapping = self._bind_inputs(b, _symbols_in(g))
+            self.out[j] = _replace(g, mapping, self.memos[b])
+            self._leave(key)
+        return self.out[j]
+
+    def dynamics(self, b: int) -> list[sp.Expr]:
+        """Right-hand side of block ``b`` in the global symbols."""
+        fs = [sp.sympify(f) for f in self.lay.blocks[b].trace.f]
+        used = _symbols_in(*fs)
+        mapping = self._bind_inputs(b, used)
+        return [_replace(f, mapping, self.memos[b]) for f in fs]
+
+    def system_output(self, r: int) -> sp.Expr:
+        """Expression of external output ``r`` (output_map over outputs and inputs)."""
+        row = self.sys.output_map[r]
+        n_out = len(self.lay.out_names)
+        return _linear((row[j], self.output(j) if j < n_out else self.input(j - n_out))
+                       for j in np.flatnonzero(row))
+
+
+# --------------------------------------------------------------------------- differentiation
+def _needed(assign: Sequence[tuple[sp.Symbol, sp.Expr]], outputs: Iterable[sp.Expr]
+            ) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """The assignments ``outputs`` depend on, in program order."""
+    defined = {s for s, _ in assign}
+    need: set[sp.Basic] = set()
+    for e in outputs:
+        need |= e.free_symbols & defined
+    keep = []
+    for s, e in reversed(assign):
+        if s in need:
+            keep.append((s, e))
+            need |= e.free_symbols & defined
+    keep.reverse()
+    return keep
+
+
+def _is_condition(e: sp.Basic) -> bool:
+    return isinstance(e, sp.logic.boolalg.Boolean) and not isinstance(e, sp.Expr)
+
+
+def _forward_derivatives(assign: Sequence[tuple[sp.Symbol, sp.Expr]],
+                         variables: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
+                         names: Iterator[sp.Symbol]
+                         ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[dict[int, sp.Expr]]]:
+    """Forward-mode derivatives of a straight-line program.
+
+    Returns the derivative assignments (to follow ``assign``) and, for each
+    output, its sparse gradient row ``{variable index: expression}``.
+    Conditions (relational assignments) carry no derivative: the derivative
+    of a ``Piecewise`` is the ``Piecewise`` of the derivatives.
+    """
+    grad: dict[sp.Basic, dict[int, sp.Expr]] = {v: {m: sp.Integer(1)}
+                                                for m, v in enumerate(variables)}
+    extra: list[tuple[sp.Symbol, sp.Expr]] = []
+
+    def named(e: sp.Expr) -> sp.Expr:
+        if e.is_Atom or (e.is_Mul and len(e.args) == 2 and e.args[0].is_Number
+                         and e.args[1].is_Atom):
+            return e
+        s = next(names)
+        extra.append((s, e))
+        return s
+
+    def row(e: sp.Expr) -> dict[int, sp.Expr]:
+        acc: dict[int, list[sp.Expr]] = {}
+        for a in sorted(e.free_symbols, key=str):
+            ga = grad.get(a)
+            if not ga:
+                continue
+            pa = e.diff(a)
+            if pa == 0:
+                continue
+            pa = named(pa)
+            for m, dam in ga.items():
+                acc.setdefault(m, []).append(pa if dam == 1 else pa * dam)
+        out = {m: sp.Add(*terms) for m, terms in sorted(acc.items())}
+        return {m: d for m, d in out.items() if d != 0}
+
+    for s, e in assign:
+        if _is_condition(e):
+            continue
+        grad[s] = {m: named(d) for m, d in row(e).items()}
+    return extra, [row(e) for e in outputs]
+
+
+def _pattern(rows: Sequence[dict[int, sp.Expr]], ncols: int
+             ) -> tuple[sps.csc_matrix, list[sp.Expr]]:
+    """CSC pattern of sparse rows and the entry expressions in CSC order."""
+    entries = sorted((m, i, e) for i, r in enumerate(rows) for m, e in r.items())
+    counts = np.zeros(ncols + 1, dtype=np.int32)
+    for m, _, _ in entries:
+        counts[m + 1] += 1
+    indptr = np.cumsum(counts, dtype=np.int32)
+    indices = np.array([i for _, i, _ in entries], dtype=np.int32)
+    pat = sps.csc_matrix((np.ones(len(entries)), indices, indptr), shape=(len(rows), ncols))
+    return pat, [e for _, _, e in entries]
+
+
+# --------------------------------------------------------------------------- tape backend
+# opcodes of the interpreter (ordered roughly by frequency; see _vm_source)
+_OPS = ("mul", "add", "fma", "sub", "div", "neg", "sqrt", "select", "sin", "cos", "le", "lt",
+        "pow", "exp", "log", "atan2", "abs", "tan", "eq", "ne", "and", "or", "not", "sign",
+        "asin", "acos", "atan", "sinh", "cosh", "tanh", "floor", "ceil", "min", "max")
+_OP = {name: k for k, name in enumerate(_OPS)}
+_UNARY = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.exp: "exp", sp.log: "log",
+          sp.Abs: "abs", sp.sign: "sign", sp.asin: "asin", sp.acos: "acos", sp.atan: "atan",
+          sp.sinh: "sinh", sp.cosh: "cosh", sp.tanh: "tanh", sp.floor: "floor",
+          sp.ceiling: "ceil"}
+_REL = {sp.StrictLessThan: ("lt", False), sp.LessThan: ("le", False),
+        sp.StrictGreaterThan: ("lt", True), sp.GreaterThan: ("le", True),
+        sp.Equality: ("eq", False), sp.Unequality: ("ne", False)}
+
+# one line per opcode: the statement that computes register d
+_VM_OPS = {
+    "mul": "r[a] * r[b]", "add": "r[a] + r[b]", "fma": "r[a] * r[b] + r[c]",
+    "sub": "r[a] - r[b]", "div": "r[a] / r[b]", "neg": "-r[a]", "sqrt": "math.sqrt(r[a])",
+    "select": "r[b] if r[a] != 0.0 else r[c]", "sin": "math.sin(r[a])",
+    "cos": "math.cos(r[a])", "le": "1.0 if r[a] <= r[b] else 0.0",
+    "lt": "1.0 if r[a] < r[b] else 0.0", "pow": "r[a] ** r[b]", "exp": "math.exp(r[a])",
+    "log": "math.log(r[a])", "atan2": "math.atan2(r[a], r[b])", "abs": "abs(r[a])",
+    "tan": "math.tan(r[a])", "eq": "1.0 if r[a] == r[b] else 0.0",
+    "ne": "1.0 if r[a] != r[b] else 0.0",
+    "and": "1.0 if (r[a] != 0.0 and r[b] != 0.0) else 0.0",
+    "or": "1.0 if (r[a] != 0.0 or r[b] != 0.0) else 0.0", "not": "1.0 if r[a] == 0.0 else 0.0",
+    "sign": "0.0 if r[a] == 0.0 else math.copysign(1.0, r[a])",
+    "asin": "math.asin(r[a])", "acos": "math.acos(r[a])", "atan": "math.atan(r[a])",
+    "sinh": "math.sinh(r[a])", "cosh": "math.cosh(r[a])", "tanh": "math.tanh(r[a])",
+    "floor": "math.floor(r[a])", "ceil": "math.ceil(r[a])",
+    "min": "r[a] if r[a] <= r[b] else r[b]", "max": "r[a] if r[a] >= r[b] else r[b]",
+}
+_HEADER = 3          # code[0] = registers, code[1] = outputs, code[2] = instructions
+_WIDTH = 5           # op, d, a, b, c
+
+
+def _vm_source() -> str:
+    """Source of the tape interpreter (a balanced if-tree over the opcodes)."""
+
+    def tree(lo: int, hi: int, indent: str) -> list[str]:
+        if hi - lo <= 4:
+            lines = []
+            for k in range(lo, hi):
+                if k == lo:
+                    lines.append(f"{indent}if op == {k}:")
+                elif k == hi - 1:
+                    lines.append(f"{indent}else:")
+                else:
+                    lines.append(f"{indent}elif op == {k}:")
+                lines.append(f"{indent}    r[d] = {_VM_OPS[_OPS[k]]}")
+            return lines
+        mid = (lo + hi) // 2
+        return ([f"{indent}if op < {mid}:"] + tree(lo, mid, indent + "    ")
+                + [f"{indent}else:"] + tree(mid, hi, indent + "    "))
+
+    body = "\n".join(tree(0, len(_OPS), " " * 12))
+    return f'''
+def fused_vm(code, consts, x, u, out):
+    nreg = code[0]
+    nout = code[1]
+    ninstr = code[2]
+    nx = code[3 + nout]
+    nu = code[4 + nout]
+    nc = consts.shape[0]
+    nrow = 1
+    if nx > 0:
+        nrow = x.shape[0] // nx
+    elif nu > 0:
+        nrow = u.shape[0] // nu
+    r = np.empty(nreg)
+    for i in range(nc):
+        r[nx + nu + i] = consts[i]
+    base = 5 + nout
+    for row in range(nrow):
+        for i in range(nx):
+            r[i] = x[row * nx + i]
+        for i in range(nu):
+            r[nx + i] = u[row * nu + i]
+        p = base
+        for _k in range(ninstr):
+            op = code[p]
+            d = code[p + 1]
+            a = code[p + 2]
+            b = code[p + 3]
+            c = code[p + 4]
+{body}
+            p += {_WIDTH}
+        for i in range(nout):
+            out[row * nout + i] = r[code[3 + i]]
+'''
+
+
+_VM: dict[str, Any] = {}
+
+
+def _tape_vm() -> Callable[..., None]:
+    """The numba-compiled tape interpreter (compiled on first use, once per process)."""
+    if "vm" not in _VM:
+        numba = _import_numba()
+        ns: dict[str, Any] = {"math": math, "np": np}
+        exec(compile(_vm_source(), "<fused tape interpreter>", "exec"), ns)  # noqa: S102
+        sig = "void(int32[::1], float64[::1], float64[::1], float64[::1], float64[::1])"
+        _VM["vm"] = numba.njit(sig, cache=False, error_model="numpy", boundscheck=False)(
+            ns["fused_vm"])
+    return _VM["vm"]
+
+
+class _TapeBuilder:
+    """Encode expressions over the program's assignments as an instruction tape.
+
+    Registers: the states, the inputs, the constants, then one temporary per
+    distinct operation.  Expressions are encoded lazily from the outputs, so
+    assignments the outputs do not use produce no instructions.
+    """
+
+    def __init__(self, X: Sequence[sp.Symbol], U: Sequence[sp.Symbol],
+                 defs: dict[sp.Basic, sp.Expr]):
+        self.nx, self.nu = len(X), len(U)
+        self.defs = defs
+        self.fixed: dict[sp.Basic, tuple[str, int]] = {}
+        for i, s in enumerate(X):
+            self.fixed[s] = ("x", i)
+        for i, s in enumerate(U):
+            self.fixed[s] = ("x", self.nx + i)
+        self.consts: dict[float, int] = {}
+        self.const_vals: list[float] = []
+        self.memo: dict[sp.Basic, tuple[str, int]] = {}
+        self.instr: list[tuple[int, tuple[str, int], tuple, tuple, tuple]] = []
+        self.ntemp = 0
+
+    # -- registers ------------------------------------------------------------
+    def const(self, v: float) -> tuple[str, int]:
+        key = v if not math.isnan(v) else "nan"
+        if key not in self.consts:
+            self.consts[key] = len(self.const_vals)
+            self.const_vals.append(v)
+        return ("c", self.consts[key])
+
+    def emit(self, op: str, a: tuple, b: tuple | None = None, c: tuple | None = None
+             ) -> tuple[str, int]:
+        d = ("t", self.ntemp)
+        self.ntemp += 1
+        self.instr.append((_OP[op], d, a, b or ("x", 0), c or ("x", 0)))
+        return d
+
+    # -- expressions ------------------------------------------------------------
+    def reg(self, e: sp.Basic) -> tuple[str, int]:
+        if e in self.fixed:
+            return self.fixed[e]
+        if e in self.memo:
+            return self.memo[e]
+        if e in self.defs:
+            r = self.reg(self.defs[e])
+        else:
+            r = self._encode(e)
+        self.memo[e] = r
+        return r
+
+    def _encode(self, e: sp.Basic) -> tuple[str, int]:
+        if e is sp.true or e is sp.false:
+            return self.const(1.0 if e is sp.true else 0.0)
+        if e.is_Number or e.is_NumberSymbol:
+            return self.const(_number(e))
+        if e.is_Symbol:
+            raise ValueError(f"compile_system: unbound symbol {e} in the generated program")
+        if e.is_Add:
+            return self._add(e)
+        if e.is_Mul:
+            return self._mul(e)
+        if e.is_Pow:
+            return self._pow(e.base, e.exp)
+        if isinstance(e, sp.Piecewise):
+            if e.args[-1].cond != sp.true:
+                raise ValueError(f"compile_system: Piecewise without a default branch: {e}")
+            acc = self.reg(e.args[-1].expr)
+            for pe, pc in reversed(e.args[:-1]):
+                acc = self.emit("select", self.reg(pc), self.reg(pe), acc)
+            return acc
+        if isinstance(e, sp.ITE):
+            return self.emit("select", *(self.reg(a) for a in e.args))
+        if type(e) in _REL:
+            op, swap = _REL[type(e)]
+            a, b = self.reg(e.lhs), self.reg(e.rhs)
+            return self.emit(op, b, a) if swap else self.emit(op, a, b)
+        if isinstance(e, (sp.And, sp.Or)):
+            op = "and" if isinstance(e, sp.And) else "or"
+            acc = self.reg(e.args[0])
+            for a in e.args[1:]:
+                acc = self.emit(op, acc, self.reg(a))
+            return acc
+        if isinstance(e, sp.Not):
+            return self.emit("not", self.reg(e.args[0]))
+        if isinstance(e, (sp.Min, sp.Max)):
+            op = "min" if isinstance(e, sp.Min) else "max"
+            acc = self.reg(e.args[0])
+            for a in e.args[1:]:
+                acc = self.emit(op, acc, self.reg(a))
+            return acc
+        if e.func == sp.atan2:
+            return self.emit("atan2", self.reg(e.args[0]), self.reg(e.args[1]))
+        if e.func in _UNARY and len(e.args) == 1:
+            return self.emit(_UNARY[e.func], self.reg(e.args[0]))
+        if isinstance(e, sp.Heaviside):
+            h0 = e.args[1] if len(e.args) > 1 else sp.Rational(1, 2)
+            return self._encode(sp.Piecewise((0, e.args[0] < 0), (h0, sp.Eq(e.args[0], 0)),
+                                             (1, True)))
+        raise ValueError(f"compile_system: the numba tape cannot encode {type(e).__name__} "
+                         f"({e}); use backend='numpy' or 'numba-source'")
+
+    def _add(self, e: sp.Add) -> tuple[str, int]:
+        pos, neg = [], []
+        for t in e.args:
+            c, rest = t.as_coeff_Mul()
+            (neg if c.is_Number and c < 0 else pos).append(t)
+        if not pos:
+            return self.emit("neg", self._add_terms([-t for t in neg], []))
+        return self._add_terms(pos, neg)
+
+    def _add_terms(self, pos: list[sp.Expr], neg: list[sp.Expr]) -> tuple[str, int]:
+        acc = self.reg(pos[0])
+        for t in pos[1:]:
+            if t.is_Mul:
+                a, b = self._mul_split(t)
+                acc = self.emit("fma", a, b, acc)
+            else:
+                acc = self.emit("add", acc, self.reg(t))
+        for t in neg:
+            acc = self.emit("sub", acc, self.reg(-t))
+        return acc
+
+    def _mul_split(self, e: sp.Mul) -> tuple[tuple, tuple]:
+        """Registers (p, q) with p * q = e (q the last factor)."""
+        *first, last = e.args
+        return self.reg(sp.Mul(*first)), self.reg(last)
+
+    def _mul(self, e: sp.Mul) -> tuple[str, int]:
+        c, rest = e.as_coeff_Mul()
+        if c.is_Number and c < 0:
+            return self.emit("neg", self.reg(-e))
+        num, den = [], []
+        for f in e.args:
+            if f.is_Pow and f.exp.is_Number and f.exp < 0:
+                den.append(sp.Pow(f.base, -f.exp))
+            else:
+                num.append(f)
+        if den:
+            d = self._product([self.reg(f) for f in den])
+            n = self._product([self.reg(f) for f in num]) if num else self.const(1.0)
+            return self.emit("div", n, d)
+        return self._product([self.reg(f) for f in num])
+
+    def _product(self, regs: list[tuple]) -> tuple[str, int]:
+        acc = regs[0]
+        for r in regs[1:]:
+            acc = self.emit("mul", acc, r)
+        return acc
+
+    def _pow(self, base: sp.Expr, ex: sp.Expr) -> tuple[str, int]:
+        if ex.is_Integer:
+            n = int(ex)
+            if n == 0:
+                return self.const(1.0)
+            if n < 0:
+                return self.emit("div", self.const(1.0), self.reg(sp.Pow(base, -n)))
+            return self._ipow(self.reg(base), n)
+        if ex == sp.Rational(1, 2):
+            return self.emit("sqrt", self.reg(base))
+        if ex == sp.Rational(-1, 2):
+            return self.emit("div", self.const(1.0), self.reg(sp.sqrt(base)))
+        return self.emit("pow", self.reg(base), self.reg(ex))
+
+    def _ipow(self, b: tuple, n: int) -> tuple[str, int]:
+        result = None
+        sq = b
+        while n:
+            if n & 1:
+                result = sq if result is None else self.emit("mul", result, sq)
+            n >>= 1
+            if n:
+                sq = self.emit("mul", sq, sq)
+        return result
+
+    # -- assembly ---------------------------------------------------------------
+    def tape(self, outputs: Sequence[sp.Expr]) -> tuple[np.ndarray, np.ndarray]:
+        """The code and constant arrays computing ``outputs``."""
+        self.memo, self.instr, self.ntemp = {}, [], 0
+        outs = [self.reg(sp.sympify(e)) for e in outputs]
+        nc = len(self.const_vals)
+        base = {"x": 0, "c": self.nx + self.nu, "t": self.nx + self.nu + nc}
+        nreg = self.nx + self.nu + nc + self.ntemp
+
+        def idx(r: tuple[str, int]) -> int:
+            return base[r[0]] + r[1]
+
+        head = [nreg, len(outs), len(self.instr)] + [idx(r) for r in outs] + [self.nx, self.nu]
+        body = [v for op, d, a, b, c in self.instr for v in (op, idx(d), idx(a), idx(b), idx(c))]
+        return (np.array(head + body, dtype=np.int32),
+                np.array(self.const_vals, dtype=np.float64))
+
+
+def _number(e: sp.Basic) -> float:
+    if e is sp.zoo or e is sp.nan:
+        return math.nan
+    return float(e)
+
+
+def _tape_kernel(code: np.ndarray, consts: np.ndarray) -> Kernel:
+    vm = _tape_vm()
+
+    def run(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        vm(code, consts, x, u, out)
+
+    return run
+
+
+# --------------------------------------------------------------------------- printed source
+class _Printer(PythonCodePrinter):
+    """Scalar Python printer: ``math`` functions, floats printed exactly."""
+
+    def __init__(self) -> None:
+        super().__init__({"fully_qualified_modules": True, "standard": "python3"})
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        v = float(expr)
+        if math.isfinite(v):
+            return repr(v)
+        return "math.nan" if math.isnan(v) else ("math.inf" if v > 0 else "(-math.inf)")
+
+    def _print_Piecewise(self, expr: sp.Piecewise) -> str:
+        if expr.args[-1].cond != sp.true:
+            raise ValueError(f"compile_system: Piecewise without a default branch: {expr}")
+        return super()._print_Piecewise(expr)
+
+
+def _source(fname: str, assign: Sequence[tuple[sp.Symbol, sp.Expr]],
+            outputs: Sequence[sp.Expr], X: Sequence[sp.Symbol], U: Sequence[sp.Symbol]) -> str:
+    printer = _Printer()
+    used: set[sp.Basic] = set()
+    for _, e in assign:
+        used |= e.free_symbols
+    for e in outputs:
+        used |= sp.sympify(e).free_symbols
+    lines = [f"def {fname}(x, u, out):"]
+    lines += [f"    {v} = x[{i}]" for i, v in enumerate(X) if v in used]
+    lines += [f"    {v} = u[{i}]" for i, v in enumerate(U) if v in used]
+    lines += [f"    {s} = {printer.doprint(e)}" for s, e in assign]
+    lines += [f"    out[{i}] = {printer.doprint(e)}" for i, e in enumerate(outputs)]
+    if len(lines) == 1:
+        lines.append("    pass")
+    return "\n".join(lines) + "\n"
+
+
+def _exec_function(src: str, fname: str, math_ns: Any) -> Callable[..., None]:
+    ns: dict[str, Any] = {"math": math_ns}
+    exec(compile(src, f"<fused {fname}>", "exec"), ns)  # noqa: S102 - generated code
+    return ns[fname]
+
+
+#: numpy stand-ins for the ``math`` functions of the printed code (IEEE results)
+_IEEE_MATH = SimpleNamespace(
+    sqrt=np.sqrt, sin=np.sin, cos=np.cos, tan=np.tan, exp=np.exp, log=np.log,
+    atan2=np.arctan2, asin=np.arcsin, acos=np.arccos, atan=np.arctan, sinh=np.sinh,
+    cosh=np.cosh, tanh=np.tanh, floor=np.floor, ceil=np.ceil, copysign=np.copysign,
+    fabs=np.fabs, pi=math.pi, e=math.e, inf=math.inf, nan=math.nan)
+
+
+def _python_kernel(src: str, fname: str) -> Kernel:
+    """Plain-Python kernel, with an IEEE re-evaluation where Python raises."""
+    fast = _exec_function(src, fname, math)
+    ieee = _exec_function(src, fname, _IEEE_MATH)
+
+    def run(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        try:
+            fast(x, u, out)
+        except (ZeroDivisionError, ValueError, OverflowError):
+            with np.errstate(all="ignore"):
+                ieee(x.astype(np.float64), u.astype(np.float64), out)
+
+    return run
+
+
+def _numba_source_kernel(src: str, fname: str) -> Kernel:
+    numba = _import_numba()
+    fn = _exec_function(src, fname, math)
+    sig = "void(float64[::1], float64[::1], float64[::1])"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=numba.NumbaWarning)
+        return numba.njit(sig, cache=False, error_model="numpy")(fn)
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"compile_system: backend {backend!r} is not one of {list(BACKENDS)}")
+    if backend == "auto":
+        return "numba" if numba_available() else "numpy"
+    if backend.startswith("numba") and not numba_available():
+        raise ImportError(f"compile_system: backend={backend!r} needs numba (pip install "
+                          "numba); backend='auto' falls back to plain Python")
+    return backend
+
+
+# --------------------------------------------------------------------------- entry point
+def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
+                   jacobian: bool = True) -> FusedSystem:
+    """Fuse an interconnection of blocks into one compiled right-hand side.
+
+    Parameters
+    ----------
+    sys : control.InterconnectedSystem
+        Interconnection whose subsystems are all :class:`blocks.core.Block`
+        (e.g. ``ClosedLoop.sys``).  Parameter values are those substituted
+        in the block traces at construction.
+    backend : {"auto", "numba", "numba-source", "numpy"}
+        See the module docstring.  ``"auto"``: ``"numba"`` when numba is
+        importable, else ``"numpy"``.
+    jacobian : bool
+        Also generate df/dx and df/du.
+
+    Returns
+    -------
+    FusedSystem
+
+    Raises
+    ------
+    TypeError
+        If ``sys`` is not an interconnection or a subsystem is not a Block
+        (the message names it).
+    AlgebraicLoopError
+        If a loop of direct feedthrough connects the subsystems (the
+        message lists its signals).
+    ImportError
+        If a numba backend is requested and numba is not installed.
+    """
+    t_start = time.perf_counter()
+    backend = _resolve_backend(backend)
+    stats = CompileStats(backend=backend)
+    lay = _layout(sys)
+    nx, nu, ny = sys.nstates, sys.ninputs, sys.noutputs
+    X = [sp.Symbol(f"x_{i}", real=True) for i in range(nx)]
+    U = [sp.Symbol(f"u_{k}", real=True) for k in range(nu)]
+
+    # 1. substitution, in feedthrough order
+    t0 = time.perf_counter()
+    res = _Resolver(sys, lay, X, U)
+    f_expr: list[sp.Expr] = []
+    for b, blk in enumerate(lay.blocks):
+        if blk.nstates:
+            f_expr += res.dynamics(b)
+    y_expr = [res.system_output(r) for r in range(ny)]
+    for i in range(len(lay.in_names)):          # every input, so that any loop is reported
+        res.input(i)
+    stray = _symbols_in(*f_expr, *y_expr) - (set(X) | set(U))
+    if stray:
+        raise ValueError(f"compile_system: free symbols {sorted(map(str, stray))} left after "
+                         "substitution (a block traced with symbolic parameters?)")
+    stats.t_substitute = time.perf_counter() - t0
+
+    # 2. common subexpressions
+    t0 = time.perf_counter()
+    reps, reduced = sp.cse(f_expr + y_expr, symbols=sp.numbered_symbols("c_"),
+                           optimizations=None, order="none")
+    f_red, y_red = list(reduced[:nx]), list(reduced[nx:])
+    stats.t_cse = time.perf_counter() - t0
+
+    # 3. Jacobians (forward mode over the program)
+    pat_x = pat_u = None
+    jac_entries: list[sp.Expr] = []
+    jac_assign: list[tuple[sp.Symbol, sp.Expr]] = []
+    rhs_assign = _needed(reps, f_red)
+    out_assign = _needed(reps, y_red)
+    if jacobian:
+        t0 = time.perf_counter()
+        extra, rows = _forward_derivatives(rhs_assign, X + U, f_red, sp.numbered_symbols("d_"))
+        pat_x, ex = _pattern([{m: e for m, e in r.items() if m < nx} for r in rows], nx)
+        pat_u, eu = _pattern([{m - nx: e for m, e in r.items() if m >= nx} for r in rows], nu)
+        jac_entries = ex + eu
+        jac_assign = _needed(rhs_assign + extra, jac_entries)
+        stats.nnz_jac_x, stats.nnz_jac_u = pat_x.nnz, pat_u.nnz
+        stats.t_jacobian = time.perf_counter() - t0
+    stats.n_assign_rhs, stats.n_assign_out = len(rhs_assign), len(out_assign)
+    stats.n_assign_jac = len(jac_assign)
+
+    programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red)}
+    if jacobian:
+        programs["jac"] = (jac_assign, jac_entries)
+
+    def sources() -> dict[str, str]:
+        return {k: _source(f"fused_{k}", a, o, X, U) for k, (a, o) in programs.items()}
+
+    # 4. code and backend
+    t0 = time.perf_counter()
+    tapes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    kernels: dict[str, Kernel] = {}
+    if backend == "numba":
+        for k, (a, o) in programs.items():
+            tapes[k] = _TapeBuilder(X, U, dict(a)).tape(o)
+        ninstr = {k: int(code[2]) for k, (code, _) in tapes.items()}
+        stats.n_ops_rhs, stats.n_ops_out = ninstr["rhs"], ninstr["out"]
+        stats.n_ops_jac = ninstr.get("jac", 0)
+        stats.t_codegen = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        kernels = {k: _tape_kernel(*t) for k, t in tapes.items()}
+    else:
+        src = sources()
+        stats.t_codegen = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        make = _python_kernel if backend == "numpy" else _numba_source_kernel
+        kernels = {k: make(s, f"fused_{k}") for k, s in src.items()}
+    stats.t_backend = time.perf_counter() - t0
+    stats.t_total = time.perf_counter() - t_start
+    return FusedSystem(
+        state_labels=list(sys.state_labels), input_labels=list(sys.input_labels),
+        output_labels=list(sys.output_labels), x_symbols=X, u_symbols=U, f_expr=f_expr,
+        y_expr=y_expr, backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
+        _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=pat_x, jac_pattern_u=pat_u,
+        tapes=tapes,
+    )
