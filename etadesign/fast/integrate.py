@@ -1,0 +1,626 @@
+"""Integrators for a :class:`~etadesign.fast.compile.FusedSystem`.
+
+* :func:`integrate`: ``scipy.integrate.solve_ivp`` with the analytic
+  Jacobian for the implicit methods (BDF, Radau, LSODA; dense, or sparse
+  when the Jacobian's pattern makes a sparse LU pay), or a fixed-step
+  implicit method (``"trapezoid"``, ``"bdf2"``) solved by a simplified
+  Newton iteration on the analytic Jacobian (one LU reused across steps and
+  refreshed when the iteration slows down), for fixed-step and stochastic
+  studies.
+* :func:`integrate_piecewise`: the same, split at breakpoints where the
+  input changes (DESIGN.md §5: an event ends a segment rather than being fed
+  to an adaptive solver as a discontinuity).
+* :func:`euler_maruyama`: fixed-step stochastic integration with
+  Ornstein-Uhlenbeck noise on inputs and additive noise on states.
+
+Stiffness of the closed loops: the 1 ms current loop and 1 ms CF filters
+give eigenvalues near :math:`-2111 \\pm 1098\\jmath` (eta loop at its
+equilibrium), so explicit Euler(-Maruyama) at ``dt = 1 ms`` has
+:math:`|1 + h\\lambda| = 1.56 > 1` and diverges; it needs ``dt < 0.7 ms``
+and is cheap only for short runs.  The default scheme of
+:func:`euler_maruyama` is the linearly implicit (semi-implicit)
+θ-Maruyama method
+
+.. math::
+
+    (I - \\theta h J)\\,\\Delta x_n = h f(x_n, u_n) + G\\,\\Delta W_n, \\qquad
+    x_{n+1} = x_n + \\Delta x_n,
+
+the first Newton step of the drift-implicit θ-scheme (:math:`\\theta = 1`:
+backward Euler in the drift, L-stable; :math:`\\theta = 1/2`: trapezoidal,
+A-stable).  It is stable for the stiff linear loops at any ``dt`` with the
+Jacobian ``J`` refreshed every ``jac_every`` steps, first-order weak and
+strong (additive noise) like Euler-Maruyama.  ``scheme="theta"`` solves
+the drift-implicit θ-scheme with Newton instead; ``scheme="explicit"`` is
+plain Euler-Maruyama.
+
+Arrays follow python-control and scipy: ``x`` has shape (nx, nt), ``y``
+(ny, nt), ``u`` (nu, nt).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from etadesign.fast.compile import FusedSystem
+
+__all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "Trajectory",
+           "IntegrationStats", "StiffnessWarning", "explicit_amplification", "IVP_METHODS",
+           "FIXED_METHODS", "EM_SCHEMES"]
+
+IVP_METHODS = ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853")
+IMPLICIT_IVP = ("BDF", "Radau", "LSODA")
+FIXED_METHODS = ("trapezoid", "bdf2")
+EM_SCHEMES = ("semi-implicit", "theta", "explicit")
+
+class StiffnessWarning(UserWarning):
+    """An explicit step is outside the stability region of the linearised system."""
+
+
+def explicit_amplification(fused: FusedSystem, x: Sequence[float], u: Sequence[float],
+                           dt: float) -> float:
+    """Largest :math:`|1 + h\\lambda|` over the eigenvalues of df/dx at ``(x, u)``.
+
+    Explicit Euler(-Maruyama) amplifies the linearised dynamics by this factor
+    per step; above 1 it diverges (or, through the limits, oscillates).
+    """
+    lam = np.linalg.eigvals(fused.jac_x(np.asarray(x, float), np.asarray(u, float)))
+    return float(np.max(np.abs(1.0 + dt * lam))) if lam.size else 1.0
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class IntegrationStats:
+    """Work and outcome of one integration.
+
+    Attributes
+    ----------
+    method : str
+    n_rhs, n_jac, n_lu : int
+        Right-hand-side and Jacobian evaluations and LU factorisations.
+    n_steps : int
+        Accepted steps (fixed-step methods) or returned samples
+        (``solve_ivp``, which does not report its step count).
+    n_newton : int
+        Newton iterations (fixed-step implicit methods).
+    n_out : int
+        Output evaluations.
+    wall_s : float
+        Wall time including the output evaluation (s).
+    success : bool
+    message : str
+    """
+
+    method: str
+    n_rhs: int = 0
+    n_jac: int = 0
+    n_lu: int = 0
+    n_steps: int = 0
+    n_newton: int = 0
+    n_out: int = 0
+    wall_s: float = 0.0
+    success: bool = True
+    message: str = ""
+
+    def add(self, other: IntegrationStats) -> None:
+        """Accumulate the counts and times of another segment."""
+        for name in ("n_rhs", "n_jac", "n_lu", "n_steps", "n_newton", "n_out", "wall_s"):
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+        self.success = self.success and other.success
+        if other.message and not other.success:
+            self.message = other.message
+
+
+@dataclass
+class Trajectory:
+    """Time samples of states, inputs and outputs.
+
+    Attributes
+    ----------
+    t : ndarray, shape (nt,)
+    x : ndarray, shape (nx, nt)
+    y : ndarray, shape (ny, nt)
+    u : ndarray, shape (nu, nt)
+    stats : IntegrationStats
+    state_labels, input_labels, output_labels : list of str
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    stats: IntegrationStats
+    state_labels: list[str] = field(default_factory=list)
+    input_labels: list[str] = field(default_factory=list)
+    output_labels: list[str] = field(default_factory=list)
+
+    def output(self, name: str) -> np.ndarray:
+        """Samples of the output ``name``."""
+        return self.y[self.output_labels.index(name)]
+
+    def state(self, name: str) -> np.ndarray:
+        """Samples of the state ``name``."""
+        return self.x[self.state_labels.index(name)]
+
+    def __iter__(self):
+        """Unpack as ``t, x, y, stats``."""
+        return iter((self.t, self.x, self.y, self.stats))
+
+
+def _input_function(fused: FusedSystem, u: Any) -> Callable[[float], np.ndarray]:
+    if callable(u):
+        def ufun(t: float) -> np.ndarray:
+            v = np.asarray(u(t), dtype=float).reshape(-1)
+            if v.size != fused.nu:
+                raise ValueError(f"input function returned {v.size} values, expected "
+                                 f"{fused.nu} ({fused.input_labels})")
+            return v
+        return ufun
+    v = np.zeros(fused.nu) if u is None else np.asarray(u, dtype=float).reshape(-1)
+    if v.size != fused.nu:
+        raise ValueError(f"input has {v.size} values, expected {fused.nu} "
+                         f"({fused.input_labels})")
+    v = v.copy()
+    return lambda t: v
+
+
+def _trajectory(fused: FusedSystem, t: np.ndarray, x: np.ndarray, ufun: Callable,
+                stats: IntegrationStats, t_start: float) -> Trajectory:
+    U = np.column_stack([ufun(tk) for tk in t]) if t.size else np.zeros((fused.nu, 0))
+    n0 = fused.n_out
+    y = fused.out_many(x, U) if t.size else np.zeros((fused.ny, 0))
+    stats.n_out = fused.n_out - n0
+    stats.wall_s = time.perf_counter() - t_start
+    return Trajectory(t, x, y, U, stats, list(fused.state_labels), list(fused.input_labels),
+                      list(fused.output_labels))
+
+
+# --------------------------------------------------------------------------- solve_ivp
+def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[float, float],
+              t_eval: Sequence[float] | None = None, *, method: str = "BDF",
+              rtol: float = 1e-6, atol: float = 1e-8, max_step: float = math.inf,
+              first_step: float | None = None, dt: float | None = None,
+              sparse: bool | None = None, newton_tol: float = 1e-3,
+              max_newton: int = 6) -> Trajectory:
+    """Integrate ``dx/dt = f(x, u(t))`` over ``t_span``.
+
+    Parameters
+    ----------
+    fused : FusedSystem
+        Compiled system (with Jacobians for the implicit methods).
+    x0 : array_like, shape (nx,)
+        Initial state.
+    u : array_like, shape (nu,), or callable ``u(t) -> (nu,)``
+        Input, constant over the interval or a function of time (keep it
+        smooth; split discontinuities with :func:`integrate_piecewise`).
+    t_span : (float, float)
+        Interval.
+    t_eval : array_like, optional
+        Output times (inside ``t_span``).  Default: the solver's steps
+        (``solve_ivp``) or the step grid (fixed-step methods).
+    method : {"BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853", "trapezoid", "bdf2"}
+        ``solve_ivp`` method (the implicit ones get the analytic Jacobian), or a
+        fixed-step implicit method with step ``dt``.
+    rtol, atol : float
+        Tolerances (``solve_ivp``); for the fixed-step methods they scale
+        the Newton convergence test.
+    max_step, first_step : float
+        Passed to ``solve_ivp``.
+    dt : float, optional
+        Step of the fixed-step methods (default ``max_step`` if finite); the
+        interval is divided into equal steps no longer than ``dt``.
+    sparse : bool, optional
+        Give BDF/Radau the sparse Jacobian (default: ``fused.sparse_pays``).
+        LSODA always takes the dense one.
+    newton_tol : float
+        Fixed-step methods: Newton stops when the RMS of the update scaled by
+        ``atol + rtol |x|`` is below this.
+    max_newton : int
+        Fixed-step methods: iterations before the Jacobian is refreshed (and
+        then before the step fails).
+
+    Returns
+    -------
+    Trajectory
+        Iterable as ``t, x, y, stats``.
+    """
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if x0.size != fused.nx:
+        raise ValueError(f"x0 has {x0.size} values, expected {fused.nx}")
+    ufun = _input_function(fused, u)
+    t0, t1 = float(t_span[0]), float(t_span[1])
+    if method in FIXED_METHODS:
+        step = dt if dt is not None else max_step
+        if not (step and math.isfinite(step) and step > 0):
+            raise ValueError(f"integrate: method {method!r} needs a finite step dt > 0")
+        return _fixed_step(fused, x0, ufun, t0, t1, float(step), method, t_eval, rtol, atol,
+                           newton_tol, max_newton)
+    if method not in IVP_METHODS:
+        raise ValueError(f"integrate: method {method!r} is not one of "
+                         f"{list(IVP_METHODS + FIXED_METHODS)}")
+    start = time.perf_counter()
+    n0 = (fused.n_rhs, fused.n_jac)
+    kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
+    if first_step is not None:
+        kwargs["first_step"] = first_step
+    if t_eval is not None:
+        kwargs["t_eval"] = np.asarray(t_eval, dtype=float)
+    if method in IMPLICIT_IVP:
+        if not fused.has_jacobian:
+            raise ValueError(f"integrate: method {method!r} needs a system compiled with "
+                             "jacobian=True")
+        use_sparse = fused.sparse_pays if sparse is None else sparse
+        if use_sparse and method != "LSODA":
+            kwargs["jac"] = lambda t, x: fused.jac_x_sparse(x, ufun(t))
+        else:
+            kwargs["jac"] = lambda t, x: fused.jac_x(x, ufun(t))
+    sol = solve_ivp(lambda t, x: fused.rhs(x, ufun(t)), (t0, t1), x0, method=method, **kwargs)
+    stats = IntegrationStats(method=method, n_rhs=fused.n_rhs - n0[0],
+                             n_jac=fused.n_jac - n0[1], n_lu=int(getattr(sol, "nlu", 0)),
+                             n_steps=int(sol.t.size), success=bool(sol.success),
+                             message=str(sol.message))
+    return _trajectory(fused, sol.t, sol.y, ufun, stats, start)
+
+
+# --------------------------------------------------------------------------- fixed step
+class _Newton:
+    """Simplified Newton for ``z = c + gamma f(z, u)`` with a reused LU of I - gamma J."""
+
+    def __init__(self, fused: FusedSystem, rtol: float, atol: float, tol: float, maxit: int,
+                 stats: IntegrationStats):
+        self.fused, self.rtol, self.atol, self.tol, self.maxit = fused, rtol, atol, tol, maxit
+        self.stats = stats
+        self.J: np.ndarray | None = None
+        self.lu: tuple | None = None
+        self.gamma = math.nan
+        self.eye = np.eye(fused.nx)
+
+    def _factor(self, gamma: float) -> None:
+        self.lu = sla.lu_factor(self.eye - gamma * self.J, check_finite=False)
+        self.gamma = gamma
+        self.stats.n_lu += 1
+
+    def _refresh(self, z: np.ndarray, u: np.ndarray, gamma: float) -> None:
+        self.J = self.fused.jac_x(z, u)
+        self._factor(gamma)
+
+    def solve(self, z: np.ndarray, c: np.ndarray, gamma: float, u: np.ndarray, t: float
+              ) -> np.ndarray:
+        """Solve from the predictor ``z``; raise ``RuntimeError`` when Newton fails.
+
+        Three attempts: the stored LU; a Jacobian refreshed at the
+        predictor; full Newton (Jacobian refreshed at every iterate).  An
+        attempt stops when the update, scaled by ``atol + rtol |z|``, has an
+        RMS below ``tol`` or its linear-convergence estimate
+        ``rate / (1 - rate) * err`` is; it gives up when the rate exceeds 0.5
+        (first attempt) or 1.
+        """
+        if self.J is None:
+            self._refresh(z, u, gamma)
+        elif gamma != self.gamma:
+            self._factor(gamma)
+        z0 = z.copy()
+        for attempt in range(3):
+            if attempt == 1:
+                self._refresh(z0, u, gamma)
+            z = z0.copy()
+            prev = math.inf
+            for it in range(self.maxit):
+                if attempt == 2 and it > 0:
+                    self._refresh(z, u, gamma)
+                r = z - c - gamma * self.fused.rhs(z, u)
+                self.stats.n_newton += 1
+                dz = sla.lu_solve(self.lu, -r, check_finite=False)
+                z += dz
+                err = math.sqrt(np.mean((dz / (self.atol + self.rtol * np.abs(z))) ** 2))
+                if not math.isfinite(err):
+                    break
+                if err < self.tol:
+                    return z
+                if prev < math.inf:
+                    rate = err / prev
+                    if rate >= (0.5 if attempt == 0 else 1.0):
+                        break
+                    if rate / (1.0 - rate) * err < self.tol:
+                        return z
+                prev = err
+        raise RuntimeError(f"fixed-step Newton iteration failed to converge at t = {t:.6g} s "
+                           "(reduce dt)")
+
+
+def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: float,
+                dt: float, method: str, t_eval: Sequence[float] | None, rtol: float,
+                atol: float, newton_tol: float, max_newton: int) -> Trajectory:
+    start = time.perf_counter()
+    if not fused.has_jacobian:
+        raise ValueError(f"integrate: method {method!r} needs a system compiled with "
+                         "jacobian=True")
+    stats = IntegrationStats(method=method)
+    n_rhs0, n_jac0 = fused.n_rhs, fused.n_jac
+    n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
+    h = (t1 - t0) / n
+    T = t0 + h * np.arange(n + 1)
+    T[-1] = t1
+    Xs = np.empty((n + 1, fused.nx))
+    Fs = np.empty((n + 1, fused.nx))
+    newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats)
+    x = x0.copy()
+    f = fused.rhs(x, ufun(t0))
+    Xs[0], Fs[0] = x, f
+    x_prev = None
+    for k in range(n):
+        u_new = ufun(T[k + 1])
+        if method == "trapezoid":
+            gamma = 0.5 * h
+            c = x + gamma * f
+        elif x_prev is None:               # BDF2 starts with a backward-Euler step
+            gamma = h
+            c = x
+        else:
+            gamma = 2.0 * h / 3.0
+            c = (4.0 * x - x_prev) / 3.0
+        z = x if x_prev is None else 2.0 * x - x_prev
+        try:
+            z = newton.solve(z, c, gamma, u_new, T[k + 1])
+        except RuntimeError as exc:
+            stats.success, stats.message = False, str(exc)
+            T, Xs, Fs = T[:k + 1], Xs[:k + 1], Fs[:k + 1]
+            break
+        x_prev, x = x, z
+        f = (z - c) / gamma                # the derivative the implicit formula satisfies
+        Xs[k + 1], Fs[k + 1] = x, f
+    stats.n_steps = T.size - 1
+    stats.n_rhs, stats.n_jac = fused.n_rhs - n_rhs0, fused.n_jac - n_jac0
+    if t_eval is None:
+        t_out, X = T, Xs.T.copy()
+    else:
+        t_out = np.asarray(t_eval, dtype=float)
+        X = _hermite(T, Xs, Fs, t_out).T
+    return _trajectory(fused, t_out, X, ufun, stats, start)
+
+
+def _hermite(T: np.ndarray, X: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation of grid values X and slopes F at times t."""
+    if T.size == 1:
+        return np.repeat(X[:1], t.size, axis=0)
+    k = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
+    h = (T[k + 1] - T[k])[:, None]
+    s = ((t - T[k])[:, None]) / h
+    h00 = (1 + 2 * s) * (1 - s) ** 2
+    h10 = s * (1 - s) ** 2
+    h01 = s ** 2 * (3 - 2 * s)
+    h11 = s ** 2 * (s - 1)
+    return h00 * X[k] + h10 * h * F[k] + h01 * X[k + 1] + h11 * h * F[k + 1]
+
+
+# --------------------------------------------------------------------------- segments
+def integrate_piecewise(fused: FusedSystem, x0: Sequence[float], breakpoints: Sequence[float],
+                        inputs: Sequence[Any], t_eval: Sequence[Sequence[float]] | None = None,
+                        **kwargs: Any) -> Trajectory:
+    """Integrate segment by segment, the input changing at the breakpoints.
+
+    Parameters
+    ----------
+    fused : FusedSystem
+    x0 : array_like
+        State at ``breakpoints[0]``.
+    breakpoints : sequence of float
+        ``t_0 < t_1 < ... < t_m``: segment ``i`` spans ``[t_i, t_{i+1}]``.
+    inputs : sequence
+        One input (constant array or callable) per segment.
+    t_eval : sequence of arrays, optional
+        Output times of each segment; the segment's end is added when missing.
+    **kwargs
+        Passed to :func:`integrate` (method, tolerances, ...).
+
+    Returns
+    -------
+    Trajectory
+        Segments concatenated; each breakpoint appears twice, with the
+        outputs before and after the input change.
+    """
+    bp = [float(b) for b in breakpoints]
+    if len(inputs) != len(bp) - 1:
+        raise ValueError(f"integrate_piecewise: {len(bp) - 1} segments but {len(inputs)} "
+                         "inputs")
+    if any(b1 <= b0 for b0, b1 in zip(bp[:-1], bp[1:], strict=True)):
+        raise ValueError("integrate_piecewise: breakpoints must increase")
+    parts: list[Trajectory] = []
+    x = np.asarray(x0, dtype=float)
+    for i, u in enumerate(inputs):
+        te = None
+        if t_eval is not None:
+            te = np.asarray(t_eval[i], dtype=float)
+            if te.size == 0 or te[-1] < bp[i + 1]:
+                te = np.append(te, bp[i + 1])
+        tr = integrate(fused, x, u, (bp[i], bp[i + 1]), te, **kwargs)
+        parts.append(tr)
+        if not tr.stats.success:
+            break
+        x = tr.x[:, -1]
+    stats = IntegrationStats(method=parts[0].stats.method)
+    for p in parts:
+        stats.add(p.stats)
+    return Trajectory(np.concatenate([p.t for p in parts]),
+                      np.concatenate([p.x for p in parts], axis=1),
+                      np.concatenate([p.y for p in parts], axis=1),
+                      np.concatenate([p.u for p in parts], axis=1), stats,
+                      parts[0].state_labels, parts[0].input_labels, parts[0].output_labels)
+
+
+# --------------------------------------------------------------------------- stochastic
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Stochastic excitation: OU noise on inputs, additive noise on states.
+
+    Parameters
+    ----------
+    u_mean : array_like or callable, optional
+        Deterministic input (constant or ``u(t)``); zeros by default.
+    input_sigma : mapping of str to float
+        Stationary standard deviation of the Ornstein-Uhlenbeck noise added
+        to each named input (input units).
+    input_tau : float or mapping of str to float
+        Correlation time of that noise (s, > 0).  Sampled exactly:
+        :math:`\\eta_{n+1} = a\\eta_n + \\sigma\\sqrt{1 - a^2}\\,\\xi_n`,
+        :math:`a = e^{-h/\\tau}`, starting from 0.
+    state_sigma : mapping of str to float
+        Diffusion of additive white noise on each named state,
+        :math:`dx = f\\,dt + \\sigma\\,dW` (state units per sqrt(s)).
+    """
+
+    u_mean: Any = None
+    input_sigma: Mapping[str, float] = field(default_factory=dict)
+    input_tau: float | Mapping[str, float] = 1.0
+    state_sigma: Mapping[str, float] = field(default_factory=dict)
+
+
+def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt: float,
+                   n_steps: int, seed: int | np.random.Generator | None = None, *,
+                   scheme: str = "semi-implicit", theta: float = 1.0, jac_every: int = 10,
+                   save_every: int = 1, t0: float = 0.0, rtol: float = 1e-6,
+                   atol: float = 1e-8, newton_tol: float = 1e-3,
+                   max_newton: int = 6) -> Trajectory:
+    """Fixed-step stochastic integration (see the module docstring for the schemes).
+
+    Parameters
+    ----------
+    fused : FusedSystem
+    x0 : array_like
+        Initial state.
+    excitation : NoiseSpec, array_like or callable
+        A :class:`NoiseSpec`, or a deterministic input (constant or ``u(t)``;
+        a callable may close over its own random samples).
+    dt : float
+        Step (s).
+    n_steps : int
+        Number of steps.
+    seed : int or numpy.random.Generator, optional
+        Seed of the noise.
+    scheme : {"semi-implicit", "theta", "explicit"}
+    theta : float
+        Implicitness of the drift (``0.5 <= theta <= 1`` for the implicit
+        schemes).
+    jac_every : int
+        Steps between Jacobian refreshes (semi-implicit scheme; the theta
+        scheme refreshes when Newton slows down).
+    save_every : int
+        Store every ``save_every``-th step (the first and the last are kept).
+    t0 : float
+        Initial time.
+    rtol, atol, newton_tol, max_newton
+        Newton convergence of ``scheme="theta"`` (see :func:`integrate`).
+
+    Returns
+    -------
+    Trajectory
+        With the sampled inputs in ``u``.
+    """
+    start = time.perf_counter()
+    if scheme not in EM_SCHEMES:
+        raise ValueError(f"euler_maruyama: scheme {scheme!r} is not one of {list(EM_SCHEMES)}")
+    if scheme != "explicit" and not (0.5 <= theta <= 1.0):
+        raise ValueError(f"euler_maruyama: theta = {theta!r} is outside [0.5, 1]")
+    if scheme != "explicit" and not fused.has_jacobian:
+        raise ValueError("euler_maruyama: implicit schemes need jacobian=True")
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"euler_maruyama: dt = {dt!r} must be positive")
+    n_steps = int(n_steps)
+    if n_steps < 1 or save_every < 1 or jac_every < 1:
+        raise ValueError("euler_maruyama: n_steps, save_every and jac_every must be >= 1")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    spec = excitation if isinstance(excitation, NoiseSpec) else NoiseSpec(u_mean=excitation)
+    umean = _input_function(fused, spec.u_mean)
+    in_idx = [fused.index(n, "input") for n in spec.input_sigma]
+    in_sig = np.array([float(s) for s in spec.input_sigma.values()])
+    taus = np.array([float(spec.input_tau[n]) if isinstance(spec.input_tau, Mapping)
+                     else float(spec.input_tau) for n in spec.input_sigma])
+    if np.any(taus <= 0):
+        raise ValueError("euler_maruyama: input_tau must be positive")
+    a_ou = np.exp(-dt / taus)
+    b_ou = in_sig * np.sqrt(1.0 - a_ou ** 2)
+    st_idx = [fused.index(n, "state") for n in spec.state_sigma]
+    st_sig = np.array([float(s) for s in spec.state_sigma.values()]) * math.sqrt(dt)
+
+    stats = IntegrationStats(method=f"euler_maruyama/{scheme}")
+    n_rhs0, n_jac0 = fused.n_rhs, fused.n_jac
+    eta = np.zeros(len(in_idx))
+    x = np.asarray(x0, dtype=float).reshape(-1).copy()
+    if x.size != fused.nx:
+        raise ValueError(f"x0 has {x.size} values, expected {fused.nx}")
+    keep = list(range(0, n_steps + 1, save_every))
+    if keep[-1] != n_steps:
+        keep.append(n_steps)
+    Xs = np.empty((len(keep), fused.nx))
+    Us = np.empty((len(keep), fused.nu))
+    ts = t0 + dt * np.asarray(keep, dtype=float)
+    slot = 0
+
+    def inputs(t: float, eta: np.ndarray) -> np.ndarray:
+        u = umean(t).copy()
+        u[in_idx] += eta
+        return u
+
+    eye = np.eye(fused.nx)
+    lu = None
+    newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats) \
+        if scheme == "theta" else None
+    u = inputs(t0, eta)
+    if scheme == "explicit" and fused.has_jacobian:
+        amp = explicit_amplification(fused, x, u, dt)
+        if amp > 1.0:
+            warnings.warn(f"euler_maruyama: the explicit scheme amplifies the linearised "
+                          f"dynamics by {amp:.3g} per step at dt = {dt:g} s (unstable); use "
+                          "scheme='semi-implicit' or a smaller dt", StiffnessWarning,
+                          stacklevel=2)
+    for k in range(n_steps + 1):
+        if slot < len(keep) and keep[slot] == k:
+            Xs[slot], Us[slot] = x, u
+            slot += 1
+        if k == n_steps:
+            break
+        t = t0 + k * dt
+        dW = np.zeros(fused.nx)
+        if st_idx:
+            dW[st_idx] = st_sig * rng.standard_normal(len(st_idx))
+        eta_new = a_ou * eta + b_ou * rng.standard_normal(len(in_idx)) if in_idx else eta
+        u_new = inputs(t + dt, eta_new)
+        f = fused.rhs(x, u)
+        if scheme == "explicit":
+            x = x + dt * f + dW
+        elif scheme == "semi-implicit":
+            if lu is None or k % jac_every == 0:
+                lu = sla.lu_factor(eye - theta * dt * fused.jac_x(x, u), check_finite=False)
+                stats.n_lu += 1
+            x = x + sla.lu_solve(lu, dt * f + dW, check_finite=False)
+        else:
+            c = x + (1.0 - theta) * dt * f + dW
+            try:
+                x = newton.solve(x + dt * f + dW, c, theta * dt, u_new, t + dt)
+            except RuntimeError as exc:
+                stats.success, stats.message = False, str(exc)
+                break
+        if not np.all(np.isfinite(x)):
+            stats.success = False
+            stats.message = (f"state not finite at t = {t + dt:.6g} s ({scheme} scheme, "
+                             f"dt = {dt:g} s)")
+            break
+        eta, u = eta_new, u_new
+    Xs, Us, ts = Xs[:slot], Us[:slot], ts[:slot]
+    stats.n_steps = int(round((ts[-1] - t0) / dt)) if ts.size else 0
+    stats.n_rhs, stats.n_jac = fused.n_rhs - n_rhs0, fused.n_jac - n_jac0
+    n0 = fused.n_out
+    y = fused.out_many(Xs.T, Us.T)
+    stats.n_out = fused.n_out - n0
+    stats.wall_s = time.perf_counter() - start
+    return Trajectory(ts, Xs.T.copy(), y, Us.T.copy(), stats, list(fused.state_labels),
+                      list(fused.input_labels), list(fused.output_labels))
