@@ -973,16 +973,22 @@ _IEEE_MATH = SimpleNamespace(
 
 
 def _python_kernel(src: str, fname: str) -> Kernel:
-    """Plain-Python kernel, with an IEEE re-evaluation where Python raises."""
+    """Plain-Python kernel, re-evaluated with IEEE numpy scalars where Python raises.
+
+    The fast path runs on Python floats (``tolist``), about three times faster
+    than numpy scalars; Python raises on a division by zero, an overflow or
+    ``sqrt`` of a negative number and returns a complex number for a fractional
+    power of a negative one, where IEEE arithmetic gives inf or nan.
+    """
     fast = _exec_function(src, fname, math)
     ieee = _exec_function(src, fname, _IEEE_MATH)
 
     def run(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
         try:
-            fast(x, u, out)
-        except (ZeroDivisionError, ValueError, OverflowError):
+            fast(x.tolist(), u.tolist(), out)
+        except (ZeroDivisionError, ValueError, OverflowError, TypeError):
             with np.errstate(all="ignore"):
-                ieee(x.astype(np.float64), u.astype(np.float64), out)
+                ieee(x, u, out)
 
     return run
 

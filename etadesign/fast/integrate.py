@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.integrate import solve_ivp
+from scipy.linalg.lapack import dgetrf, dgetrs
 
 from etadesign.fast.compile import FusedSystem
 
@@ -272,6 +272,24 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
 
 
 # --------------------------------------------------------------------------- fixed step
+def _lu_factor(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LU factors of A (LAPACK getrf directly: the scipy.linalg wrappers cost more than the
+    factorisation at this size)."""
+    lu, piv, info = dgetrf(A)
+    if info > 0:
+        raise np.linalg.LinAlgError("singular iteration matrix I - gamma J")
+    return lu, piv
+
+
+def _lu_solve(lu: tuple[np.ndarray, np.ndarray], b: np.ndarray) -> np.ndarray:
+    return dgetrs(lu[0], lu[1], b)[0]
+
+
+def _scaled_rms(dz: np.ndarray, z: np.ndarray, rtol: float, atol: float) -> float:
+    v = dz / (atol + rtol * np.abs(z))
+    return math.sqrt(float(v @ v) / max(v.size, 1))
+
+
 class _Newton:
     """Simplified Newton for ``z = c + gamma f(z, u)`` with a reused LU of I - gamma J."""
 
@@ -285,7 +303,7 @@ class _Newton:
         self.eye = np.eye(fused.nx)
 
     def _factor(self, gamma: float) -> None:
-        self.lu = sla.lu_factor(self.eye - gamma * self.J, check_finite=False)
+        self.lu = _lu_factor(self.eye - gamma * self.J)
         self.gamma = gamma
         self.stats.n_lu += 1
 
@@ -319,9 +337,9 @@ class _Newton:
                     self._refresh(z, u, gamma)
                 r = z - c - gamma * self.fused.rhs(z, u)
                 self.stats.n_newton += 1
-                dz = sla.lu_solve(self.lu, -r, check_finite=False)
+                dz = _lu_solve(self.lu, -r)
                 z += dz
-                err = math.sqrt(np.mean((dz / (self.atol + self.rtol * np.abs(z))) ** 2))
+                err = _scaled_rms(dz, z, self.rtol, self.atol)
                 if not math.isfinite(err):
                     break
                 if err < self.tol:
@@ -599,9 +617,9 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
             x = x + dt * f + dW
         elif scheme == "semi-implicit":
             if lu is None or k % jac_every == 0:
-                lu = sla.lu_factor(eye - theta * dt * fused.jac_x(x, u), check_finite=False)
+                lu = _lu_factor(eye - theta * dt * fused.jac_x(x, u))
                 stats.n_lu += 1
-            x = x + sla.lu_solve(lu, dt * f + dW, check_finite=False)
+            x = x + _lu_solve(lu, dt * f + dW)
         else:
             c = x + (1.0 - theta) * dt * f + dW
             try:
@@ -609,7 +627,7 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
             except RuntimeError as exc:
                 stats.success, stats.message = False, str(exc)
                 break
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(float(np.sum(np.abs(x)))):
             stats.success = False
             stats.message = (f"state not finite at t = {t + dt:.6g} s ({scheme} scheme, "
                              f"dt = {dt:g} s)")

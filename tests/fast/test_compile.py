@@ -190,6 +190,61 @@ def test_auto_backend_falls_back_without_numba(monkeypatch):
         compile_system(cl.sys, backend="fortran")
 
 
+def _every_operation_block():
+    """A block using every operation the tape encodes (not all occur in the IBR blocks)."""
+    import sympy as sp
+
+    def output(x, u, p, m):
+        a, b = u.a, u.b
+        return {
+            "y1": m.atan2(a, b) + m.exp(a / 4) * m.log(b**2 + 1) - m.sqrt(a**2 + 2),
+            "y2": m.minimum(a, b) * m.maximum(a, 2 * b) + sp.tan(a / 3) * sp.Abs(b - 1),
+            "y3": m.where(sp.And(a > 0, b <= 1), a**3 / b**2,
+                          m.where(sp.Or(a < -1, b > 2), (b**2 + 1) ** sp.Rational(3, 2), -a / 2)),
+            "y4": sp.asin(a / 5) + sp.acos(b / 5) + sp.atan(a) + sp.sinh(a / 3)
+            + sp.cosh(b / 3) + sp.tanh(a * b) + sp.sign(a) * x.s + 1 / sp.sqrt(b**2 + 1),
+        }
+
+    spec = BlockSpec(name="ops", states=("s",), inputs=("a", "b"),
+                     outputs=("y1", "y2", "y3", "y4"), params=(),
+                     dynamics=lambda x, u, p, m: {"s": -x.s + m.sin(u.a) * m.cos(u.b)},
+                     output=output)
+    return spec.build(name="ops")
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_every_encoded_operation_equals_python_control(backend):
+    sys = ct.interconnect([_every_operation_block()], inplist=["ops.a", "ops.b"],
+                          inputs=["a", "b"], outlist=["ops.y1", "ops.y2", "ops.y3", "ops.y4"],
+                          outputs=["y1", "y2", "y3", "y4"])
+    fs = compile_system(sys, backend=backend)
+    rng = np.random.default_rng(8)
+    pts = [(rng.uniform(-1, 1, 1), rng.uniform(-3, 3, 2)) for _ in range(200)]
+    pts = [(x, u) for x, u in pts if abs(u[1]) > 0.1]
+    y = np.array([fs.out(x, u) for x, u in pts])
+    y_ref = np.array([sys._out(0.0, x, u) for x, u in pts])
+    assert _max_rel(y, y_ref) < 1e-13
+    # every branch of the nested Piecewise is visited
+    assert len({round(v, 12) for v in y[:, 2]}) > 100
+    x, u = pts[0]
+    np.testing.assert_allclose(fs.jac_u(x, u), _central_fd(lambda v: sys._rhs(0.0, x, v), u),
+                               rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+def test_straight_line_numba_backend_on_a_small_loop():
+    sys = ct.interconnect(
+        [_gain("a", 0.5), lag(name="f", T=0.2)],
+        connections=[["a.u", "f.y"], ["f.u", "a.y"]],
+        inplist=[], outlist=["f.y", "a.y"], outputs=["y", "z"], check_unused=False)
+    src = compile_system(sys, backend="numba-source")
+    tape = compile_system(sys, backend="numba")
+    for x in ([1.0], [-3.0]):
+        np.testing.assert_array_equal(src.rhs(x, []), tape.rhs(x, []))
+        np.testing.assert_array_equal(src.out(x, []), tape.out(x, []))
+        np.testing.assert_array_equal(src.jac_x(x, []), tape.jac_x(x, []))
+
+
 # --------------------------------------------------------------------------- errors
 def _gain(name: str, k: float = 2.0):
     spec = BlockSpec(name="gain", states=(), inputs=("u",), outputs=("y",),
