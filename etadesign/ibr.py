@@ -110,6 +110,10 @@ class ClosedLoop:
     plant : Block
     buses : tuple of str
         Buses whose voltages are outputs ``v_<bus>_d``, ``v_<bus>_q``.
+    systems, connections, ext_inputs, ext_outputs : list
+        The recipe of the interconnection (subsystems, ``[destination,
+        source]`` pairs, ``(subsystem input, name)`` and ``(subsystem output,
+        name)``), so that it can be rebuilt with loops opened.
     """
 
     sys: ct.InterconnectedSystem
@@ -119,6 +123,41 @@ class ClosedLoop:
     plant: Any
     buses: tuple[str, ...] = ("h", "k")
     residual: float = float("nan")
+    systems: list = field(default_factory=list)
+    connections: list = field(default_factory=list)
+    ext_inputs: list = field(default_factory=list)
+    ext_outputs: list = field(default_factory=list)
+
+    def interconnect(self, *, extra_inputs: list[tuple[list[str], str]] = (),
+                     extra_outputs: list[tuple[str, str]] = (),
+                     drop: set[tuple[str, str]] = frozenset(),
+                     name: str | None = None) -> ct.InterconnectedSystem:
+        """The same interconnection with connections dropped and signals added.
+
+        Parameters
+        ----------
+        extra_inputs : list of (destinations, name)
+            New external inputs, each feeding the listed subsystem inputs.
+        extra_outputs : list of (source, name)
+            New external outputs.
+        drop : set of (destination, source)
+            Connections to remove (to open a loop).
+
+        The subsystems and their order are unchanged, so the state vector is
+        the same as ``self.sys``'s.
+        """
+        conn = [c for c in self.connections if (c[0], c[1]) not in drop]
+        known = {(c[0], c[1]) for c in self.connections}
+        missing = sorted(set(drop) - known)
+        if missing:
+            raise ValueError(f"interconnect: no such connection(s) {missing}")
+        return ct.interconnect(
+            self.systems, connections=conn,
+            inplist=[[p] for p, _ in self.ext_inputs] + [list(d) for d, _ in extra_inputs],
+            inputs=[n for _, n in self.ext_inputs] + [n for _, n in extra_inputs],
+            outlist=[p for p, _ in self.ext_outputs] + [p for p, _ in extra_outputs],
+            outputs=[n for _, n in self.ext_outputs] + [n for _, n in extra_outputs],
+            name=name or f"{self.sys.name}_modified", check_unused=False)
 
     def rhs(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """dx/dt of the closed loop."""
@@ -263,14 +302,16 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
             link(f"meter_{bus}.v_q", f"plant.v_{bus}_q")
             outs += [(f"meter_{bus}.rho", f"rho_meas_{bus}"),
                      (f"meter_{bus}.omega", f"omega_meas_{bus}")]
+    ext_inputs = [("plant.dG_load", "dG_load"), ("plant.dB_load", "dB_load")]
     sys = ct.interconnect(
         systems, connections=conn,
-        inplist=["plant.dG_load", "plant.dB_load"], inputs=["dG_load", "dB_load"],
+        inplist=[p for p, _ in ext_inputs], inputs=[n for _, n in ext_inputs],
         outlist=[o[0] for o in outs], outputs=[o[1] for o in outs],
         name=f"{cfg.control}_closed_loop", check_unused=False,
     )
     cl = ClosedLoop(sys=sys, x0=np.zeros(sys.nstates), u0=np.zeros(sys.ninputs),
-                    config=cfg, plant=plant)
+                    config=cfg, plant=plant, systems=systems, connections=conn,
+                    ext_inputs=ext_inputs, ext_outputs=outs)
     if cfg.control == "regfm_a1":
         seed = {"gfm_P_f": op.P, "gfm_Q_f": op.Q, "gfm_V_f": abs(op.v_h),
                 "gfm_delta": gfm.values["delta0"]}

@@ -1,0 +1,214 @@
+"""Delay–gain trade-off of eta-control: the largest stable K_eta for each delay.
+
+The closed loop's Jacobian is affine in K_eta (the gain multiplies the
+integrator input of the eta block, and the equilibrium does not depend on it:
+the eta current is zero there), so the delayed linear model is
+
+.. math::
+
+    \\dot x = (A_0^{(0)} + K A_0^{(1)}) x + (A_1^{(0)} + K A_1^{(1)}) x(t - \\tau),
+
+built once from two linearisations (K = 0 and K = 1) and checked at a third.
+For each delay the stability boundary K*(tau) is found by bisection on the
+real part of the rightmost exact characteristic root
+(:func:`etadesign.analysis.delay.delay_eigenvalues`), after a scan that
+brackets the first loss of stability (the boundary is the smallest unstable
+gain; islands of stability above it are not reported).
+
+Structural zero root: with the control frame aligned to the terminal voltage,
+rotating every angle and Park vector of the closed loop by the same angle is
+an invariance, so det(A_0 + A_1) = 0 and s = 0 is a root for every delay.
+Roots with ``|s| < zero_tol`` are excluded from the stability verdict.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from etadesign.analysis.delay import delay_eigenvalues
+from etadesign.analysis.linear import delayed_model
+
+__all__ = ["GainFamily", "gain_family", "rightmost_root", "stable_gain_limit", "DelayGainMap",
+           "delay_gain_map", "simulate_dde", "growth_rate"]
+
+
+@dataclass
+class GainFamily:
+    """Affine family of delayed models in the gain K."""
+
+    A0: tuple[np.ndarray, np.ndarray]
+    A1: tuple[np.ndarray, np.ndarray]
+    state_labels: list[str]
+    affinity_error: float = float("nan")
+
+    def at(self, K: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.A0[0] + K * self.A0[1], self.A1[0] + K * self.A1[1]
+
+
+def gain_family(make_closed_loop: Callable[[float], object], signals: Sequence[str], *,
+                destinations: Sequence[str] | None = None, check_at: float = 0.5,
+                tol: float = 1e-6) -> GainFamily:
+    """Build the affine family from closed loops at K = 0, 1 and check it at ``check_at``.
+
+    Raises ``ValueError`` if the Jacobian is not affine in K to ``tol``
+    (relative to its norm), which would make the family wrong.
+    """
+    models = {K: delayed_model(make_closed_loop(K), signals, 0.0, destinations=destinations)
+              for K in (0.0, 1.0, check_at)}
+    fam = GainFamily((models[0.0].A0, models[1.0].A0 - models[0.0].A0),
+                     (models[0.0].A1, models[1.0].A1 - models[0.0].A1),
+                     models[0.0].state_labels)
+    A0c, A1c = fam.at(check_at)
+    scale = max(np.max(np.abs(models[1.0].A0)), np.max(np.abs(models[1.0].A1)), 1.0)
+    err = max(np.max(np.abs(A0c - models[check_at].A0)),
+              np.max(np.abs(A1c - models[check_at].A1))) / scale
+    fam.affinity_error = float(err)
+    if err > tol:
+        raise ValueError(f"gain_family: the Jacobian is not affine in the gain (relative "
+                         f"error {err:.2e} > {tol:.0e})")
+    return fam
+
+
+def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: float = 1e-3,
+                   n_roots: int = 8, n_nodes: int = 24) -> complex:
+    """Rightmost characteristic root, the structural zero roots excluded.
+
+    ``zero_tol`` (rad/s) must exceed the square root of the Jacobian's error:
+    the rotational invariance gives a defective double zero, which a
+    perturbation eps splits into roots of size sqrt(eps).
+    """
+    for n in (n_roots, 2 * n_roots, 4 * n_roots):
+        if tau == 0.0:
+            roots = np.linalg.eigvals(A0 + A1)
+        else:
+            roots = delay_eigenvalues(A0, [(A1, tau)], n_roots=n, n_nodes=n_nodes)
+        roots = roots[np.abs(roots) >= zero_tol]
+        if roots.size:
+            return complex(roots[np.argmax(roots.real)])
+    raise RuntimeError("rightmost_root: only structural zero roots were found")
+
+
+def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
+                      n_scan: int = 12, rtol: float = 1e-3, **root_kw) -> float:
+    """Largest K in (0, k_max] below which the delayed loop is stable (inf if all are)."""
+    def unstable(K: float) -> bool:
+        return rightmost_root(*fam.at(K), tau, **root_kw).real > 0
+
+    if unstable(0.0):
+        return 0.0
+    grid = np.geomspace(k_max / 10 ** 3, k_max, n_scan)
+    lo = 0.0
+    hi = None
+    for K in grid:
+        if unstable(K):
+            hi = K
+            break
+        lo = K
+    if hi is None:
+        return float("inf")
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if unstable(mid):
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass
+class DelayGainMap:
+    """Stability boundary K*(tau) of a gain family."""
+
+    taus: np.ndarray
+    k_limit: np.ndarray
+    k_max: float
+    points: list[dict] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"tau_s": [float(t) for t in self.taus],
+                "k_eta_limit": [None if not np.isfinite(k) else float(k) for k in self.k_limit],
+                "k_max_searched": self.k_max, "points": self.points}
+
+
+def delay_gain_map(fam: GainFamily, taus: Sequence[float], *, k_max: float = 5.0,
+                   points: Sequence[tuple[float, float]] = (), progress: bool = False,
+                   **kw) -> DelayGainMap:
+    """K*(tau) on a grid of delays, and the verdict on given (tau, K) points."""
+    it = list(taus)
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(it, desc="delay-gain map", unit="delay")
+    lim = np.array([stable_gain_limit(fam, float(t), k_max=k_max, **kw) for t in it])
+    verdicts = []
+    for tau, K in points:
+        r = rightmost_root(*fam.at(K), tau)
+        verdicts.append({"tau_s": tau, "k_eta": K, "rightmost_root": [r.real, r.imag],
+                         "stable": bool(r.real < 0)})
+    return DelayGainMap(np.asarray(list(taus), float), lim, k_max, verdicts)
+
+
+def simulate_dde(A0: np.ndarray, A1: np.ndarray, tau: float, x0: np.ndarray, t_final: float,
+                 dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate dx/dt = A0 x + A1 x(t - tau) with an exact history buffer.
+
+    Classical RK4 on a grid with ``tau`` an integer number of steps, so every
+    delayed value the stages need lies on the grid or half-way between two
+    grid points (taken as the mean of the two: the stage error stays
+    O(dt^2) there; the step is chosen so that |lambda| dt < 0.2 for the
+    largest eigenvalue of A0).  History: x(t) = x0 for t <= 0.
+    """
+    rho = max(np.max(np.abs(np.linalg.eigvals(A0))), 1.0)
+    dt = dt or min(0.2 / rho, tau / 4 if tau > 0 else np.inf, 1e-3)
+    m = max(int(round(tau / dt)), 1) if tau > 0 else 0
+    if tau > 0:
+        dt = tau / m
+    n = int(np.ceil(t_final / dt))
+    X = np.empty((n + 1, x0.size))
+    X[0] = x0
+
+    def hist(k: float) -> np.ndarray:
+        """x at step index k (may be negative or half-integer)."""
+        if k <= 0:
+            return x0
+        lo = int(np.floor(k))
+        return X[lo] if k == lo else 0.5 * (X[lo] + X[lo + 1])
+
+    for k in range(n):
+        xd0, xdh, xd1 = hist(k - m), hist(k + 0.5 - m), hist(k + 1 - m)
+        x = X[k]
+        k1 = A0 @ x + A1 @ xd0
+        k2 = A0 @ (x + 0.5 * dt * k1) + A1 @ xdh
+        k3 = A0 @ (x + 0.5 * dt * k2) + A1 @ xdh
+        k4 = A0 @ (x + dt * k3) + A1 @ xd1
+        X[k + 1] = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.arange(n + 1) * dt, X
+
+
+def growth_rate(t: np.ndarray, X: np.ndarray, *, from_fraction: float = 0.5,
+                exclude: np.ndarray | None = None) -> float:
+    """Exponential growth rate of ||x(t)|| (1/s) fitted over the last part of a run.
+
+    ``exclude`` is a direction (the structural zero mode) projected out first.
+    """
+    Y = X
+    if exclude is not None:
+        e = exclude / np.linalg.norm(exclude)
+        Y = X - np.outer(X @ e, e)
+    nrm = np.linalg.norm(Y, axis=1)
+    sel = t >= from_fraction * t[-1]
+    # envelope: running maximum over windows, to see through oscillation
+    logn = np.log(np.maximum(nrm[sel], 1e-300))
+    ts = t[sel]
+    nwin = 8
+    edges = np.linspace(ts[0], ts[-1], nwin + 1)
+    tm, lm = [], []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        w = (ts >= a) & (ts <= b)
+        if np.any(w):
+            i = np.argmax(logn[w])
+            tm.append(ts[w][i])
+            lm.append(logn[w][i])
+    return float(np.polyfit(tm, lm, 1)[0])
