@@ -6,3 +6,10 @@ from etadesign.analysis.delay import delay_frequency_response as delay_frequency
 from etadesign.analysis.delay import pade_convergence as pade_convergence
 from etadesign.analysis.delay import pade_delay_eigenvalues as pade_delay_eigenvalues
 from etadesign.analysis.delay import stability_boundary_scalar as stability_boundary_scalar
+from etadesign.analysis.margins import CharacteristicLoci as CharacteristicLoci
+from etadesign.analysis.margins import Margins as Margins
+from etadesign.analysis.margins import characteristic_loci as characteristic_loci
+from etadesign.analysis.margins import json_safe as json_safe
+from etadesign.analysis.margins import mimo_margins as mimo_margins
+from etadesign.analysis.margins import plot_loci as plot_loci
+from etadesign.analysis.margins import siso_margins as siso_margins
