@@ -13,3 +13,7 @@ from etadesign.analysis.margins import json_safe as json_safe
 from etadesign.analysis.margins import mimo_margins as mimo_margins
 from etadesign.analysis.margins import plot_loci as plot_loci
 from etadesign.analysis.margins import siso_margins as siso_margins
+from etadesign.analysis.modes import Mode as Mode
+from etadesign.analysis.modes import electromechanical_modes as electromechanical_modes
+from etadesign.analysis.modes import format_mode_table as format_mode_table
+from etadesign.analysis.modes import mode_table as mode_table
