@@ -525,9 +525,10 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
 
     Notes
     -----
-    Without delay, an LTI loop is handled by ``control.stability_margins``
-    with its polynomial method (crossings are roots of polynomials in
-    :math:`\omega`, to round-off; ``omega`` is then not used). With a delay
+    Without delay and without ``omega``, a continuous-time LTI loop is
+    handled by ``control.stability_margins`` with its polynomial method
+    (crossings are roots of polynomials in :math:`\omega`, to round-off).
+    Otherwise (a delay, a given grid, a discrete-time system or FRD data)
     the loop :math:`L(j\omega)e^{-j\omega\tau}` is formed exactly on the grid
     (:func:`etadesign.analysis.delay_frequency_response`), its crossings are
     located by ``control.stability_margins`` on that data, and, for an LTI
