@@ -1,0 +1,1213 @@
+r"""Full-network plant: every bus of a case, its machines, exciters, governors, AGC and one IBR.
+
+::
+
+        machines (two-axis / classical)      IBR at bus h (current source in its control
+        + IEEE T1 exciters + TGOV1           frame, or voltage source behind X_L)
+        + AGC on the CoI frequency                      |
+                 |  i_m(x, v)                           |  i_ibr(u, v)
+                 v                                      v
+        +------------------------------------------------------------------+
+        |  network: Y_bus of the branches in service, constant-impedance   |
+        |  loads and fault shunts folded in, every bus kept                |
+        +------------------------------------------------------------------+
+
+One python-control ``NonlinearIOSystem`` (:class:`NetworkPlant`).  Its state is the
+concatenation of the device blocks' states (machine, then its exciter and governor, for each
+machine; the AGC last); its update function evaluates the device blocks' own lambdified
+functions (:mod:`blocks.machines`, :mod:`blocks.exciters`, :mod:`blocks.governors`), and its
+output function solves the network.  Per unit on the case base (100 MVA), network frame
+rotating at :math:`\omega_s = 2\pi f` and turned so that the IBR terminal voltage (bus h) has
+angle zero at the operating point: the power-flow angles minus the angle of bus h.
+
+Network solution
+----------------
+Kirchhoff's current law at every bus, :math:`Y_{net} V = I_{dev}(V) - Y_{sh} V`, with the
+shunts :math:`Y_{sh}` (constant-impedance loads, fault impedances) and the device injections
+:math:`I_{dev}` of the machines and the IBR.
+
+* A machine's stator equations are affine in its terminal voltage, so its current is
+  :math:`\bar\imath = \bar\imath_0(x) + a(x)\,\bar v + b(x)\,\bar v^*` exactly, with
+  :math:`\bar\imath_0` and the real 2x2 Jacobian (:math:`a`, :math:`b` its complex-linear and
+  anti-linear parts) read from the machine block's trace (symbolic derivative, lambdified
+  once; the plant checks the affinity symbolically).  Saliency :math:`x'_d \ne x'_q` is the
+  :math:`b\,\bar v^*` term, :math:`|b| \propto x'_q - x'_d`, turning with :math:`2\delta`.
+  The rotor-invariant part :math:`-a` (the dq-symmetric Norton admittance,
+  :math:`1/(\jmath x'')` with :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) is
+  folded into the matrix; the remainder, :math:`\bar\imath_0 + b\bar v^*` ("dq-aware Norton
+  with a saliency correction") is an injection.
+* The augmented matrix :math:`A = Y_{net} + Y_{sh} - \mathrm{diag}(a)` keeps every bus (no
+  Kron reduction).  It is factorised by ``scipy.sparse.linalg.splu`` once per topology
+  (construction and every event), and the factors give its columns at the *port* buses --
+  the buses where an injection is not folded into A: machines, the IBR, the load input bus
+  and, for voltage-dependent load models, the load buses.  With :math:`W = A^{-1}E_p`,
+  every bus voltage is :math:`V = W J_p`, where :math:`J_p` are the port injections.
+* The port injections depend on the port voltages (saliency, the IBR, the loads), so
+  :math:`V_p = W_{pp} J_p(V_p)` is solved in real form by Newton's method with analytic
+  derivatives to :math:`\max|V_p - W_{pp}J_p(V_p)| < 10^{-12}` pu.  Without a nonlinear
+  injection (constant-impedance loads, a fixed-frame current source or a voltage source)
+  the problem is real-linear and a single direct solve is exact; the saliency correction is
+  then solved exactly rather than iterated.  Then :math:`V = W J_p` at every bus, which
+  satisfies KCL to rounding.
+
+The IBR:
+
+* ``source="current"``: :math:`\bar\imath = \bar\imath_c e^{\jmath\theta_c}` with the
+  control-frame current :math:`\bar\imath_c = i_d + \jmath i_q` (inputs).  ``frame="voltage"``
+  aligns the control frame with the IBR bus voltage, :math:`e^{\jmath\theta_c} =
+  \bar v_h/|\bar v_h|` (an ideal PLL; the Newton problem above), ``frame="fixed"`` keeps it at
+  the initial angle of :math:`\bar v_h`, zero.
+* ``source="voltage"`` (REGFM_A1): inputs :math:`\bar e = e_d + \jmath e_q` (network frame),
+  current :math:`\bar\imath_u = (\bar e - \bar v_h)/(\jmath X_L)`; if :math:`|\bar\imath_u| >
+  I_{max}` it is scaled to :math:`I_{max}` at the same angle and the network is solved again
+  with that current injected (the REGFM_A1 rule, as in the Thevenin plant).
+
+If Newton does not converge (the voltage-aligned problem has no solution: voltage collapse),
+the output ``solvable`` drops to 0 and the last iterate is returned.
+
+Loads
+-----
+Constant power at the power-flow stage, then ``load_model``:
+
+* ``"impedance"`` (default): :math:`y = S_0^*/|V_0|^2` with the power-flow voltage;
+* ``"power"``: constant :math:`S_0` for :math:`|V| \ge 0.7` pu and constant impedance below
+  (:math:`S = S_0 |V|^2/0.7^2`, the usual low-voltage conversion that keeps a faulted
+  network solvable);
+* ``"zip"``: :math:`S = S_0 [f_Z (|V|/V_0)^2 + f_I |V|/V_0 + f_P]` with
+  ``zip_fractions`` :math:`(f_Z, f_I, f_P)` (default one third each; the study gives none),
+  the P part converted as in ``"power"`` below 0.7 pu.
+
+The inputs ``dG_load``, ``dB_load`` add an admittance :math:`\Delta G + \jmath\Delta B` at
+``load_input_bus`` (the first load bus unless given), as in the Thevenin plant.
+
+Events
+------
+Methods for the simulation driver, called between integration segments; each rebuilds and
+refactorises the network: :meth:`NetworkPlant.apply_load_change`,
+:meth:`~NetworkPlant.apply_fault`, :meth:`~NetworkPlant.clear_fault`,
+:meth:`~NetworkPlant.trip_branch`, :meth:`~NetworkPlant.trip_generator`,
+:meth:`~NetworkPlant.reset`.  The states are continuous across an event; the algebraic
+variables (all voltages and currents) jump, and the next evaluation solves for them.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import control as ct
+import numpy as np
+import scipy.sparse as sps
+import sympy as sp
+from scipy.sparse.linalg import splu
+
+from blocks.core import Block, check_choice
+from blocks.exciters import exciter_values, ieee_t1_exciter, ieee_t1_setpoint
+from blocks.governors import AGC_T_I, agc, tgov1
+from blocks.machines import (
+    MACHINE_MODELS,
+    build_machine,
+    classical_initial_conditions,
+    machine_values,
+    two_axis_initial_conditions,
+)
+from blocks.ops import EPS2
+from etadesign.network import Case, PowerFlowError, PowerFlowResult, solve_power_flow
+from etadesign.network.ybus import build_ybus
+
+__all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
+           "LOAD_MODELS", "V_BREAK"]
+
+FRAMES = ("voltage", "fixed")
+SOURCES = ("current", "voltage")
+LOAD_MODELS = ("impedance", "power", "zip")
+
+#: Voltage (pu) below which constant-power load parts turn into constant impedance.
+V_BREAK = 0.7
+#: Convergence tolerance of the port problem (pu voltage).
+NETWORK_TOL = 1e-12
+#: Largest residual max|dx/dt| accepted at the operating point.
+EQUILIBRIUM_TOL = 1e-8
+_MAX_NEWTON = 50
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class NetworkOperatingPoint:
+    """Operating point of the plant (network frame: the IBR bus voltage on the real axis).
+
+    Attributes
+    ----------
+    bus_numbers : tuple of int
+        Bus order of ``v``.
+    v : numpy.ndarray of complex
+        Bus voltages.
+    theta_ref : float
+        Power-flow angle of the IBR bus (rad), subtracted from every power-flow angle.
+    v_h, v_k : complex
+        Voltages of the IBR bus h and of the adjacent bus k.
+    i : complex
+        Device current injected at bus h (the IBR's, network frame).
+    P, Q : float
+        Power injected at bus h.
+    generation : dict
+        Complex generation of each generator, by name.
+    power_flow : PowerFlowResult
+        The power flow the point comes from.
+    """
+
+    bus_numbers: tuple[int, ...]
+    v: np.ndarray
+    theta_ref: float
+    v_h: complex
+    v_k: complex
+    i: complex
+    P: float
+    Q: float
+    generation: Mapping[str, complex]
+    power_flow: PowerFlowResult
+
+    def voltage(self, bus: int) -> complex:
+        """Voltage of bus number ``bus`` (network frame)."""
+        return complex(self.v[self.bus_numbers.index(bus)])
+
+
+@dataclass(frozen=True)
+class NetworkSolution:
+    """Network solution at one state and input.
+
+    Attributes
+    ----------
+    v : numpy.ndarray of complex
+        Every bus voltage (network frame, case bus order).
+    machine_currents : dict
+        Stator current injected by each machine in service (network frame).
+    ibr_current : complex
+        Current injected by the IBR (0 without an IBR or when tripped).
+    rotation : complex
+        :math:`e^{\\jmath\\theta_c}` of the IBR control frame.
+    converged : bool
+        Whether the port problem met the tolerance.
+    iterations : int
+        Newton iterations (0: direct solve of a real-linear problem).
+    residual : float
+        :math:`\\max|V_p - W_{pp}J_p(V_p)|` at the returned point, pu.
+    """
+
+    v: np.ndarray
+    machine_currents: Mapping[str, complex]
+    ibr_current: complex
+    rotation: complex
+    converged: bool
+    iterations: int
+    residual: float
+
+
+@dataclass
+class _Slot:
+    """A machine and the blocks attached to it."""
+
+    name: str
+    bus: int
+    row: int
+    model: str
+    block: Block
+    xs: slice
+    norton: Any
+    a_fold: complex
+    H: float
+    T_M0: float
+    E_fd0: float
+    out: dict[str, int]
+    exciter: Block | None = None
+    xe: slice | None = None
+    governor: Block | None = None
+    xg: slice | None = None
+    P_ref0: float = 0.0
+    agc_output: int = -1
+    in_service: bool = True
+    oy: tuple[int, int, int, int] = (0, 0, 0, 0)
+    om: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+
+@dataclass
+class _Topology:
+    """Everything that changes with an event, rebuilt by :meth:`NetworkPlant._rebuild`."""
+
+    ybus: sps.csr_matrix
+    shunt: np.ndarray
+    ports: np.ndarray
+    W: np.ndarray
+    Wr: np.ndarray
+    machine_port: dict[str, int]
+    ibr_port: int
+    load_port: int
+    nl_loads: list[tuple[int, complex, float, complex]]
+    c_hk: tuple[complex, complex]
+    version: int
+    eye: np.ndarray
+    branches: tuple[int, ...] = field(default_factory=tuple)
+
+
+def _real_block(z: complex) -> np.ndarray:
+    """Real 2x2 form of multiplication by the complex number z."""
+    return np.array([[z.real, -z.imag], [z.imag, z.real]])
+
+
+def _real_matrix(W: np.ndarray) -> np.ndarray:
+    n = W.shape[0]
+    out = np.empty((2 * n, 2 * n))
+    out[0::2, 0::2] = W.real
+    out[0::2, 1::2] = -W.imag
+    out[1::2, 0::2] = W.imag
+    out[1::2, 1::2] = W.real
+    return out
+
+
+# --------------------------------------------------------------------------- the plant
+class NetworkPlant(ct.NonlinearIOSystem):
+    """Full-network plant as one python-control system (module docstring).
+
+    Build it with :func:`network_plant` or :func:`etadesign.plants.wscc9_plant`.
+
+    Attributes
+    ----------
+    case : Case
+        The network data.
+    operating_point : NetworkOperatingPoint
+        The initialisation point.
+    devices : dict
+        The device blocks (machines ``<G>``, exciters ``<G>_exc``, governors ``<G>_gov``,
+        ``agc``), each a :class:`blocks.core.Block`.
+    traces : dict
+        Their traces (symbolic equations with the parameter values substituted).
+    source, frame : str or None
+        The IBR's interface (``None`` without an IBR).
+    values : dict
+        Plant parameters (``X_L``, ``I_max``, ``omega_o``).
+    x0, u0 : numpy.ndarray
+        Equilibrium state and the matching constant input.
+    residual : float
+        ``max |dx/dt|`` at ``(x0, u0)``.
+    """
+
+    def __init__(self, case: Case, machine_data: Mapping[str, Any],
+                 exciter_data: Any = None, governor_data: Mapping[str, Mapping] | None = None,
+                 agc_data: Mapping[str, Any] | None = None, *, frame: str = "voltage",
+                 source: str = "current", machine: str = "two-axis",
+                 exciters: bool | None = None, governors: bool = True,
+                 agc_on: bool | None = None, load_model: str = "impedance",
+                 zip_fractions: Sequence[float] = (1 / 3, 1 / 3, 1 / 3), ibr_bus: int = 2,
+                 ibr_adjacent_bus: int = 7, load_input_bus: int | None = None,
+                 X_L: float = 0.15, I_max: float = 2.4, pf_tol: float = 1e-12,
+                 name: str = "plant") -> None:
+        owner = name
+        check_choice(owner, "frame", frame, FRAMES)
+        check_choice(owner, "source", source, SOURCES)
+        check_choice(owner, "machine", machine, MACHINE_MODELS)
+        check_choice(owner, "load_model", load_model, LOAD_MODELS)
+        if not isinstance(case, Case):
+            raise TypeError(f"{owner}: 'case' must be a Case, got {type(case).__name__}")
+        if exciters is None:
+            exciters = machine == "two-axis"
+        if exciters and machine == "classical":
+            raise ValueError(f"{owner}: the classical machine has a constant EMF and no field "
+                             "winding; exciters need machine='two-axis' (or exciters=False)")
+        if agc_on is None:
+            agc_on = governors
+        if agc_on and not governors:
+            raise ValueError(f"{owner}: the AGC acts on the governors' set points; it needs "
+                             "governors=True (or agc=False)")
+        for nm, val in (("X_L", X_L), ("I_max", I_max)):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"{owner}: parameter {nm!r} = {val!r} is outside the accepted "
+                                 "range (0, inf) pu")
+        fz = tuple(float(f) for f in zip_fractions)
+        if len(fz) != 3 or any(f < 0 or not math.isfinite(f) for f in fz) \
+                or abs(sum(fz) - 1) > 1e-12:
+            raise ValueError(f"{owner}: option 'zip_fractions' = {tuple(zip_fractions)!r}; "
+                             "accepted: three non-negative fractions (f_Z, f_I, f_P) summing to 1")
+        if load_model == "power":
+            fz = (0.0, 0.0, 1.0)
+
+        self.case = case
+        self.machine_model = machine
+        self.load_model = load_model
+        self.zip_fractions = fz
+        self.values = {"X_L": float(X_L), "I_max": float(I_max),
+                       "omega_o": 2 * math.pi * case.f_hz}
+        index = case.bus_index
+        self._index = index
+        self.bus_numbers = case.bus_numbers
+        for what, bus in (("ibr_bus", ibr_bus), ("ibr_adjacent_bus", ibr_adjacent_bus)):
+            if bus not in index:
+                raise ValueError(f"{owner}: option {what!r} = {bus!r} is not a bus of case "
+                                 f"{case.name!r} (buses {sorted(index)})")
+        if not any({b.from_bus, b.to_bus} == {ibr_bus, ibr_adjacent_bus} for b in case.branches):
+            raise ValueError(f"{owner}: no branch connects ibr_bus {ibr_bus} and "
+                             f"ibr_adjacent_bus {ibr_adjacent_bus}")
+        self.h, self.k = ibr_bus, ibr_adjacent_bus
+
+        # ---- devices: which generator is what
+        machine_data = dict(machine_data)
+        gen_names = [g.name for g in case.generators]
+        for nm, data in machine_data.items():
+            if nm not in gen_names:
+                raise ValueError(f"{owner}: machine data {nm!r} names no generator of case "
+                                 f"{case.name!r} (generators {gen_names})")
+            gen = case.generator(nm)
+            bus = getattr(data, "bus", gen.bus)
+            if bus not in index:
+                raise ValueError(f"{owner}: machine {nm!r}: field 'bus' = {bus!r} is not a bus "
+                                 f"of case {case.name!r} (buses {sorted(index)})")
+            if bus != gen.bus:
+                raise ValueError(f"{owner}: machine {nm!r}: field 'bus' = {bus!r} but generator "
+                                 f"{nm!r} is at bus {gen.bus}")
+        self.ibr_name: str | None = None
+        for g in case.generators:
+            if g.name in machine_data:
+                continue
+            if g.bus == ibr_bus and self.ibr_name is None:
+                self.ibr_name = g.name
+            else:
+                raise ValueError(f"{owner}: generator {g.name!r} at bus {g.bus} has no machine "
+                                 f"data and is not the IBR at bus {ibr_bus}")
+        has_ibr = self.ibr_name is not None
+        self.source = source if has_ibr else None
+        self.frame = frame if (has_ibr and source == "current") else None
+
+        # ---- power flow, network frame
+        try:
+            pf = solve_power_flow(case, tol=pf_tol)
+        except PowerFlowError as err:
+            raise PowerFlowError(
+                f"{owner}: the power flow of case {case.name!r} did not converge, so there is "
+                f"no operating point to initialise from: {err}", err.iterations,
+                err.mismatch) from err
+        theta_ref = float(np.angle(pf.v[index[ibr_bus]]))
+        rot0 = cmath.exp(-1j * theta_ref)
+        v0 = np.asarray(pf.v) * rot0
+        self._v0 = v0.copy()
+        gen_s = {g.name: complex(pf.gen_p[g.name], pf.gen_q[g.name]) for g in case.generators}
+
+        # ---- loads (per bus, aggregated)
+        s_load: dict[int, complex] = {}
+        for ld in case.loads:
+            s_load[ld.bus] = s_load.get(ld.bus, 0j) + complex(ld.p, ld.q)
+        self._load_s0 = dict(s_load)                     # base complex power, pu
+        self._load_v0 = {b: abs(v0[index[b]]) for b in s_load}
+        if load_input_bus is None:
+            load_input_bus = case.loads[0].bus if case.loads else ibr_adjacent_bus
+        if load_input_bus not in index:
+            raise ValueError(f"{owner}: option 'load_input_bus' = {load_input_bus!r} is not a "
+                             f"bus of case {case.name!r} (buses {sorted(index)})")
+        self.load_input_bus = load_input_bus
+
+        # ---- machines and their controls
+        self.devices: dict[str, Block] = {}
+        self._slots: list[_Slot] = []
+        state_names: list[str] = []
+        x0: list[float] = []
+        ex_data = exciter_data
+        governed: list[_Slot] = []
+        for nm, data in machine_data.items():
+            gen = case.generator(nm)
+            row = index[gen.bus]
+            vals = machine_values(data, machine) if not isinstance(data, Mapping) \
+                else dict(data)
+            v_t, s_g = complex(v0[row]), gen_s[nm]
+            if machine == "two-axis":
+                st, ins = two_axis_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
+                blk = build_machine(machine, nm, vals)
+                e_fd0 = ins["E_fd"]
+            else:
+                st, ins = classical_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
+                blk = build_machine(machine, nm, {**vals, "E": ins["E"]})
+                e_fd0 = float("nan")
+            self.devices[nm] = blk
+            start = len(x0)
+            x0 += [st[s] for s in blk.spec.states]
+            state_names += [f"{nm}_{s}" for s in blk.spec.states]
+            norton, a_fold = _norton(blk, np.array([st[s] for s in blk.spec.states]))
+            slot = _Slot(name=nm, bus=gen.bus, row=row, model=machine, block=blk,
+                         xs=slice(start, len(x0)), norton=norton, a_fold=a_fold,
+                         H=blk.values["H"], T_M0=ins["T_M"], E_fd0=e_fd0,
+                         out={o: j for j, o in enumerate(blk.spec.outputs)})
+            if exciters:
+                ed = ex_data.get(nm) if isinstance(ex_data, Mapping) else ex_data
+                if ed is None:
+                    raise ValueError(f"{owner}: exciters=True but no exciter data for {nm!r}")
+                ev = exciter_values(ed) if not isinstance(ed, Mapping) else dict(ed)
+                full = ieee_t1_exciter.spec().resolve(ev, owner=f"{nm}_exc")
+                v_ref = ieee_t1_setpoint(e_fd0, abs(v_t), full)
+                exc = ieee_t1_exciter(name=f"{nm}_exc", **{**ev, "V_ref": v_ref})
+                xe = exc.initial_state([abs(v_t)])
+                if abs(xe[0] - e_fd0) > 1e-9 * max(1.0, abs(e_fd0)):
+                    raise RuntimeError(f"{owner}: exciter of {nm!r} cannot hold E_fd = {e_fd0}")
+                self.devices[exc.name] = exc
+                s0 = len(x0)
+                x0 += list(xe)
+                state_names += [f"{exc.name}_{s}" for s in exc.spec.states]
+                slot.exciter, slot.xe = exc, slice(s0, len(x0))
+            if governors:
+                gd = (governor_data or {}).get(nm)
+                if gd is None:
+                    raise ValueError(f"{owner}: governors=True but no governor data for {nm!r}")
+                gov = tgov1(name=f"{nm}_gov", **dict(gd))
+                slot.P_ref0 = ins["T_M"]
+                xg = gov.initial_state([1.0, slot.P_ref0])
+                self.devices[gov.name] = gov
+                s0 = len(x0)
+                x0 += list(xg)
+                state_names += [f"{gov.name}_{s}" for s in gov.spec.states]
+                slot.governor, slot.xg = gov, slice(s0, len(x0))
+                governed.append(slot)
+            self._slots.append(slot)
+        if not self._slots:
+            raise ValueError(f"{owner}: the plant needs at least one synchronous machine")
+        self._agc: Block | None = None
+        self._xa: slice | None = None
+        if agc_on:
+            ad = dict(agc_data or {})
+            unknown = sorted(set(ad) - {"B", "T_I", "participation"})
+            if unknown:
+                raise TypeError(f"{owner}: unknown AGC data {unknown}; accepted: "
+                                "['B', 'T_I', 'participation']")
+            part = dict(ad.get("participation") or {s.name: 1.0 for s in governed})
+            missing = [s.name for s in governed if s.name not in part]
+            if missing or set(part) - {s.name for s in governed}:
+                raise ValueError(f"{owner}: AGC participation {part} must name exactly the "
+                                 f"governed machines {[s.name for s in governed]}")
+            total = sum(part.values())
+            if not total > 0:
+                raise ValueError(f"{owner}: AGC participation factors must sum to > 0")
+            bias = ad.get("B", sum(1.0 / s.governor.values["R"] for s in governed))
+            params = {"B": bias, "T_I": ad.get("T_I", AGC_T_I)}
+            params.update({f"alpha_{j + 1}": part[s.name] / total
+                           for j, s in enumerate(governed)})
+            a = agc(name="agc", n_units=len(governed), **params)
+            for j, s in enumerate(governed):
+                s.agc_output = j
+            self.devices["agc"] = a
+            s0 = len(x0)
+            x0 += list(a.initial_state([1.0]))
+            state_names += [f"agc_{s}" for s in a.spec.states]
+            self._agc, self._xa = a, slice(s0, len(x0))
+        self._h_total = sum(s.H for s in self._slots)
+
+        # ---- IBR operating point and inputs
+        row_h, row_k = index[ibr_bus], index[ibr_adjacent_bus]
+        if has_ibr:
+            s_ibr = gen_s[self.ibr_name]
+            i_ibr0 = (s_ibr / v0[row_h]).conjugate()
+            if source == "current":
+                inputs = ["i_d", "i_q"]
+                u_ibr = [i_ibr0.real, i_ibr0.imag]      # control frame = network frame at t=0
+            else:
+                inputs = ["e_d", "e_q"]
+                e0 = v0[row_h] + 1j * X_L * i_ibr0
+                u_ibr = [e0.real, e0.imag]
+                if abs(i_ibr0) > I_max:
+                    raise ValueError(f"{owner}: the IBR operating current {abs(i_ibr0):.4g} pu "
+                                     f"exceeds I_max = {I_max} pu")
+        else:
+            inputs, u_ibr, i_ibr0 = [], [], 0j
+            s_ibr = sum((gen_s[g.name] for g in case.generators if g.bus == ibr_bus), 0j)
+            i_ibr0 = (s_ibr / v0[row_h]).conjugate()
+        inputs += ["dG_load", "dB_load"]
+        self.has_ibr = has_ibr
+        self._ibr_in_service = has_ibr
+        self.operating_point = NetworkOperatingPoint(
+            bus_numbers=self.bus_numbers, v=v0, theta_ref=theta_ref, v_h=complex(v0[row_h]),
+            v_k=complex(v0[row_k]), i=complex(i_ibr0), P=float(s_ibr.real),
+            Q=float(s_ibr.imag), generation=gen_s, power_flow=pf)
+
+        # ---- outputs
+        outputs = ["v_h_d", "v_h_q", "v_k_d", "v_k_q", "i_hk_d", "i_hk_q", "v_h_mag", "P", "Q",
+                   "i_mag", "omega_g", "p_e_g", "solvable"]
+        if has_ibr and source == "current":
+            outputs += ["cos", "sin"]
+        outputs += ["i_inj_d", "i_inj_q"]
+        outputs += [f"V_{b}_{a}" for b in self.bus_numbers for a in ("d", "q")]
+        for s in self._slots:
+            outputs += [f"omega_{s.name}", f"P_{s.name}", f"Q_{s.name}", f"delta_{s.name}"]
+        outputs += ["omega_coi"]
+        self._oi = {o: j for j, o in enumerate(outputs)}
+        for s in self._slots:
+            s.oy = tuple(self._oi[f"{q}_{s.name}"] for q in ("omega", "P", "Q", "delta"))
+            s.om = tuple(s.out[q] for q in ("i_d", "i_q", "P", "Q"))
+
+        # ---- network
+        self._in_service = [True] * len(case.branches)
+        self._faults: dict[int, complex] = {}
+        self._version = 0
+        self._v_last = v0.copy()
+        self._cache_key: tuple | None = None
+        self._cache_val: tuple | None = None
+        self.events: list[tuple] = []
+        self._rebuild()
+
+        super().__init__(self._updfcn, self._outfcn, inputs=inputs, outputs=outputs,
+                         states=state_names, name=name)
+        self.x0 = np.array(x0, dtype=float)
+        self.u0 = np.array(u_ibr + [0.0, 0.0], dtype=float)
+        dx = self._evaluate(self.x0, self.u0)[0]
+        self.residual = float(np.max(np.abs(dx))) if dx.size else 0.0
+        if not self.residual < EQUILIBRIUM_TOL:
+            worst = int(np.argmax(np.abs(dx)))
+            raise RuntimeError(f"{owner}: no equilibrium at the power-flow point; max |dx/dt| "
+                               f"= {self.residual:.3g} at state {state_names[worst]!r}")
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def traces(self) -> dict[str, Any]:
+        """Traces of the device blocks, by device name."""
+        return {nm: blk.trace for nm, blk in self.devices.items()}
+
+    @property
+    def machines(self) -> tuple[str, ...]:
+        """Machine names, in state order."""
+        return tuple(s.name for s in self._slots)
+
+    @property
+    def ybus(self) -> sps.csr_matrix:
+        """Admittance matrix of the branches in service (no loads, faults or devices)."""
+        return self._topo.ybus.copy()
+
+    def shunt_admittance(self) -> dict[int, complex]:
+        """Shunt admittance folded at each bus for loads and faults, by bus number."""
+        out: dict[int, complex] = {}
+        for b in self._index:
+            y = self._load_fold(b) + self._faults.get(b, 0j)
+            if y != 0:
+                out[b] = y
+        return out
+
+    def initial_state(self, u: Sequence[float] | None = None) -> np.ndarray:
+        """Equilibrium state from the power flow (independent of ``u``)."""
+        return self.x0.copy()
+
+    def evaluate(self, x: Sequence[float], u: Sequence[float] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Right-hand side and outputs at ``(x, u)`` (default input ``u0``)."""
+        x = np.asarray(x, float)
+        u = self.u0 if u is None else np.asarray(u, float)
+        dx, y, _ = self._evaluate(x, u)
+        return dx.copy(), y.copy()
+
+    def outputs_dict(self, x: Sequence[float] | None = None,
+                     u: Sequence[float] | None = None) -> dict[str, float]:
+        """Named outputs at ``(x, u)`` (defaults: the operating point)."""
+        y = self.evaluate(self.x0 if x is None else x, u)[1]
+        return dict(zip(self.output_labels, y, strict=True))
+
+    def network_solution(self, x: Sequence[float] | None = None,
+                         u: Sequence[float] | None = None) -> NetworkSolution:
+        """The network solution at ``(x, u)`` (defaults: the operating point)."""
+        x = self.x0 if x is None else np.asarray(x, float)
+        u = self.u0 if u is None else np.asarray(u, float)
+        return self._evaluate(x, u)[2]
+
+    def state_jacobian(self, x: Sequence[float] | None = None, u: Sequence[float] | None = None,
+                       step: float = 1e-6) -> np.ndarray:
+        """:math:`\\partial f/\\partial x` by central differences (step ``step*max(1,|x_i|)``)."""
+        x = np.array(self.x0 if x is None else x, float)
+        u = self.u0 if u is None else np.asarray(u, float)
+        n = x.size
+        A = np.empty((n, n))
+        for j in range(n):
+            hj = step * max(1.0, abs(x[j]))
+            xp, xm = x.copy(), x.copy()
+            xp[j] += hj
+            xm[j] -= hj
+            A[:, j] = (self._evaluate(xp, u)[0] - self._evaluate(xm, u)[0]) / (2 * hj)
+        return A
+
+    # ------------------------------------------------------------------ events
+    def apply_load_change(self, bus: int, scale: float | None = None, dp: float | None = None,
+                          dq: float | None = None, *, x: Sequence[float] | None = None,
+                          u: Sequence[float] | None = None) -> None:
+        """Change the load at ``bus``.
+
+        ``scale`` multiplies the load (its admittance for ``load_model="impedance"``, its
+        base power :math:`S_0` otherwise).  ``dp``, ``dq`` add a load :math:`\\Delta P +
+        \\jmath\\Delta Q` (pu, consumed): with constant-impedance loads it is converted to the
+        admittance :math:`\\Delta y = (\\Delta P - \\jmath\\Delta Q)/|V_{pre}|^2` at the
+        pre-event voltage, the voltage of the network solution at ``(x, u)`` -- the driver
+        passes the state at the end of the previous segment -- or, without ``x``, the
+        operating-point voltage; the added load draws exactly :math:`\\Delta S` at that
+        voltage.  With ``"power"``/``"zip"`` loads it is added to :math:`S_0` directly.
+        ``scale`` is applied first.  A bus without a load accepts ``dp``/``dq`` only.
+        """
+        self._check_bus(bus, "apply_load_change")
+        if scale is None and dp is None and dq is None:
+            raise ValueError("apply_load_change: give scale, dp or dq")
+        if scale is not None:
+            if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
+                raise ValueError(f"apply_load_change: scale = {scale!r}; accepted: a finite "
+                                 "number >= 0")
+            if bus not in self._load_s0:
+                raise ValueError(f"apply_load_change: bus {bus} has no load to scale (loads at "
+                                 f"buses {sorted(self._load_s0)})")
+        ds = complex(dp or 0.0, dq or 0.0)
+        if not (math.isfinite(ds.real) and math.isfinite(ds.imag)):
+            raise ValueError(f"apply_load_change: dp, dq must be finite, got {dp!r}, {dq!r}")
+        row = self._index[bus]
+        if ds != 0 and self.load_model == "impedance":
+            if x is None:
+                v_pre = abs(self._v0[row])
+            else:
+                v_pre = abs(self.network_solution(x, u).v[row])
+            if v_pre < 1e-6:
+                raise ValueError(f"apply_load_change: pre-event voltage at bus {bus} is "
+                                 f"{v_pre:.3g} pu; cannot convert a power to an admittance")
+            ds = ds * (abs(self._v0[row]) / v_pre) ** 2   # same admittance, held at V0 scale
+        if bus not in self._load_s0:
+            self._load_s0[bus] = 0j
+            self._load_v0[bus] = abs(self._v0[row])
+        if scale is not None:
+            self._load_s0[bus] *= scale
+        self._load_s0[bus] += ds
+        self.events.append(("load", bus, scale, dp, dq))
+        self._rebuild()
+
+    def apply_fault(self, bus: int, r: float, x: float) -> None:
+        """Apply a shunt fault of impedance ``r + jx`` (pu) at ``bus`` (replaces one there)."""
+        self._check_bus(bus, "apply_fault")
+        z = complex(r, x)
+        if not (math.isfinite(r) and math.isfinite(x) and r >= 0 and abs(z) > 0):
+            raise ValueError(f"apply_fault: fault impedance r = {r!r}, x = {x!r}; accepted: "
+                             "finite, r >= 0, |r + jx| > 0 (use a small value for a bolted "
+                             "fault)")
+        self._faults[bus] = 1 / z
+        self.events.append(("fault", bus, r, x))
+        self._rebuild()
+
+    def clear_fault(self, bus: int) -> None:
+        """Remove the fault at ``bus``."""
+        self._check_bus(bus, "clear_fault")
+        if bus not in self._faults:
+            raise ValueError(f"clear_fault: no fault at bus {bus} (faults at "
+                             f"{sorted(self._faults)})")
+        del self._faults[bus]
+        self.events.append(("clear", bus))
+        self._rebuild()
+
+    def trip_branch(self, from_bus: int, to_bus: int) -> None:
+        """Take out of service the first in-service branch between the two buses.
+
+        Raises ``ValueError`` if there is none, or if the trip would split the network (the
+        state is then left unchanged).
+        """
+        for b in (from_bus, to_bus):
+            self._check_bus(b, "trip_branch")
+        for j, br in enumerate(self.case.branches):
+            if self._in_service[j] and {br.from_bus, br.to_bus} == {from_bus, to_bus}:
+                self._in_service[j] = False
+                try:
+                    self._rebuild()
+                except ValueError as err:
+                    self._in_service[j] = True
+                    self._rebuild()
+                    raise ValueError(f"trip_branch({from_bus}, {to_bus}): the remaining "
+                                     f"network would not be connected: {err}") from err
+                self.events.append(("trip_branch", from_bus, to_bus))
+                return
+        raise ValueError(f"trip_branch: no branch in service between buses {from_bus} and "
+                         f"{to_bus}")
+
+    def trip_generator(self, name: str) -> None:
+        """Disconnect a machine or the IBR.
+
+        A tripped machine injects nothing; its states and those of its exciter and governor
+        are frozen (zero derivative) and it leaves the CoI average; the AGC keeps the
+        participation factors of the other units.  A tripped IBR injects no current.
+        """
+        names = [s.name for s in self._slots] + ([self.ibr_name] if self.has_ibr else [])
+        if name not in names:
+            raise ValueError(f"trip_generator: unknown generator {name!r} (devices {names})")
+        if name == self.ibr_name:
+            if not self._ibr_in_service:
+                raise ValueError(f"trip_generator: {name!r} is already out of service")
+            self._ibr_in_service = False
+        else:
+            slot = next(s for s in self._slots if s.name == name)
+            if not slot.in_service:
+                raise ValueError(f"trip_generator: {name!r} is already out of service")
+            if sum(s.in_service for s in self._slots) == 1:
+                raise ValueError(f"trip_generator: {name!r} is the last machine in service")
+            slot.in_service = False
+            self._h_total = sum(s.H for s in self._slots if s.in_service)
+        self.events.append(("trip_generator", name))
+        self._rebuild()
+
+    def reset(self) -> None:
+        """Restore the pre-event network: loads, branches, faults and devices."""
+        self._in_service = [True] * len(self.case.branches)
+        self._faults.clear()
+        self._load_s0 = {}
+        for ld in self.case.loads:
+            self._load_s0[ld.bus] = self._load_s0.get(ld.bus, 0j) + complex(ld.p, ld.q)
+        self._load_v0 = {b: abs(self._v0[self._index[b]]) for b in self._load_s0}
+        for s in self._slots:
+            s.in_service = True
+        self._ibr_in_service = self.has_ibr
+        self._h_total = sum(s.H for s in self._slots)
+        self._v_last = self._v0.copy()
+        self.events.clear()
+        self._rebuild()
+
+    # ------------------------------------------------------------------ network build
+    def _check_bus(self, bus: int, where: str) -> None:
+        if bus not in self._index:
+            raise ValueError(f"{where}: bus {bus!r} is not a bus of case {self.case.name!r} "
+                             f"(buses {sorted(self._index)})")
+
+    def _load_fold(self, bus: int) -> complex:
+        """Admittance folded into the matrix for the load at ``bus``."""
+        s0 = self._load_s0.get(bus, 0j)
+        return s0.conjugate() / self._load_v0[bus] ** 2 if bus in self._load_s0 else 0j
+
+    def _rebuild(self) -> None:
+        case = self.case
+        active = tuple(j for j, on in enumerate(self._in_service) if on)
+        if len(active) == len(case.branches):
+            sub = case
+        else:
+            sub = replace(case, branches=[case.branches[j] for j in active])  # validates
+        ybus, _ = build_ybus(sub)
+        nb = len(self.bus_numbers)
+        shunt = np.zeros(nb, dtype=complex)
+        for b in self._load_s0:
+            shunt[self._index[b]] += self._load_fold(b)
+        for b, y in self._faults.items():
+            shunt[self._index[b]] += y
+        ports: list[int] = []
+
+        def port(row: int) -> int:
+            if row not in ports:
+                ports.append(row)
+            return ports.index(row)
+
+        machine_port = {}
+        for s in self._slots:
+            if s.in_service:
+                shunt[s.row] -= s.a_fold
+                machine_port[s.name] = port(s.row)
+        ibr_port = port(self._index[self.h]) if self.has_ibr else -1
+        load_port = port(self._index[self.load_input_bus])
+        nl_loads = []
+        if self.load_model != "impedance":
+            for b, s0 in self._load_s0.items():
+                row = self._index[b]
+                nl_loads.append((port(row), s0, self._load_v0[b], self._load_fold(b)))
+        A = (ybus + sps.diags(shunt)).tocsc()
+        try:
+            lu = splu(A)
+        except RuntimeError as err:
+            raise ValueError(f"network matrix is singular: {err}") from err
+        rows = np.array(ports, dtype=int)
+        E = np.zeros((nb, rows.size), dtype=complex)
+        E[rows, np.arange(rows.size)] = 1.0
+        W = lu.solve(E)
+        if not np.all(np.isfinite(W)):
+            raise ValueError("network matrix is singular (non-finite solution)")
+        # branch h-k current at the h end, summed over parallel branches in service
+        c_h = c_k = 0j
+        from etadesign.network.ybus import branch_admittances
+        ba = branch_admittances(sub, self._index)
+        rh, rk = self._index[self.h], self._index[self.k]
+        for j in range(ba.f.size):
+            if ba.f[j] == rh and ba.t[j] == rk:
+                c_h += ba.yff[j]
+                c_k += ba.yft[j]
+            elif ba.f[j] == rk and ba.t[j] == rh:
+                c_h += ba.ytt[j]
+                c_k += ba.ytf[j]
+        self._version += 1
+        self._topo = _Topology(ybus=ybus, shunt=shunt, ports=rows, W=W,
+                               Wr=_real_matrix(W[rows, :]), machine_port=machine_port,
+                               ibr_port=ibr_port, load_port=load_port, nl_loads=nl_loads,
+                               c_hk=(c_h, c_k), version=self._version,
+                               eye=np.eye(2 * rows.size), branches=active)
+        self._cache_key = None
+
+    # ------------------------------------------------------------------ network solve
+    def _solve(self, x: np.ndarray, u: np.ndarray) -> tuple:
+        """Port problem and bus voltages; returns (v, i_ibr, iterations, residual)."""
+        topo = self._topo
+        n2 = 2 * topo.ports.size
+        c = np.zeros(n2)
+        D = np.zeros((n2, n2))
+        for s in self._slots:
+            if not s.in_service:
+                continue
+            k = 2 * topo.machine_port[s.name]
+            i0d, i0q, g11, g12, g21, g22 = s.norton(x[s.xs])
+            ar, ai = s.a_fold.real, s.a_fold.imag
+            c[k] += i0d
+            c[k + 1] += i0q
+            D[k, k] += g11 - ar
+            D[k, k + 1] += g12 + ai
+            D[k + 1, k] += g21 - ai
+            D[k + 1, k + 1] += g22 - ar
+        kl = 2 * topo.load_port
+        dg, db = u[-2], u[-1]
+        if dg or db:
+            D[kl, kl] -= dg
+            D[kl, kl + 1] += db
+            D[kl + 1, kl] -= db
+            D[kl + 1, kl + 1] -= dg
+        kh = 2 * topo.ibr_port
+        ibr_on = self._ibr_in_service
+        aligned = ibr_on and self.source == "current" and self.frame == "voltage"
+        loads = bool(topo.nl_loads)
+        guess = self._v_last[topo.ports]
+        z = np.empty(n2)
+        z[0::2], z[1::2] = guess.real, guess.imag
+        i_ibr = 0j
+        if ibr_on and self.source == "current" and not aligned:
+            i_ibr = complex(u[0], u[1])
+            c[kh] += i_ibr.real
+            c[kh + 1] += i_ibr.imag
+        if ibr_on and self.source == "voltage":
+            y_l = 1 / (1j * self.values["X_L"])
+            e = complex(u[0], u[1])
+            c_u, D_u = c.copy(), D.copy()
+            c_u[kh] += (e * y_l).real
+            c_u[kh + 1] += (e * y_l).imag
+            D_u[kh:kh + 2, kh:kh + 2] -= _real_block(y_l)
+            z, it, res, jn = self._port_newton(z, c_u, D_u, u, False, loads)
+            i_ibr = (e - complex(z[kh], z[kh + 1])) * y_l
+            if abs(i_ibr) > self.values["I_max"]:
+                # REGFM_A1 limit: the same angle, magnitude I_max, injected as a current
+                i_ibr *= self.values["I_max"] / abs(i_ibr)
+                c[kh] += i_ibr.real
+                c[kh + 1] += i_ibr.imag
+                z, it2, res, jn = self._port_newton(z, c, D, u, False, loads)
+                it += it2
+            else:
+                c, D = c_u, D_u
+        else:
+            z, it, res, jn = self._port_newton(z, c, D, u, aligned, loads)
+            if aligned:
+                vh = complex(z[kh], z[kh + 1])
+                i_ibr = complex(u[0], u[1]) * vh / math.sqrt(abs(vh) ** 2 + EPS2)
+        j_r = c + D @ z + jn
+        v = topo.W @ (j_r[0::2] + 1j * j_r[1::2])
+        return v, i_ibr, it, res
+
+    def _nonlinear(self, z: np.ndarray, u: np.ndarray, aligned: bool
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        topo = self._topo
+        n2 = z.size
+        jn = np.zeros(n2)
+        Dn = np.zeros((n2, n2))
+        if aligned:
+            k = 2 * topo.ibr_port
+            V = complex(z[k], z[k + 1])
+            r = math.sqrt(V.real**2 + V.imag**2 + EPS2)
+            ic = complex(u[0], u[1])
+            J = ic * V / r
+            jn[k], jn[k + 1] = J.real, J.imag
+            col = ic * V / r**3
+            Dn[k:k + 2, k:k + 2] += _real_block(ic / r) - np.outer([col.real, col.imag],
+                                                                   [V.real, V.imag])
+        if topo.nl_loads:
+            f_z, f_i, f_p = self.zip_fractions
+            for p, s0, v0, y0 in topo.nl_loads:
+                k = 2 * p
+                V = complex(z[k], z[k + 1])
+                r = math.sqrt(V.real**2 + V.imag**2 + EPS2)
+                sc = s0.conjugate()
+                if r >= V_BREAK:
+                    pp, dpp = 1 / r**2, -2 / r**3
+                else:
+                    pp, dpp = 1 / V_BREAK**2, 0.0
+                hval = sc * (f_z / v0**2 + f_i / (v0 * r) + f_p * pp)
+                dh = sc * (-f_i / (v0 * r**2) + f_p * dpp)
+                J = (y0 - hval) * V
+                jn[k] += J.real
+                jn[k + 1] += J.imag
+                col = V * dh / r
+                Dn[k:k + 2, k:k + 2] += _real_block(y0 - hval) - np.outer(
+                    [col.real, col.imag], [V.real, V.imag])
+        return jn, Dn
+
+    def _port_newton(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,
+                     aligned: bool, loads: bool) -> tuple[np.ndarray, int, float, np.ndarray]:
+        """Solve z = Wr (c + D z + n(z)) for the port voltages (real form).
+
+        Real-linear problem (no nonlinear injection): one direct solve.  Otherwise Newton
+        with the analytic Jacobian and step halving, from the previous solution, to
+        ``NETWORK_TOL``, plus one polishing step when it still reduces the residual.
+        """
+        Wr = self._topo.Wr
+        n2 = z.size
+        eye = self._topo.eye
+        if not (aligned or loads):
+            z = np.linalg.solve(eye - Wr @ D, Wr @ c)
+            res = float(np.max(np.abs(z - Wr @ (c + D @ z)))) if n2 else 0.0
+            return z, 0, res, np.zeros(n2)
+        jn, Dn = self._nonlinear(z, u, aligned)
+        F = z - Wr @ (c + D @ z + jn)
+        err = float(np.max(np.abs(F)))
+        it = 0
+        polish = True
+        while (err > NETWORK_TOL or polish) and it < _MAX_NEWTON:
+            if err <= NETWORK_TOL:
+                polish = False
+                if err < 1e-15:
+                    break
+            it += 1
+            try:
+                dz = np.linalg.solve(eye - Wr @ (D + Dn), -F)
+            except np.linalg.LinAlgError:
+                break
+            t = 1.0
+            for _ in range(12):
+                z_new = z + t * dz
+                jn_new, Dn_new = self._nonlinear(z_new, u, aligned)
+                F_new = z_new - Wr @ (c + D @ z_new + jn_new)
+                err_new = float(np.max(np.abs(F_new)))
+                if err_new < err:
+                    break
+                t *= 0.5
+            if not err_new < err:
+                break
+            z, jn, Dn, F, err = z_new, jn_new, Dn_new, F_new, err_new
+        return z, it, err, jn
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluate(self, x: np.ndarray, u: np.ndarray) -> tuple:
+        key = (self._version, x.tobytes(), u.tobytes())
+        if key == self._cache_key:
+            return self._cache_val
+        v, i_ibr, it, res = self._solve(x, u)
+        converged = res <= NETWORK_TOL
+        if converged:
+            self._v_last = v
+        topo = self._topo
+        oi = self._oi
+        dx = np.zeros(x.size)
+        y = np.zeros(len(oi))
+        # AGC outputs (state only)
+        w_coi_num = 0.0
+        for s in self._slots:
+            if s.in_service:
+                w_coi_num += s.H * x[s.xs][1]
+        w_coi = w_coi_num / self._h_total
+        y_agc = None
+        if self._agc is not None:
+            xa = x[self._xa]
+            y_agc = self._agc.outfcn(0.0, xa, [w_coi], None)
+            dx[self._xa] = self._agc.updfcn(0.0, xa, [w_coi], None)
+        currents: dict[str, complex] = {}
+        p_e_total = 0.0
+        i_dev_h = 0j
+        for s in self._slots:
+            xm = x[s.xs]
+            w_m = xm[1]
+            jw, jp, jq, jd = s.oy
+            if not s.in_service:
+                y[jw] = w_m
+                y[jd] = xm[0]
+                continue
+            vb = v[s.row]
+            t_m = s.T_M0
+            if s.governor is not None:
+                p_ref = s.P_ref0 + (y_agc[s.agc_output] if s.agc_output >= 0 else 0.0)
+                ug = [w_m, p_ref]
+                xg = x[s.xg]
+                t_m = s.governor.outfcn(0.0, xg, ug, None)[0]
+                dx[s.xg] = s.governor.updfcn(0.0, xg, ug, None)
+            if s.model == "two-axis":
+                e_fd = s.E_fd0
+                if s.exciter is not None:
+                    xe = x[s.xe]
+                    ue = [abs(vb)]
+                    e_fd = xe[0]
+                    dx[s.xe] = s.exciter.updfcn(0.0, xe, ue, None)
+                um = [vb.real, vb.imag, t_m, e_fd]
+            else:
+                um = [vb.real, vb.imag, t_m]
+            ym = s.block.outfcn(0.0, xm, um, None)
+            dx[s.xs] = s.block.updfcn(0.0, xm, um, None)
+            ki, kq, kp, kr = s.om
+            i_s = complex(ym[ki], ym[kq])
+            currents[s.name] = i_s
+            if s.bus == self.h:
+                i_dev_h += i_s
+            p_e_total += ym[kp]
+            y[jw] = w_m
+            y[jp] = ym[kp]
+            y[jq] = ym[kr]
+            y[jd] = xm[0]
+        # IBR current and control frame
+        rh = self._index[self.h]
+        vh = v[rh]
+        rot = 1 + 0j
+        if self.has_ibr:
+            if self.source == "current" and self.frame == "voltage":
+                rot = vh / math.sqrt(abs(vh) ** 2 + EPS2)
+            i_dev_h += i_ibr
+        vk = v[self._index[self.k]]
+        i_hk = topo.c_hk[0] * vh + topo.c_hk[1] * vk
+        s_h = vh * i_dev_h.conjugate()
+        y[oi["v_h_d"]], y[oi["v_h_q"]] = vh.real, vh.imag
+        y[oi["v_k_d"]], y[oi["v_k_q"]] = vk.real, vk.imag
+        y[oi["i_hk_d"]], y[oi["i_hk_q"]] = i_hk.real, i_hk.imag
+        y[oi["v_h_mag"]] = abs(vh)
+        y[oi["P"]], y[oi["Q"]] = s_h.real, s_h.imag
+        y[oi["i_mag"]] = abs(i_dev_h)
+        y[oi["omega_g"]] = w_coi
+        y[oi["p_e_g"]] = p_e_total
+        y[oi["solvable"]] = 1.0 if (converged and abs(vh) > 1e-6) else 0.0
+        if "cos" in oi:
+            y[oi["cos"]], y[oi["sin"]] = rot.real, rot.imag
+        y[oi["i_inj_d"]], y[oi["i_inj_q"]] = i_dev_h.real, i_dev_h.imag
+        j0 = oi[f"V_{self.bus_numbers[0]}_d"]
+        y[j0:j0 + 2 * v.size:2] = v.real
+        y[j0 + 1:j0 + 2 * v.size:2] = v.imag
+        y[oi["omega_coi"]] = w_coi
+        sol = NetworkSolution(v=v.copy(), machine_currents=currents, ibr_current=i_ibr,
+                              rotation=rot, converged=bool(converged), iterations=it,
+                              residual=float(res))
+        self._cache_key = key
+        self._cache_val = (dx, y, sol)
+        return self._cache_val
+
+    def _updfcn(self, t: float, x: np.ndarray, u: np.ndarray, params: Any) -> np.ndarray:
+        return self._evaluate(np.asarray(x, float), np.asarray(u, float))[0]
+
+    def _outfcn(self, t: float, x: np.ndarray, u: np.ndarray, params: Any) -> np.ndarray:
+        return self._evaluate(np.asarray(x, float), np.asarray(u, float))[1]
+
+
+# --------------------------------------------------------------------------- helpers
+def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, float]:
+    """Validated machine parameters (defaults filled) for the initial-condition formulas."""
+    from blocks.machines import classical_machine, two_axis_machine
+    fac = two_axis_machine if model == "two-axis" else classical_machine
+    vals = dict(values)
+    if model == "classical":
+        vals.setdefault("E", 1.0)
+    return fac.spec().resolve(vals, owner=owner)
+
+
+def _norton(blk: Block, x0: np.ndarray) -> tuple[Any, complex]:
+    """Affine current law i = i0(x) + G(x) v of a machine block, from its trace.
+
+    Returns a function ``x -> [i0_d, i0_q, G11, G12, G21, G22]`` and the complex-linear part
+    ``a`` of ``G`` at ``x0`` (folded into the network matrix; the remainder ``G - a`` is
+    applied as an injection, so the split is exact whatever ``a``).
+    """
+    tr = blk.trace
+    names_u = list(blk.spec.inputs)
+    vd, vq = tr.u[names_u.index("v_d")], tr.u[names_u.index("v_q")]
+    outs = list(blk.spec.outputs)
+    g = [tr.g[outs.index("i_d")], tr.g[outs.index("i_q")]]
+    G = [sp.diff(e, v) for e in g for v in (vd, vq)]
+    for e in G:
+        for v in (vd, vq):
+            d2 = sp.diff(e, v)
+            if d2 != 0 and sp.simplify(d2) != 0:
+                raise ValueError(f"{blk.name}: stator current is not affine in the terminal "
+                                 "voltage; the network solution needs an affine law")
+    for other in tr.u:
+        if other in (vd, vq):
+            continue
+        if any(sp.diff(e, other) != 0 for e in g):
+            raise ValueError(f"{blk.name}: stator current depends on input {other}")
+    i0 = [e.subs({vd: 0, vq: 0}) for e in g]
+    fn = sp.lambdify([tr.x], i0 + G, modules="math", cse=True)
+    val = fn(x0)
+    a = complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
+
+    def norton(x: np.ndarray) -> list[float]:
+        return fn(x)
+
+    return norton, a
+
+
+def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any = None,
+                  governor_data: Mapping[str, Mapping[str, float]] | None = None,
+                  agc_data: Mapping[str, Any] | None = None, *, frame: str = "voltage",
+                  source: str = "current", machine: str = "two-axis",
+                  exciters: bool | None = None, governors: bool = True,
+                  agc: bool | None = None, load_model: str = "impedance",
+                  zip_fractions: Sequence[float] = (1 / 3, 1 / 3, 1 / 3), ibr_bus: int = 2,
+                  ibr_adjacent_bus: int = 7, load_input_bus: int | None = None,
+                  X_L: float = 0.15, I_max: float = 2.4, name: str = "plant") -> NetworkPlant:
+    """Build the full-network plant of a case (module docstring).
+
+    Parameters
+    ----------
+    case : Case
+        Network, loads and generators; solved by :func:`etadesign.network.solve_power_flow`
+        for the operating point.
+    machine_data : mapping
+        Generator name -> :class:`etadesign.cases.MachineData` (or a dict of block
+        parameters).  Every generator needs an entry except the IBR: the one generator at
+        ``ibr_bus`` without machine data.
+    exciter_data : ExciterData or mapping, optional
+        One record for every machine, or name -> record.
+    governor_data : mapping, optional
+        Name -> TGOV1 parameters on the system base (see
+        :func:`blocks.governors.tgov1_values`); needed with ``governors=True``.
+    agc_data : mapping, optional
+        ``B`` (frequency bias, default the sum of 1/R of the governed units), ``T_I``
+        (default :data:`blocks.governors.AGC_T_I`), ``participation`` (name -> factor,
+        normalised; default equal).
+    frame : {"voltage", "fixed"}
+        Control frame of a current-source IBR (ideal PLL, or fixed at the initial angle).
+    source : {"current", "voltage"}
+        IBR interface: current source (inputs ``i_d``, ``i_q``) or voltage source behind
+        ``X_L`` with the current limit ``I_max`` (inputs ``e_d``, ``e_q``).
+    machine : {"two-axis", "classical"}
+        Machine model of every machine.
+    exciters : bool, optional
+        IEEE Type-1 exciters on every machine; default True for the two-axis model and False
+        for the classical one (which has no field winding; True with it is an error).
+    governors : bool
+        TGOV1 on every machine.
+    agc : bool, optional
+        Integral AGC on the CoI frequency acting on the governors; default ``governors``.
+    load_model : {"impedance", "power", "zip"}
+        Dynamic load model (module docstring); ``zip_fractions`` for ``"zip"``.
+    ibr_bus, ibr_adjacent_bus : int
+        Buses h and k of the interface (the frame is turned so that v_h has angle 0).
+    load_input_bus : int, optional
+        Bus of the ``dG_load``, ``dB_load`` inputs (default: the first load's bus).
+    X_L, I_max : float
+        Coupling reactance and current limit of a voltage-source IBR, pu.
+    name : str
+        System name.
+
+    Returns
+    -------
+    NetworkPlant
+        Inputs ``i_d, i_q`` (or ``e_d, e_q``; none without an IBR), ``dG_load``,
+        ``dB_load``.  Outputs ``v_h_d, v_h_q, v_k_d, v_k_q, i_hk_d, i_hk_q`` (branch h-k
+        current at h), ``v_h_mag, P, Q, i_mag`` (injection at h), ``omega_g`` (= CoI speed),
+        ``p_e_g`` (total machine power), ``solvable``, ``cos, sin`` (current source),
+        ``i_inj_d, i_inj_q`` (device injection at h), ``V_<bus>_d, V_<bus>_q``,
+        ``omega_<G>, P_<G>, Q_<G>, delta_<G>`` and ``omega_coi``.
+
+    Raises
+    ------
+    ValueError
+        Unknown option, unknown bus, a generator without a model, bad device data (e.g.
+        H <= 0), a missing exciter/governor record.
+    PowerFlowError
+        If the power flow does not converge.
+    """
+    return NetworkPlant(case, machine_data, exciter_data, governor_data, agc_data,
+                        frame=frame, source=source, machine=machine, exciters=exciters,
+                        governors=governors, agc_on=agc, load_model=load_model,
+                        zip_fractions=zip_fractions, ibr_bus=ibr_bus,
+                        ibr_adjacent_bus=ibr_adjacent_bus, load_input_bus=load_input_bus,
+                        X_L=X_L, I_max=I_max, name=name)
