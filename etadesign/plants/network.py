@@ -421,11 +421,11 @@ class NetworkPlant(ct.NonlinearIOSystem):
             v_t, s_g = complex(v0[row]), gen_s[nm]
             if machine == "two-axis":
                 st, ins = two_axis_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
-                blk = build_machine(machine, nm, vals)
+                blk = _cached(build_machine, machine, nm, vals)
                 e_fd0 = ins["E_fd"]
             else:
                 st, ins = classical_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
-                blk = build_machine(machine, nm, {**vals, "E": ins["E"]})
+                blk = _cached(build_machine, machine, nm, {**vals, "E": ins["E"]})
                 e_fd0 = float("nan")
             self.devices[nm] = blk
             start = len(x0)
@@ -443,7 +443,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 ev = exciter_values(ed) if not isinstance(ed, Mapping) else dict(ed)
                 full = ieee_t1_exciter.spec().resolve(ev, owner=f"{nm}_exc")
                 v_ref = ieee_t1_setpoint(e_fd0, abs(v_t), full)
-                exc = ieee_t1_exciter(name=f"{nm}_exc", **{**ev, "V_ref": v_ref})
+                exc = _cached(_build, ieee_t1_exciter, f"{nm}_exc", {**ev, "V_ref": v_ref})
                 xe = exc.initial_state([abs(v_t)])
                 if abs(xe[0] - e_fd0) > 1e-9 * max(1.0, abs(e_fd0)):
                     raise RuntimeError(f"{owner}: exciter of {nm!r} cannot hold E_fd = {e_fd0}")
@@ -456,7 +456,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 gd = (governor_data or {}).get(nm)
                 if gd is None:
                     raise ValueError(f"{owner}: governors=True but no governor data for {nm!r}")
-                gov = tgov1(name=f"{nm}_gov", **dict(gd))
+                gov = _cached(_build, tgov1, f"{nm}_gov", dict(gd))
                 slot.P_ref0 = ins["T_M"]
                 xg = gov.initial_state([1.0, slot.P_ref0])
                 self.devices[gov.name] = gov
@@ -488,7 +488,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             params = {"B": bias, "T_I": ad.get("T_I", AGC_T_I)}
             params.update({f"alpha_{j + 1}": part[s.name] / total
                            for j, s in enumerate(governed)})
-            a = agc(name="agc", n_units=len(governed), **params)
+            a = _cached(_build, agc, "agc", {"n_units": len(governed), **params})
             for j, s in enumerate(governed):
                 s.agc_output = j
             self.devices["agc"] = a
@@ -1088,6 +1088,29 @@ class NetworkPlant(ct.NonlinearIOSystem):
 
 
 # --------------------------------------------------------------------------- helpers
+#: Device blocks by (builder, kind, name, parameter values).  A block is a stateless
+#: function of (x, u) once built, so plants with the same device data share it; this saves
+#: the symbolic tracing and lambdification (a quarter of a second per block) on every rebuild.
+_BLOCK_CACHE: dict[tuple, Block] = {}
+_BLOCK_CACHE_SIZE = 256
+
+
+def _build(factory_fn: Any, name: str, values: Mapping[str, Any]) -> Block:
+    return factory_fn(name=name, **values)
+
+
+def _cached(builder: Any, kind: Any, name: str, values: Mapping[str, Any]) -> Block:
+    key = (builder.__name__, getattr(kind, "__name__", kind), name,
+           tuple(sorted((k, float(v)) for k, v in values.items())))
+    blk = _BLOCK_CACHE.get(key)
+    if blk is None:
+        blk = builder(kind, name, values)
+        if len(_BLOCK_CACHE) >= _BLOCK_CACHE_SIZE:
+            _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
+        _BLOCK_CACHE[key] = blk
+    return blk
+
+
 def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, float]:
     """Validated machine parameters (defaults filled) for the initial-condition formulas."""
     from blocks.machines import classical_machine, two_axis_machine
@@ -1105,6 +1128,11 @@ def _norton(blk: Block, x0: np.ndarray) -> tuple[Any, complex]:
     ``a`` of ``G`` at ``x0`` (folded into the network matrix; the remainder ``G - a`` is
     applied as an injection, so the split is exact whatever ``a``).
     """
+    cached = getattr(blk, "_network_norton", None)
+    if cached is not None:
+        fn = cached
+        val = fn(x0)
+        return fn, complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
     tr = blk.trace
     names_u = list(blk.spec.inputs)
     vd, vq = tr.u[names_u.index("v_d")], tr.u[names_u.index("v_q")]
@@ -1124,13 +1152,9 @@ def _norton(blk: Block, x0: np.ndarray) -> tuple[Any, complex]:
             raise ValueError(f"{blk.name}: stator current depends on input {other}")
     i0 = [e.subs({vd: 0, vq: 0}) for e in g]
     fn = sp.lambdify([tr.x], i0 + G, modules="math", cse=True)
+    blk._network_norton = fn
     val = fn(x0)
-    a = complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
-
-    def norton(x: np.ndarray) -> list[float]:
-        return fn(x)
-
-    return norton, a
+    return fn, complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
 
 
 def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any = None,
