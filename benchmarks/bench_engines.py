@@ -11,8 +11,8 @@ output grid, in one process:
   differences); right-hand-side calls are counted by wrapping ``sys._rhs``;
 * ``fast``: :func:`etadesign.fast.compile.compile_system` once, then
   :func:`etadesign.fast.integrate.integrate_piecewise` with LSODA, BDF and
-  Radau on the analytic Jacobian, and the fixed-step trapezoidal method
-  (dt = 1 ms).
+  Radau (``solve_ivp``) and LSODA through ``odeint``, all on the analytic
+  Jacobian, and the fixed-step trapezoidal method (dt = 1 ms).
 
 Each configuration runs ``--repeats`` times; the median wall time is
 reported.  Accuracy: ``max_abs_diff`` is the largest difference of any
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for method in ("LSODA", "BDF"):
         results.append(("python-control", method,
                         median_run(lambda m=method: run_python_control(cl, m, t_end), rep_pc)))
-    for method in ("LSODA", "BDF", "Radau", "trapezoid"):
+    for method in ("LSODA", "BDF", "Radau", "odeint", "trapezoid"):
         results.append(("fast", method,
                         median_run(lambda m=method: run_fast(fs, cl, m, t_end), rep_fast)))
 
@@ -209,6 +209,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     base = rows[0]["wall_s_median"]
     for r in rows:
         jac = "-" if r["jac_evals"] is None else str(r["jac_evals"])
+        if r["engine"] == "python-control":
+            jac = "fd"
         lu = "-" if r["lu"] is None else str(r["lu"])
         print(f"{r['engine']:<15}{r['method']:<11}{r['wall_s_median']:>9.3f}"
               f"{base / r['wall_s_median']:>8.1f}{r['rhs_evals']:>8}{jac:>6}{lu:>6}"

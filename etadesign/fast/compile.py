@@ -83,9 +83,11 @@ __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats"
 BACKENDS = ("auto", "numba", "numba-source", "numpy")
 
 #: Density of the state Jacobian below which (and from this many states on) the
-#: sparse form is recommended to the integrators.
-SPARSE_DENSITY = 0.2
-SPARSE_MIN_STATES = 60
+#: sparse form is recommended to the integrators.  Measured here: SuperLU
+#: (``splu``) is 5-20x slower than LAPACK's dense ``getrf`` up to 100 states at
+#: densities 0.05-0.26 and breaks even around 200.
+SPARSE_DENSITY = 0.1
+SPARSE_MIN_STATES = 150
 
 
 class AlgebraicLoopError(ValueError):

@@ -2,7 +2,10 @@
 
 * :func:`integrate`: ``scipy.integrate.solve_ivp`` with the analytic
   Jacobian for the implicit methods (BDF, Radau, LSODA; dense, or sparse
-  when the Jacobian's pattern makes a sparse LU pay), or a fixed-step
+  when the Jacobian's pattern makes a sparse LU pay); LSODA through
+  ``scipy.integrate.odeint`` (``method="odeint"``: stepping and output
+  interpolation stay in Fortran, where ``solve_ivp`` spends most of its
+  time in Python per step and per output sample, 3-4x faster here); or a fixed-step
   implicit method (``"trapezoid"``, ``"bdf2"``) solved by a simplified
   Newton iteration on the analytic Jacobian (one LU reused across steps and
   refreshed when the iteration slows down), for fixed-step and stochastic
@@ -48,7 +51,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import ODEintWarning, odeint, solve_ivp
 from scipy.linalg.lapack import dgetrf, dgetrs
 
 from etadesign.fast.compile import FusedSystem
@@ -58,6 +61,7 @@ __all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "T
            "FIXED_METHODS", "EM_SCHEMES"]
 
 IVP_METHODS = ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853")
+ODEINT = "odeint"
 IMPLICIT_IVP = ("BDF", "Radau", "LSODA")
 FIXED_METHODS = ("trapezoid", "bdf2")
 EM_SCHEMES = ("semi-implicit", "theta", "explicit")
@@ -103,7 +107,7 @@ class IntegrationStats:
     method: str
     n_rhs: int = 0
     n_jac: int = 0
-    n_lu: int = 0
+    n_lu: int | None = 0
     n_steps: int = 0
     n_newton: int = 0
     n_out: int = 0
@@ -113,8 +117,9 @@ class IntegrationStats:
 
     def add(self, other: IntegrationStats) -> None:
         """Accumulate the counts and times of another segment."""
-        for name in ("n_rhs", "n_jac", "n_lu", "n_steps", "n_newton", "n_out", "wall_s"):
+        for name in ("n_rhs", "n_jac", "n_steps", "n_newton", "n_out", "wall_s"):
             setattr(self, name, getattr(self, name) + getattr(other, name))
+        self.n_lu = None if self.n_lu is None or other.n_lu is None else self.n_lu + other.n_lu
         self.success = self.success and other.success
         if other.message and not other.success:
             self.message = other.message
@@ -206,10 +211,12 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
         Interval.
     t_eval : array_like, optional
         Output times (inside ``t_span``).  Default: the solver's steps
-        (``solve_ivp``) or the step grid (fixed-step methods).
-    method : {"BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853", "trapezoid", "bdf2"}
-        ``solve_ivp`` method (the implicit ones get the analytic Jacobian), or a
-        fixed-step implicit method with step ``dt``.
+        (``solve_ivp``), the step grid (fixed-step methods) or the two ends
+        of ``t_span`` (``odeint``).
+    method : {"BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853", "odeint", "trapezoid", "bdf2"}
+        ``solve_ivp`` method (the implicit ones get the analytic Jacobian),
+        LSODA through ``odeint`` (analytic Jacobian), or a fixed-step
+        implicit method with step ``dt``.
     rtol, atol : float
         Tolerances (``solve_ivp``); for the fixed-step methods they scale
         the Newton convergence test.
@@ -244,9 +251,11 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
             raise ValueError(f"integrate: method {method!r} needs a finite step dt > 0")
         return _fixed_step(fused, x0, ufun, t0, t1, float(step), method, t_eval, rtol, atol,
                            newton_tol, max_newton)
+    if method == ODEINT:
+        return _odeint(fused, x0, ufun, t0, t1, t_eval, rtol, atol, max_step, first_step)
     if method not in IVP_METHODS:
         raise ValueError(f"integrate: method {method!r} is not one of "
-                         f"{list(IVP_METHODS + FIXED_METHODS)}")
+                         f"{list(IVP_METHODS + (ODEINT,) + FIXED_METHODS)}")
     start = time.perf_counter()
     n0 = (fused.n_rhs, fused.n_jac)
     kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
@@ -269,6 +278,32 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
                              n_steps=int(sol.t.size), success=bool(sol.success),
                              message=str(sol.message))
     return _trajectory(fused, sol.t, sol.y, ufun, stats, start)
+
+
+def _odeint(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: float,
+            t_eval: Sequence[float] | None, rtol: float, atol: float, max_step: float,
+            first_step: float | None) -> Trajectory:
+    start = time.perf_counter()
+    if not fused.has_jacobian:
+        raise ValueError("integrate: method 'odeint' needs a system compiled with jacobian=True")
+    t = np.array([t0, t1] if t_eval is None else t_eval, dtype=float)
+    if t.size == 0 or t[0] != t0:
+        t_grid = np.concatenate([[t0], t])
+    else:
+        t_grid = t
+    n0 = (fused.n_rhs, fused.n_jac)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ODEintWarning)
+        X, info = odeint(lambda tt, x: fused.rhs(x, ufun(tt)), x0, t_grid,
+                         Dfun=lambda tt, x: fused.jac_x(x, ufun(tt)), tfirst=True, rtol=rtol,
+                         atol=atol, hmax=max_step if math.isfinite(max_step) else 0.0,
+                         h0=first_step or 0.0, mxstep=10**6, full_output=True)
+    ok = info["message"] == "Integration successful."
+    X = X[t_grid.size - t.size:].T.copy()
+    stats = IntegrationStats(method=ODEINT, n_rhs=fused.n_rhs - n0[0], n_jac=fused.n_jac - n0[1],
+                             n_lu=None, n_steps=int(info["nst"][-1]) if len(info["nst"]) else 0,
+                             success=ok, message=str(info["message"]))
+    return _trajectory(fused, t, X, ufun, stats, start)
 
 
 # --------------------------------------------------------------------------- fixed step

@@ -9,6 +9,8 @@ otherwise), so the suite runs with and without numba.
 
 from __future__ import annotations
 
+from functools import cache
+
 import control as ct
 import numpy as np
 import pytest
@@ -33,15 +35,21 @@ N_POINTS = 50
 LOAD_STEP = 0.16
 
 
+@cache
 def _closed_loop(control: str):
     source = "voltage" if control == "regfm_a1" else "current"
     return build_closed_loop(thevenin_plant(source=source), IBRConfig(control=control))
 
 
+@cache
+def _fused(control: str, backend: str = "auto"):
+    """Compiled once per test process (numba compiles in memory only)."""
+    return compile_system(_closed_loop(control).sys, backend=backend)
+
+
 @pytest.fixture(scope="module", params=CONTROLS)
 def compiled(request):
-    cl = _closed_loop(request.param)
-    return request.param, cl, compile_system(cl.sys, backend="auto")
+    return request.param, _closed_loop(request.param), _fused(request.param)
 
 
 def _points(cl, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -151,7 +159,7 @@ def test_sparse_jacobian_and_pattern(compiled):
 # --------------------------------------------------------------------------- backends
 def test_python_backend_equals_python_control():
     cl = _closed_loop("eta")
-    fs = compile_system(cl.sys, backend="numpy")
+    fs = _fused("eta", "numpy")
     pts = _points(cl, 10, seed=5)
     f = np.array([fs.rhs(x, u) for x, u in pts])
     f_ref = np.array([cl.sys._rhs(0.0, x, u) for x, u in pts])
@@ -159,7 +167,7 @@ def test_python_backend_equals_python_control():
     src = fs.sources
     assert set(src) == {"rhs", "out", "jac"} and "def fused_rhs(x, u, out):" in src["rhs"]
     if numba_available():
-        fn = compile_system(cl.sys, backend="numba")
+        fn = _fused("eta", "numba")
         for x, u in pts:
             np.testing.assert_allclose(fn.rhs(x, u), fs.rhs(x, u), rtol=1e-13, atol=1e-9)
             np.testing.assert_allclose(fn.jac_x(x, u), fs.jac_x(x, u), rtol=1e-13, atol=1e-9)
@@ -168,8 +176,8 @@ def test_python_backend_equals_python_control():
 def test_python_backend_gives_ieee_results_where_python_raises():
     # sqrt of a negative argument in a branch the Piecewise discards: the voltage-collapse
     # region of the plant (no network solution, output 'solvable' = 0)
-    cl = _closed_loop("standard")
-    fs = compile_system(cl.sys, backend="numpy", jacobian=False)
+    cl = _closed_loop("eta")
+    fs = _fused("eta", "numpy")
     x = cl.x0.copy()
     x[cl.state_index("inner_i_q")] = -40.0        # far beyond the network's transfer limit
     y = fs.out(x, cl.u0)
@@ -289,8 +297,7 @@ def test_non_block_subsystem_is_named():
 # --------------------------------------------------------------------------- simulation
 @pytest.fixture(scope="module")
 def eta_loop():
-    cl = _closed_loop("eta")
-    return cl, compile_system(cl.sys, backend="auto")
+    return _closed_loop("eta"), _fused("eta")
 
 
 def test_load_step_equals_input_output_response(eta_loop):
@@ -307,8 +314,9 @@ def test_load_step_equals_input_output_response(eta_loop):
     assert np.max(np.abs(tr.x - ref.states)) < 1e-6
     # the load step moves the system: the comparison is not between two constants
     assert np.ptp(tr.output("omega_g")) > 1e-4
-    for method in ("BDF", "Radau"):
-        tr_m = integrate(fs, cl.x0, u, (0.0, 2.0), T, method=method, rtol=1e-10, atol=1e-12)
+    for method in ("BDF", "Radau", "odeint"):
+        tr_m = integrate(fs, cl.x0, u, (0.0, 2.0), T, method=method, rtol=1e-9, atol=1e-11)
+        assert tr_m.stats.success, method
         assert np.max(np.abs(tr_m.y - ref.outputs)) < 1e-6, method
 
 
@@ -332,7 +340,7 @@ def test_fixed_step_methods_are_second_order(eta_loop):
     cl, fs = eta_loop
     step = np.array([LOAD_STEP, 0.0])
     t_eval = np.linspace(0.0, 0.05, 11)
-    ref = integrate(fs, cl.x0, step, (0.0, 0.05), t_eval, method="Radau", rtol=1e-11,
+    ref = integrate(fs, cl.x0, step, (0.0, 0.05), t_eval, method="odeint", rtol=1e-11,
                     atol=1e-13)
     for method in ("trapezoid", "bdf2"):
         err = []
