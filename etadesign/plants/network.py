@@ -153,6 +153,8 @@ class NetworkOperatingPoint:
         Device current injected at bus h (the IBR's, network frame).
     P, Q : float
         Power injected at bus h.
+    v_load : complex
+        Voltage of the bus of the ``dG_load``, ``dB_load`` inputs.
     generation : dict
         Complex generation of each generator, by name.
     power_flow : PowerFlowResult
@@ -167,6 +169,7 @@ class NetworkOperatingPoint:
     i: complex
     P: float
     Q: float
+    v_load: complex
     generation: Mapping[str, complex]
     power_flow: PowerFlowResult
 
@@ -287,7 +290,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
     source, frame : str or None
         The IBR's interface (``None`` without an IBR).
     values : dict
-        Plant parameters (``X_L``, ``I_max``, ``omega_o``).
+        Plant parameters: ``X_L``, ``I_max``, ``omega_o`` and ``R_t``, ``X_t`` (series
+        impedance of the branch h-k, parallel branches combined; the eta-control's known
+        admittance is its inverse).
     x0, u0 : numpy.ndarray
         Equilibrium state and the matching constant input.
     residual : float
@@ -350,6 +355,10 @@ class NetworkPlant(ct.NonlinearIOSystem):
             raise ValueError(f"{owner}: no branch connects ibr_bus {ibr_bus} and "
                              f"ibr_adjacent_bus {ibr_adjacent_bus}")
         self.h, self.k = ibr_bus, ibr_adjacent_bus
+        y_hk = sum(1 / complex(b.r, b.x) for b in case.branches
+                   if {b.from_bus, b.to_bus} == {ibr_bus, ibr_adjacent_bus})
+        z_hk = 1 / y_hk
+        self.values["R_t"], self.values["X_t"] = z_hk.real, z_hk.imag
 
         # ---- devices: which generator is what
         machine_data = dict(machine_data)
@@ -523,7 +532,8 @@ class NetworkPlant(ct.NonlinearIOSystem):
         self.operating_point = NetworkOperatingPoint(
             bus_numbers=self.bus_numbers, v=v0, theta_ref=theta_ref, v_h=complex(v0[row_h]),
             v_k=complex(v0[row_k]), i=complex(i_ibr0), P=float(s_ibr.real),
-            Q=float(s_ibr.imag), generation=gen_s, power_flow=pf)
+            Q=float(s_ibr.imag), v_load=complex(v0[index[load_input_bus]]), generation=gen_s,
+            power_flow=pf)
 
         # ---- outputs
         outputs = ["v_h_d", "v_h_q", "v_k_d", "v_k_q", "i_hk_d", "i_hk_q", "v_h_mag", "P", "Q",
@@ -609,7 +619,10 @@ class NetworkPlant(ct.NonlinearIOSystem):
         """The network solution at ``(x, u)`` (defaults: the operating point)."""
         x = self.x0 if x is None else np.asarray(x, float)
         u = self.u0 if u is None else np.asarray(u, float)
-        return self._evaluate(x, u)[2]
+        v, currents, i_ibr, rot, converged, it, res = self._evaluate(x, u)[2]
+        return NetworkSolution(v=v.copy(), machine_currents=dict(currents), ibr_current=i_ibr,
+                               rotation=rot, converged=bool(converged), iterations=it,
+                               residual=float(res))
 
     def state_jacobian(self, x: Sequence[float] | None = None, u: Sequence[float] | None = None,
                        step: float = 1e-6) -> np.ndarray:
@@ -836,8 +849,10 @@ class NetworkPlant(ct.NonlinearIOSystem):
         self._cache_key = None
 
     # ------------------------------------------------------------------ network solve
-    def _solve(self, x: np.ndarray, u: np.ndarray) -> tuple:
+    def _solve(self, x: np.ndarray, u: np.ndarray, xl: list[float] | None = None) -> tuple:
         """Port problem and bus voltages; returns (v, i_ibr, iterations, residual)."""
+        if xl is None:
+            xl = x.tolist()
         topo = self._topo
         n2 = 2 * topo.ports.size
         c = np.zeros(n2)
@@ -846,7 +861,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             if not s.in_service:
                 continue
             k = 2 * topo.machine_port[s.name]
-            i0d, i0q, g11, g12, g21, g22 = s.norton(x[s.xs])
+            i0d, i0q, g11, g12, g21, g22 = s.norton(xl[s.xs])
             ar, ai = s.a_fold.real, s.a_fold.imag
             c[k] += i0d
             c[k + 1] += i0q
@@ -891,6 +906,10 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 it += it2
             else:
                 c, D = c_u, D_u
+        elif aligned and not loads:
+            z, it, res, jn = self._aligned_solve(z, c, D, u, kh)
+            vh = complex(z[kh], z[kh + 1])
+            i_ibr = complex(u[0], u[1]) * vh / math.sqrt(abs(vh) ** 2 + EPS2)
         else:
             z, it, res, jn = self._port_newton(z, c, D, u, aligned, loads)
             if aligned:
@@ -936,6 +955,73 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 Dn[k:k + 2, k:k + 2] += _real_block(y0 - hval) - np.outer(
                     [col.real, col.imag], [V.real, V.imag])
         return jn, Dn
+
+    def _aligned_solve(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,
+                       kh: int) -> tuple[np.ndarray, int, float, np.ndarray]:
+        r"""Voltage-aligned current source with an otherwise real-linear network.
+
+        With the IBR injection :math:`J_h` as a parameter the port voltages are affine,
+        :math:`z = z_a + S J_h` (one direct solve with three right-hand sides), which leaves
+        the two-dimensional problem at the IBR bus
+        :math:`g(v_h) = v_h - z_{a,h} - S_h\,ar\imath_c v_h/|v_h| = 0`, solved by Newton's
+        method (analytic 2x2 Jacobian, step halving) from the previous solution.
+        """
+        Wr = self._topo.Wr
+        M = self._topo.eye - Wr @ D
+        rhs = np.empty((z.size, 3))
+        rhs[:, 0] = Wr @ c
+        rhs[:, 1:] = Wr[:, kh:kh + 2]
+        R = np.linalg.solve(M, rhs)
+        a_d, a_q = float(R[kh, 0]), float(R[kh + 1, 0])
+        s11, s12 = float(R[kh, 1]), float(R[kh, 2])
+        s21, s22 = float(R[kh + 1, 1]), float(R[kh + 1, 2])
+        icd, icq = float(u[0]), float(u[1])
+        p, q = float(z[kh]), float(z[kh + 1])
+        if p * p + q * q < 1e-8:
+            p, q = a_d, a_q
+
+        def g(p: float, q: float) -> tuple[float, float, float, float]:
+            r = math.sqrt(p * p + q * q + EPS2)
+            jd, jq = (icd * p - icq * q) / r, (icd * q + icq * p) / r
+            return p - a_d - s11 * jd - s12 * jq, q - a_q - s21 * jd - s22 * jq, jd, jq
+
+        gd, gq, jd, jq = g(p, q)
+        err = max(abs(gd), abs(gq))
+        it = 0
+        while err > 1e-15 and it < _MAX_NEWTON:
+            it += 1
+            r2 = p * p + q * q + EPS2
+            r = math.sqrt(r2)
+            # dJ/dv = [[icd, -icq], [icq, icd]] / r - (J / r) [p, q] / r
+            e11 = icd / r - jd * p / r2
+            e12 = -icq / r - jd * q / r2
+            e21 = icq / r - jq * p / r2
+            e22 = icd / r - jq * q / r2
+            m11 = 1 - (s11 * e11 + s12 * e21)
+            m12 = -(s11 * e12 + s12 * e22)
+            m21 = -(s21 * e11 + s22 * e21)
+            m22 = 1 - (s21 * e12 + s22 * e22)
+            det = m11 * m22 - m12 * m21
+            if det == 0 or not math.isfinite(det):
+                break
+            dp = -(m22 * gd - m12 * gq) / det
+            dq = -(-m21 * gd + m11 * gq) / det
+            t = 1.0
+            for _ in range(30):
+                pn, qn = p + t * dp, q + t * dq
+                gdn, gqn, jdn, jqn = g(pn, qn)
+                errn = max(abs(gdn), abs(gqn))
+                if errn < err:
+                    break
+                t *= 0.5
+            if not errn < err:
+                break
+            p, q, gd, gq, jd, jq, err = pn, qn, gdn, gqn, jdn, jqn, errn
+        jn = np.zeros(z.size)
+        jn[kh], jn[kh + 1] = jd, jq
+        z = R[:, 0] + R[:, 1] * jd + R[:, 2] * jq
+        res = float(np.max(np.abs(z - Wr @ (c + D @ z + jn))))
+        return z, it, res, jn
 
     def _port_newton(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,
                      aligned: bool, loads: bool) -> tuple[np.ndarray, int, float, np.ndarray]:
@@ -986,75 +1072,75 @@ class NetworkPlant(ct.NonlinearIOSystem):
         key = (self._version, x.tobytes(), u.tobytes())
         if key == self._cache_key:
             return self._cache_val
-        v, i_ibr, it, res = self._solve(x, u)
+        xl = x.tolist()
+        v, i_ibr, it, res = self._solve(x, u, xl)
         converged = res <= NETWORK_TOL
         if converged:
             self._v_last = v
         topo = self._topo
         oi = self._oi
-        dx = np.zeros(x.size)
-        y = np.zeros(len(oi))
-        # AGC outputs (state only)
+        vl = v.tolist()
+        dx = [0.0] * len(xl)
+        y = [0.0] * len(oi)
         w_coi_num = 0.0
         for s in self._slots:
             if s.in_service:
-                w_coi_num += s.H * x[s.xs][1]
+                w_coi_num += s.H * xl[s.xs.start + 1]
         w_coi = w_coi_num / self._h_total
-        y_agc = None
+        y_agc: list[float] = []
         if self._agc is not None:
-            xa = x[self._xa]
-            y_agc = self._agc.outfcn(0.0, xa, [w_coi], None)
-            dx[self._xa] = self._agc.updfcn(0.0, xa, [w_coi], None)
+            fa = _fused(self._agc)(xl[self._xa], [w_coi])
+            dx[self._xa] = fa[:1]
+            y_agc = fa[1:]
         currents: dict[str, complex] = {}
         p_e_total = 0.0
         i_dev_h = 0j
         for s in self._slots:
-            xm = x[s.xs]
+            xm = xl[s.xs]
             w_m = xm[1]
             jw, jp, jq, jd = s.oy
             if not s.in_service:
                 y[jw] = w_m
                 y[jd] = xm[0]
                 continue
-            vb = v[s.row]
+            vb = vl[s.row]
             t_m = s.T_M0
             if s.governor is not None:
                 p_ref = s.P_ref0 + (y_agc[s.agc_output] if s.agc_output >= 0 else 0.0)
-                ug = [w_m, p_ref]
-                xg = x[s.xg]
-                t_m = s.governor.outfcn(0.0, xg, ug, None)[0]
-                dx[s.xg] = s.governor.updfcn(0.0, xg, ug, None)
+                fg = _fused(s.governor)(xl[s.xg], [w_m, p_ref])
+                dx[s.xg] = fg[:2]
+                t_m = fg[2]
             if s.model == "two-axis":
                 e_fd = s.E_fd0
                 if s.exciter is not None:
-                    xe = x[s.xe]
-                    ue = [abs(vb)]
+                    xe = xl[s.xe]
                     e_fd = xe[0]
-                    dx[s.xe] = s.exciter.updfcn(0.0, xe, ue, None)
+                    dx[s.xe] = _fused(s.exciter)(xe, [abs(vb)])[:3]
                 um = [vb.real, vb.imag, t_m, e_fd]
             else:
                 um = [vb.real, vb.imag, t_m]
-            ym = s.block.outfcn(0.0, xm, um, None)
-            dx[s.xs] = s.block.updfcn(0.0, xm, um, None)
+            fm = _fused(s.block)(xm, um)
+            nx = len(xm)
+            dx[s.xs] = fm[:nx]
             ki, kq, kp, kr = s.om
-            i_s = complex(ym[ki], ym[kq])
+            i_s = complex(fm[nx + ki], fm[nx + kq])
             currents[s.name] = i_s
             if s.bus == self.h:
                 i_dev_h += i_s
-            p_e_total += ym[kp]
+            p_e_total += fm[nx + kp]
             y[jw] = w_m
-            y[jp] = ym[kp]
-            y[jq] = ym[kr]
+            y[jp] = fm[nx + kp]
+            y[jq] = fm[nx + kr]
             y[jd] = xm[0]
         # IBR current and control frame
         rh = self._index[self.h]
-        vh = v[rh]
+        vh = vl[rh]
         rot = 1 + 0j
         if self.has_ibr:
             if self.source == "current" and self.frame == "voltage":
                 rot = vh / math.sqrt(abs(vh) ** 2 + EPS2)
             i_dev_h += i_ibr
-        vk = v[self._index[self.k]]
+        vk = vl[self._index[self.k]]
         i_hk = topo.c_hk[0] * vh + topo.c_hk[1] * vk
         s_h = vh * i_dev_h.conjugate()
         y[oi["v_h_d"]], y[oi["v_h_q"]] = vh.real, vh.imag
@@ -1070,14 +1156,12 @@ class NetworkPlant(ct.NonlinearIOSystem):
             y[oi["cos"]], y[oi["sin"]] = rot.real, rot.imag
         y[oi["i_inj_d"]], y[oi["i_inj_q"]] = i_dev_h.real, i_dev_h.imag
         j0 = oi[f"V_{self.bus_numbers[0]}_d"]
-        y[j0:j0 + 2 * v.size:2] = v.real
-        y[j0 + 1:j0 + 2 * v.size:2] = v.imag
+        y[j0:j0 + 2 * len(vl):2] = v.real.tolist()
+        y[j0 + 1:j0 + 2 * len(vl):2] = v.imag.tolist()
         y[oi["omega_coi"]] = w_coi
-        sol = NetworkSolution(v=v.copy(), machine_currents=currents, ibr_current=i_ibr,
-                              rotation=rot, converged=bool(converged), iterations=it,
-                              residual=float(res))
         self._cache_key = key
-        self._cache_val = (dx, y, sol)
+        self._cache_val = (np.array(dx), np.array(y),
+                           (v, currents, i_ibr, rot, converged, it, res))
         return self._cache_val
 
     def _updfcn(self, t: float, x: np.ndarray, u: np.ndarray, params: Any) -> np.ndarray:
@@ -1119,6 +1203,20 @@ def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, 
     if model == "classical":
         vals.setdefault("E", 1.0)
     return fac.spec().resolve(vals, owner=owner)
+
+
+def _fused(blk: Block) -> Any:
+    """``(x, u) -> [dx/dt..., outputs...]`` of a block in one call.
+
+    Lambdified once from the block's own trace (the same expressions as its python-control
+    update and output functions), so the plant evaluates each device with one call.
+    """
+    fn = getattr(blk, "_network_fused", None)
+    if fn is None:
+        tr = blk.trace
+        fn = sp.lambdify([tr.x, tr.u], list(tr.f) + list(tr.g), modules="math", cse=True)
+        blk._network_fused = fn
+    return fn
 
 
 def _norton(blk: Block, x0: np.ndarray) -> tuple[Any, complex]:

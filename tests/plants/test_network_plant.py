@@ -509,6 +509,9 @@ def test_plant_is_a_python_control_system_with_device_traces(plants):
     for name in ("v_h_d", "v_k_q", "i_hk_d", "solvable", "cos", "sin", "omega_coi",
                  "V_9_q", "omega_G3", "P_G1", "Q_G1", "delta_G3"):
         assert name in plant.output_labels
+    # the eta-control's known admittance: transformer 2-7
+    assert (plant.values["R_t"], plant.values["X_t"]) == (0.0, pytest.approx(0.0625))
+    assert plant.operating_point.v_load == plant.operating_point.voltage(5)
     # python-control's own evaluation goes through the same functions
     assert np.max(np.abs(plant.dynamics(0.0, plant.x0, plant.u0))) < 1e-8
 
