@@ -255,7 +255,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
                 link("limiter.i_eta_d", "zero.y")
                 link("limiter.i_eta_q", "zero.y")
         else:
-            eta = eta_control(name="eta", **cfg.eta_options, **cfg.eta)
+            # the known admittance is the plant's transformer h-k unless overridden
+            y_t = 1 / complex(plant.values["R_t"], plant.values["X_t"])
+            eta = eta_control(name="eta", **cfg.eta_options, **{"Y": y_t, **cfg.eta})
             if eta.spec.inputs.count("rho_k") != 1:
                 raise ValueError("build_closed_loop: the Thevenin assembly takes the "
                                  "single-branch local eta-control (n_branches=1, target=0)")

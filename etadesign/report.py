@@ -1,8 +1,9 @@
 """The design report: the time-domain comparison of the three controls.
 
 Writes into an output folder: ``comparison.png`` (the response figure),
-``comparison.csv`` and ``comparison.md`` (the table), ``report.md`` and
-``report.json`` (every number shown).
+``comparison.csv`` and ``comparison.md`` (the table), ``delay_gain.png``,
+``report.md``, ``report.html`` (figures embedded) and ``report.json`` (every
+number shown, layout in ``report_schema.json``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,15 @@ from etadesign.comparison import CONTROL_LABELS, compare_controls
 from etadesign.plotting import plot_comparison
 from etadesign.scenario import load_step_scenario
 
-__all__ = ["write_report", "TABLE_COLUMNS"]
+__all__ = ["write_report", "TABLE_COLUMNS", "SCHEMA_VERSION", "schema_path"]
+
+#: Version of the report.json layout described by ``report_schema.json``.
+SCHEMA_VERSION = 1
+
+
+def schema_path() -> Path:
+    """Path of the JSON schema of ``report.json``."""
+    return Path(__file__).with_name("report_schema.json")
 
 #: Columns of the comparison table (CSV header and JSON keys).
 TABLE_COLUMNS = ("control", "mu_h", "mu", "mu_meas_h", "mu_meas", "mu_h_ratio", "mu_ratio",
@@ -55,7 +64,9 @@ def _markdown(rows, t_mu: float) -> str:
 
 
 def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final: float = 30.0,
-                 t_mu: float = 5.0, progress: bool = True) -> dict[str, Any]:
+                 t_mu: float = 5.0, analysis: bool = True, progress: bool = True,
+                 taus: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1),
+                 ) -> dict[str, Any]:
     """Run the default design study and write the report files into ``out``.
 
     Parameters
@@ -68,11 +79,15 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         Horizon of the load-step simulations (s).
     t_mu : float
         Time at which mu is read (s).
+    analysis : bool
+        Include the linear study (modes, margins, delay-gain map).
+    taus : tuple of float
+        Delays of the delay-gain map (s).
 
     Returns
     -------
     dict
-        The content of ``report.json``.
+        The content of ``report.json`` (schema: ``etadesign/report_schema.json``).
     """
     if case != "thevenin":
         raise ValueError(f"write_report: case {case!r} is not one of ['thevenin']")
@@ -84,13 +99,15 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     fig = plot_comparison(responses, title=f"Thevenin plant — {scenario.name} at t = "
                           f"{scenario.events[0].t:g} s")
     fig.savefig(out / "comparison.png")
+    figures = ["comparison.png"]
     with open(out / "comparison.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
         w.writeheader()
         w.writerows(rows)
     table = _markdown(rows, t_mu)
     (out / "comparison.md").write_text(table + "\n")
-    data = {
+    data: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
         "etadesign_version": __version__, "python_control_version": ct.__version__,
         "python": platform.python_version(), "case": case,
         "scenario": {"name": scenario.name, "events": [e.describe() for e in scenario.events],
@@ -102,16 +119,128 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         "comparison": rows,
         "wall_time_s": {s.control: s.wall_time_s for s in summaries},
     }
-    (out / "report.json").write_text(json.dumps(_finite(data), indent=2) + "\n")
+    sections = ["## Time-domain comparison of the three controls", "", table, "",
+                "μ is dimensionless (ρ in 1/s, ω in rad/s); ratios are to the Standard control. "
+                "Nadir and RoCoF (100 ms window) of the grid frequency.", "",
+                "![comparison](comparison.png)", ""]
+    if analysis:
+        from etadesign.design_study import design_study, plot_delay_gain
+
+        study = design_study(taus=taus, progress=progress)
+        data.update(study)
+        plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
+        figures.append("delay_gain.png")
+        sections += _analysis_markdown(study)
+    data["figures"] = figures
+    data = _finite(data)
+    (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
     md = [f"# etadesign report — {case}", "",
           f"Scenario: {scenario.name} ({'; '.join(data['scenario']['events'])}), "
           f"{t_final:g} s; IBR synchronisation frame: {data['synchronisation_frame']}.", "",
-          "## Time-domain comparison of the three controls", "", table, "",
-          "μ is dimensionless (ρ in 1/s, ω in rad/s); ratios are to the Standard control. "
-          "Nadir and RoCoF (100 ms window) of the grid frequency.", "",
-          "![comparison](comparison.png)", ""]
-    (out / "report.md").write_text("\n".join(md))
+          *sections]
+    text = "\n".join(md)
+    (out / "report.md").write_text(text)
+    (out / "report.html").write_text(_html(text, out))
     return data
+
+
+def _analysis_markdown(study: dict[str, Any]) -> list[str]:
+    op = study["operating_point"]
+    lines = ["## Operating point", "",
+             f"IBR terminal v_h = {op['v_h_pu'][0]:.4f}{op['v_h_pu'][1]:+.4f}j pu, remote bus "
+             f"v_k = {op['v_k_pu'][0]:.4f}{op['v_k_pu'][1]:+.4f}j pu, P = {op['P_pu']:.3f} pu, "
+             f"Q = {op['Q_pu']:.3f} pu; grid EMF {op['E_grid_pu']:.4f} pu at "
+             f"{op['delta_grid_deg']:.2f}°; max |dx/dt| at t = 0: "
+             f"{op['equilibrium_residual']:.1e}.", "",
+             "## Modes of the η closed loop (K_η = 1, no delay)", "",
+             "| eigenvalue (1/s) | f (Hz) | ζ | dominant states (participation) |",
+             "|---|---|---|---|"]
+    for m in study["modes"]:
+        re, im = m["eigenvalue_real"], m["eigenvalue_imag"]
+        dom = ", ".join(f"{d['state']} ({d['participation']:.2f})" for d in m["dominant"])
+        lines.append(f"| {re:.4g} {im:+.4g}j | {m['frequency_hz']:.3f} | "
+                     f"{m['damping_ratio']:.4f} | {dom} |")
+    em = study["electromechanical_modes"]
+    if em:
+        lines += ["", "Electromechanical mode(s): " + "; ".join(
+            f"{m['frequency_hz']:.3f} Hz, ζ = {m['damping_ratio']:.4f}" for m in em)
+            + ". With the stiff source at bus h and no damping in the grid source, this swing "
+            "mode is barely damped; the delay–gain boundary below is set by it at larger delays."]
+    lines += ["", "## Margins of the loop opened at the η current reference", "",
+              "Characteristic loci of the 2×2 return ratio, τ an exact delay (e^{-sτ}) on the "
+              "η current path, ω from 0.1 rad/s. The gain margin is K*/K_η for that loop.", "",
+              "| K_η | τ (ms) | GM (dB) | PM (°) | delay margin (ms) | ω_c (rad/s) |",
+              "|---|---|---|---|---|---|"]
+    for r in study["margins"]:
+        def f(v, scale=1.0, fmt=".3g"):
+            return "∞" if v is None else format(v * scale, fmt)
+        lines.append(f"| {r['k_eta']:g} | {r['tau_s'] * 1e3:g} | {f(r['gain_margin_db'])} | "
+                     f"{f(r['phase_margin_deg'])} | {f(r['delay_margin_s'], 1e3)} | "
+                     f"{f(r['gain_crossover_rad_s'])} |")
+    lines += ["", "## Delay–gain map", "",
+              "Largest stable K_η for each delay (bisection on the rightmost exact root).", "",
+              "| τ (ms) | " + " | ".join(f"K* ({k})" for k in study["delay_gain_map"]) + " |",
+              "|---|" + "---|" * len(study["delay_gain_map"])]
+    maps = study["delay_gain_map"]
+    first = next(iter(maps.values()))
+    for i, tau in enumerate(first["tau_s"]):
+        cells = []
+        for d in maps.values():
+            v = d["k_eta_limit"][i]
+            cells.append(f"≥ {d['k_max_searched']:g}" if v is None else f"{v:.4g}")
+        lines.append(f"| {tau * 1e3:g} | " + " | ".join(cells) + " |")
+    lines += ["", "The method's points: " + "; ".join(
+        f"{name}: (τ = {p['tau_s'] * 1e3:g} ms, K_η = {p['k_eta']:g}) "
+        f"{'stable' if p['stable'] else 'unstable'} (rightmost root "
+        f"{p['rightmost_root'][0]:.3g}{p['rightmost_root'][1]:+.3g}j)"
+        for name, d in maps.items() for p in d["points"]) + ".", "",
+        "*remote*: only v_k (and its CF estimate) delayed: the η law mixes delayed and "
+        "undelayed signals and gains a term ω_o τ times the intended one. *aligned*: all inputs "
+        "of the η law delayed together.", "", "![delay-gain](delay_gain.png)", ""]
+    return lines
+
+
+def _html(markdown_text: str, out: Path) -> str:
+    """A self-contained HTML page from the report's Markdown (figures embedded)."""
+    import base64
+    import html
+    import re
+
+    body = []
+    in_table = False
+    for line in markdown_text.splitlines():
+        img = re.match(r"!\[(.*)\]\((.*)\)", line)
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if all(set(c) <= {"-"} for c in cells):
+                continue
+            if not in_table:
+                body.append("<table>")
+                in_table = True
+                tag = "th"
+            else:
+                tag = "td"
+            body.append("<tr>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in cells)
+                        + "</tr>")
+            continue
+        if in_table:
+            body.append("</table>")
+            in_table = False
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            body.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
+        elif img:
+            data = base64.b64encode((out / img.group(2)).read_bytes()).decode()
+            body.append(f'<p><img alt="{html.escape(img.group(1))}" '
+                        f'src="data:image/png;base64,{data}" style="max-width:100%"></p>')
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto}"
+             "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>etadesign report</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
 
 
 def _finite(obj: Any) -> Any:

@@ -2,19 +2,26 @@
 
 import json
 
+import jsonschema
 import pytest
 
 from etadesign.cli import main
-from etadesign.report import TABLE_COLUMNS
+from etadesign.report import TABLE_COLUMNS, schema_path
 
 
-def test_report_writes_figure_and_table(tmp_path, capsys):
+def test_report_writes_figures_tables_and_valid_json(tmp_path, capsys):
     out = tmp_path / "rep"
-    assert main(["report", "--out", str(out), "--tf", "2.0", "--t-mu", "2.0", "--quiet"]) == 0
-    for name in ("comparison.png", "comparison.csv", "comparison.md", "report.md",
-                 "report.json"):
+    assert main(["report", "--out", str(out), "--tf", "2.0", "--t-mu", "2.0", "--quiet",
+                 "--taus", "0,10"]) == 0
+    for name in ("comparison.png", "delay_gain.png", "comparison.csv", "comparison.md",
+                 "report.md", "report.html", "report.json"):
         assert (out / name).stat().st_size > 0
     data = json.loads((out / "report.json").read_text())
+    jsonschema.validate(data, json.loads(schema_path().read_text()))
+    assert "data:image/png;base64," in (out / "report.html").read_text()
+    dg = data["delay_gain_map"]["remote"]
+    assert dg["tau_s"] == [0.0, 0.01] and dg["k_eta_limit"][1] > 0
+    assert data["electromechanical_modes"]
     rows = {r["control"]: r for r in data["comparison"]}
     assert set(rows) == {"standard", "regfm_a1", "eta"}
     assert all(set(r) == set(TABLE_COLUMNS) for r in rows.values())
@@ -31,6 +38,24 @@ def test_powerflow_json(capsys):
     vm = {b["bus"]: b["vm_pu"] for b in res["buses"]}
     assert vm[2] == pytest.approx(1.025, abs=1e-9)
     assert res["converged"]
+
+
+def test_schema_rejects_a_broken_report(tmp_path):
+    """The schema can fail: a report with a negative mu or a missing key is refused."""
+    schema = json.loads(schema_path().read_text())
+    good = {"schema_version": 1, "etadesign_version": "x", "case": "thevenin",
+            "scenario": {"name": "s", "events": [], "t_final_s": 1.0},
+            "synchronisation_frame": "voltage", "mu_time_s": 1.0,
+            "mu_variants": {"exact": "", "measured": ""}, "figures": [],
+            "comparison": [{k: 0.0 for k in TABLE_COLUMNS if k != "control"} | {"control": "eta"}]}
+    jsonschema.validate(good, schema)
+    bad = json.loads(json.dumps(good))
+    bad["comparison"][0]["mu_h"] = -1.0
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+    del good["figures"]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(good, schema)
 
 
 def test_unknown_case_rejected():

@@ -165,12 +165,8 @@ def test_algebraic_loop_is_reported():
         smallsignal.SymbolicInterconnect(sys)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "etadesign/ibr.py build_closed_loop does not pass the plant's transformer admittance "
-    "1/(R_t + jX_t) to eta_control: the 'known' admittance stays at the default 1/(j0.0625), "
-    "so for any other transformer the law is nonzero at the steady state "
-    "(L = j omega_o (Y - Y_t)(v_h - v_k))"))
 def test_known_admittance_of_the_assembly_is_the_plant_transformer():
+    """The assembly gives eta-control the plant's own transformer admittance 1/(R_t + jX_t)."""
     plant = thevenin_plant(R_t=0.01, X_t=0.08)
     loop = build_closed_loop(plant, IBRConfig(control="eta"))
     eta = next(s for s in loop.sys.syslist if s.name == "eta")
