@@ -43,12 +43,16 @@ shunts :math:`Y_{sh}` (constant-impedance loads, fault impedances) and the devic
   and, for voltage-dependent load models, the load buses.  With :math:`W = A^{-1}E_p`,
   every bus voltage is :math:`V = W J_p`, where :math:`J_p` are the port injections.
 * The port injections depend on the port voltages (saliency, the IBR, the loads), so
-  :math:`V_p = W_{pp} J_p(V_p)` is solved in real form by Newton's method with analytic
-  derivatives to :math:`\max|V_p - W_{pp}J_p(V_p)| < 10^{-12}` pu.  Without a nonlinear
-  injection (constant-impedance loads, a fixed-frame current source or a voltage source)
-  the problem is real-linear and a single direct solve is exact; the saliency correction is
-  then solved exactly rather than iterated.  Then :math:`V = W J_p` at every bus, which
-  satisfies KCL to rounding.
+  :math:`V_p = W_{pp} J_p(V_p)` is solved in real form (size twice the number of ports).
+  Without a nonlinear injection (constant-impedance loads, a fixed-frame current source or
+  a voltage source) the problem is real-linear and one direct solve is exact: the saliency
+  correction is solved exactly, not iterated.  With the voltage-aligned current source and
+  constant-impedance loads the other port voltages are affine in the IBR injection, which
+  leaves a two-dimensional problem at the IBR bus, solved by Newton's method (analytic
+  Jacobian, step halving) from the previous solution.  With voltage-dependent loads the
+  whole port problem goes to Newton's method.  Both stop at
+  :math:`\max|V_p - W_{pp}J_p(V_p)| < 10^{-12}` pu (in practice 1e-16 after two or three
+  iterations).  Then :math:`V = W J_p` at every bus, which satisfies KCL to rounding.
 
 The IBR:
 
@@ -62,8 +66,10 @@ The IBR:
   I_{max}` it is scaled to :math:`I_{max}` at the same angle and the network is solved again
   with that current injected (the REGFM_A1 rule, as in the Thevenin plant).
 
-If Newton does not converge (the voltage-aligned problem has no solution: voltage collapse),
-the output ``solvable`` drops to 0 and the last iterate is returned.
+If Newton does not converge -- the voltage-aligned problem has no solution, e.g. real current
+pushed into a purely reactive path behind a bolted fault, or voltage collapse -- or the IBR
+bus voltage vanishes, the output ``solvable`` drops to 0 and the best iterate (smallest
+residual) is returned, which the simulator reports.
 
 Loads
 -----
@@ -1020,7 +1026,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
         jn = np.zeros(z.size)
         jn[kh], jn[kh + 1] = jd, jq
         z = R[:, 0] + R[:, 1] * jd + R[:, 2] * jq
-        res = float(np.max(np.abs(z - Wr @ (c + D @ z + jn))))
+        # the network equations hold for the injection jn by construction; the residual
+        # that decides convergence is the IBR-bus one, |g| (jn consistent with v_h)
+        res = max(err, float(np.max(np.abs(z - Wr @ (c + D @ z + jn)))))
         return z, it, res, jn
 
     def _port_newton(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,

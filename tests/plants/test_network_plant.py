@@ -585,3 +585,22 @@ def test_bad_options():
         network_plant(case, m, governors=False, load_model="constant")
     with pytest.raises(ValueError, match="zip_fractions"):
         network_plant(case, m, governors=False, load_model="zip", zip_fractions=(0.5, 0.5, 0.5))
+
+
+def test_solvable_drops_when_the_aligned_frame_has_no_solution(plants):
+    """Real current into the purely reactive transformer behind a bolted fault at bus 7:
+    v_h = j X_t i_c e^{j theta} leads the frame by ~90 degrees, no aligned solution exists."""
+    plant = plants["ibr-current-aligned"]
+    try:
+        plant.apply_fault(7, 0.0, 1e-4)
+        out = plant.outputs_dict()
+        assert out["solvable"] == 0.0
+        assert not plant.network_solution().converged
+        assert np.all(np.isfinite(plant.evaluate(plant.x0)[0]))
+        # the same fault with the fixed frame is an ordinary linear solution
+        fixed = plants["ibr-current-fixed"]
+        fixed.apply_fault(7, 0.0, 1e-4)
+        assert fixed.outputs_dict()["solvable"] == 1.0
+    finally:
+        plant.reset()
+        plants["ibr-current-fixed"].reset()
