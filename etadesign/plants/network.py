@@ -49,7 +49,9 @@ shunts :math:`Y_{sh}` (constant-impedance loads, fault impedances) and the devic
   correction is solved exactly, not iterated.  With the voltage-aligned current source and
   constant-impedance loads the other port voltages are affine in the IBR injection, which
   leaves a two-dimensional problem at the IBR bus, solved by Newton's method (analytic
-  Jacobian, step halving) from the previous solution.  With voltage-dependent loads the
+  Jacobian, step halving) from the closed-form solution of its non-salient part (the
+  Thevenin plant's formula, high-voltage root), so the result does not depend on the
+  call history.  With voltage-dependent loads the
   whole port problem goes to Newton's method.  Both stop at
   :math:`\max|V_p - W_{pp}J_p(V_p)| < 10^{-12}` pu (in practice 1e-16 after two or three
   iterations).  Then :math:`V = W J_p` at every bus, which satisfies KCL to rounding.
@@ -970,7 +972,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
         :math:`z = z_a + S J_h` (one direct solve with three right-hand sides), which leaves
         the two-dimensional problem at the IBR bus
         :math:`g(v_h) = v_h - z_{a,h} - S_h\,ar\imath_c v_h/|v_h| = 0`, solved by Newton's
-        method (analytic 2x2 Jacobian, step halving) from the previous solution.
+        method (analytic 2x2 Jacobian, step halving).
         """
         Wr = self._topo.Wr
         M = self._topo.eye - Wr @ D
@@ -982,8 +984,17 @@ class NetworkPlant(ct.NonlinearIOSystem):
         s11, s12 = float(R[kh, 1]), float(R[kh, 2])
         s21, s22 = float(R[kh + 1, 1]), float(R[kh + 1, 2])
         icd, icq = float(u[0]), float(u[1])
-        p, q = float(z[kh]), float(z[kh + 1])
-        if p * p + q * q < 1e-8:
+        # start: the closed-form aligned solution of the complex-linear part of S (the
+        # Thevenin plant's formula, high-voltage root); Newton then adds the anti-linear
+        # (saliency) part.  The start depends on (x, u) only, not on the call history.
+        a = complex(a_d, a_q)
+        zi = complex((s11 + s22) / 2, (s21 - s12) / 2) * complex(icd, icq)
+        r0 = zi.real + math.sqrt(max(abs(a) ** 2 - zi.imag ** 2, 0.0))
+        den = complex(r0, 0) - zi
+        rot0 = a / den if abs(den) > 1e-12 else 1 + 0j
+        rot0 /= abs(rot0) if abs(rot0) > 0 else 1.0
+        p, q = r0 * rot0.real, r0 * rot0.imag
+        if p * p + q * q < 1e-12:
             p, q = a_d, a_q
 
         def g(p: float, q: float) -> tuple[float, float, float, float]:
