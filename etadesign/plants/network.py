@@ -119,12 +119,14 @@ from blocks.machines import (
     MACHINE_MODELS,
     build_machine,
     classical_initial_conditions,
+    classical_machine,
     machine_values,
     two_axis_initial_conditions,
+    two_axis_machine,
 )
 from blocks.ops import EPS2
 from etadesign.network import Case, PowerFlowError, PowerFlowResult, solve_power_flow
-from etadesign.network.ybus import build_ybus
+from etadesign.network.ybus import branch_admittances, build_ybus
 
 __all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
            "LOAD_MODELS", "V_BREAK"]
@@ -838,7 +840,6 @@ class NetworkPlant(ct.NonlinearIOSystem):
             raise ValueError("network matrix is singular (non-finite solution)")
         # branch h-k current at the h end, summed over parallel branches in service
         c_h = c_k = 0j
-        from etadesign.network.ybus import branch_admittances
         ba = branch_admittances(sub, self._index)
         rh, rk = self._index[self.h], self._index[self.k]
         for j in range(ba.f.size):
@@ -1216,7 +1217,6 @@ def _cached(builder: Any, kind: Any, name: str, values: Mapping[str, Any]) -> Bl
 
 def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, float]:
     """Validated machine parameters (defaults filled) for the initial-condition formulas."""
-    from blocks.machines import classical_machine, two_axis_machine
     fac = two_axis_machine if model == "two-axis" else classical_machine
     vals = dict(values)
     if model == "classical":
@@ -1282,7 +1282,8 @@ def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any
                   agc: bool | None = None, load_model: str = "impedance",
                   zip_fractions: Sequence[float] = (1 / 3, 1 / 3, 1 / 3), ibr_bus: int = 2,
                   ibr_adjacent_bus: int = 7, load_input_bus: int | None = None,
-                  X_L: float = 0.15, I_max: float = 2.4, name: str = "plant") -> NetworkPlant:
+                  X_L: float = 0.15, I_max: float = 2.4, pf_tol: float = 1e-12,
+                  name: str = "plant") -> NetworkPlant:
     """Build the full-network plant of a case (module docstring).
 
     Parameters
@@ -1325,6 +1326,8 @@ def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any
         Bus of the ``dG_load``, ``dB_load`` inputs (default: the first load's bus).
     X_L, I_max : float
         Coupling reactance and current limit of a voltage-source IBR, pu.
+    pf_tol : float
+        Power-flow tolerance (pu); the equilibrium residual follows from it.
     name : str
         System name.
 
@@ -1351,4 +1354,4 @@ def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any
                         governors=governors, agc_on=agc, load_model=load_model,
                         zip_fractions=zip_fractions, ibr_bus=ibr_bus,
                         ibr_adjacent_bus=ibr_adjacent_bus, load_input_bus=load_input_bus,
-                        X_L=X_L, I_max=I_max, name=name)
+                        X_L=X_L, I_max=I_max, pf_tol=pf_tol, name=name)
