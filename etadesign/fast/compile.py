@@ -37,14 +37,18 @@ expressions and compiled once:
      encoded as instruction tapes (``op, dst, a, b, c`` over a register file
      holding x, u, the constants and the temporaries) executed by one
      ``numba.njit`` interpreter.  The interpreter is compiled once per
-     process (about 2 s), after which a system of any size costs no
-     compilation at all, and it can be called from other compiled code.  It
-     runs at about 6 ns per operation plus 1.3 µs per call.
+     process (2-5 s), after which a system of any size costs no
+     compilation at all, and it can be called from other compiled code.
+     Measured on the eta closed loop (19 states): 4-5 µs for the
+     right-hand side (310 operations), 15 µs for both Jacobians (1429),
+     against 1.3 µs for the straight-line code below and 0.8-1.6 ms for
+     python-control's sweep.
    * ``"numba-source"``: the programs printed as scalar Python (below) and
      compiled by ``numba.njit`` as straight-line code: the fastest to run
-     (about 1 µs for the eta loop's right-hand side) but numba's front end
-     costs 3-5 ms per scalar operation, i.e. 10-20 s for a 20-state closed
-     loop with its Jacobian.  For long runs of one large model.
+     (1.3 µs for the eta loop's right-hand side) but numba's front end
+     costs 2-5 ms per scalar operation (type inference and lowering, not
+     LLVM), i.e. 13 s for the eta loop with its Jacobians.  Worth it only
+     for long runs of one model.
    * ``"numpy"``: the printed scalar Python executed with ``exec`` (no numba
      needed; inputs and outputs are numpy arrays, the arithmetic is Python
      floats).
