@@ -9,37 +9,82 @@ from __future__ import annotations
 
 import math
 
-from blocks.core import BlockSpec, Param, factory
+from blocks.core import BlockSpec, Cx, Param, factory
 from blocks.outer import OMEGA_O
 
-__all__ = ["cf_filter", "srf_pll", "rho_pll", "cf_pll"]
+__all__ = ["cf_filter", "cf_meter_bank", "srf_pll", "rho_pll", "cf_pll"]
 
 _OMEGA_O = Param("omega_o", OMEGA_O, "rad/s", "frame angular frequency", low=0.0, low_open=True)
 
 
 # --------------------------------------------------------------------------- ideal / filtered
-def _cf_filter_spec() -> BlockSpec:
-    def vdot(x, u, p):
-        return (u.cx("v") - x.cx("z")).scale(1 / p.T_m)
+def _cf_filter_eqs(v: Cx, z: Cx, p, m) -> tuple[Cx, dict]:
+    """dz/dt and (rho, omega, |v|) of the derivative-filter CF measurement."""
+    vdot = (v - z).scale(1 / p.T_m)
+    r = vdot * v.conj()
+    den = m.abs2(v)
+    return vdot, {"rho": r.d / den, "omega": p.omega_o + r.q / den, "v_mag": m.mag(v)}
 
+
+_T_M = Param("T_m", 1e-3, "s", "derivative-filter time constant (bandwidth 1/T_m)", low=0.0,
+             low_open=True)
+
+
+def _cf_filter_spec() -> BlockSpec:
     def output(x, u, p, m):
-        v = u.cx("v")
-        r = vdot(x, u, p) * v.conj()
-        den = m.abs2(v)
-        return {"rho": r.d / den, "omega": p.omega_o + r.q / den, "v_mag": m.mag(v)}
+        return _cf_filter_eqs(u.cx("v"), x.cx("z"), p, m)[1]
 
     def dynamics(x, u, p, m):
-        d = vdot(x, u, p)
+        d = _cf_filter_eqs(u.cx("v"), x.cx("z"), p, m)[0]
         return {"z_d": d.d, "z_q": d.q}
 
     return BlockSpec(
         name="cf_filter", states=("z_d", "z_q"), inputs=("v_d", "v_q"),
-        outputs=("rho", "omega", "v_mag"),
-        params=(Param("T_m", 1e-3, "s", "derivative-filter time constant (bandwidth 1/T_m)",
-                      low=0.0, low_open=True), _OMEGA_O),
+        outputs=("rho", "omega", "v_mag"), params=(_T_M, _OMEGA_O),
         dynamics=dynamics, output=output,
         init=lambda u, p: {"z_d": u.v_d, "z_q": u.v_q},
     )
+
+
+def _meter_bank_spec(buses: tuple[str, ...] = ("h", "k")) -> BlockSpec:
+    buses = tuple(str(b) for b in buses)
+    if not buses or len(set(buses)) != len(buses):
+        raise ValueError(f"cf_meter_bank: option 'buses' = {buses!r} must be distinct names")
+
+    def each(x, u, p, m):
+        for b in buses:
+            yield b, _cf_filter_eqs(u.cx(f"v_{b}"), x.cx(f"z_{b}"), p, m)
+
+    def dynamics(x, u, p, m):
+        out = {}
+        for b, (d, _) in each(x, u, p, m):
+            out[f"z_{b}_d"], out[f"z_{b}_q"] = d.d, d.q
+        return out
+
+    def output(x, u, p, m):
+        out = {}
+        for b, (_, y) in each(x, u, p, m):
+            out[f"rho_{b}"], out[f"omega_{b}"] = y["rho"], y["omega"]
+        return out
+
+    def init(u, p):
+        return {f"z_{b}_{a}": getattr(u, f"v_{b}_{a}") for b in buses for a in "dq"}
+
+    return BlockSpec(
+        name="meters", states=tuple(f"z_{b}_{a}" for b in buses for a in "dq"),
+        inputs=tuple(f"v_{b}_{a}" for b in buses for a in "dq"),
+        outputs=tuple(f"{k}_{b}" for b in buses for k in ("rho", "omega")),
+        params=(_T_M, _OMEGA_O), dynamics=dynamics, output=output, init=init,
+    )
+
+
+@factory(_meter_bank_spec, options={"buses": ("h", "k")})
+def cf_meter_bank():
+    r"""A bank of :func:`cf_filter` CF meters, one per bus voltage (one block, same equations).
+
+    Inputs ``v_<bus>_d``, ``v_<bus>_q``; outputs ``rho_<bus>``, ``omega_<bus>``.  Used to
+    observe the measured complex frequency of every bus without a block per bus.
+    """
 
 
 @factory(_cf_filter_spec)

@@ -55,17 +55,18 @@ def summarise(control: str, resp: ct.TimeResponseData, t_mu: float = 5.0,
     change (the converter current is a state); the RMS measures the tracking.
     """
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    h = getattr(resp, "ibr_bus", "h")
     t = resp.time
     omega_o = resp.omega_o
     sel = t >= t_event
-    eta_meas = np.hypot(y["rho_meas_h"][sel], y["omega_meas_h"][sel] - omega_o)
-    eta_exact = np.hypot(y["rho_h"][sel], y["omega_h"][sel] - omega_o)
+    eta_meas = np.hypot(y[f"rho_meas_{h}"][sel], y[f"omega_meas_{h}"][sel] - omega_o)
+    eta_exact = np.hypot(y[f"rho_{h}"][sel], y[f"omega_{h}"][sel] - omega_o)
     span = max(t[-1] - t_event, 1e-12)
     rms = float(np.sqrt(np.trapezoid(eta_exact**2, t[sel]) / span))
     return ControlSummary(
         control=control,
-        mu_h=value_at(t, y["mu_h"], t_mu), mu=value_at(t, y["mu"], t_mu),
-        mu_meas_h=value_at(t, y["mu_meas_h"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
+        mu_h=value_at(t, y[f"mu_{h}"], t_mu), mu=value_at(t, y["mu"], t_mu),
+        mu_meas_h=value_at(t, y[f"mu_meas_{h}"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
         nadir_hz=frequency_nadir(t, y["omega_g"], t_from=t_event),
         rocof_hz_s=rocof(t, y["omega_g"]),
         peak_current_pu=float(np.max(y["i_mag"])),
@@ -79,9 +80,12 @@ def compare_controls(controls: Sequence[str] = ("standard", "regfm_a1", "eta"), 
                      plant_factory: Callable[..., Any] = thevenin_plant,
                      plant_params: Mapping[str, Any] | None = None,
                      configs: Mapping[str, Mapping[str, Any]] | None = None,
-                     t_mu: float = 5.0, progress: bool = False,
+                     t_mu: float = 5.0, progress: bool = False, engine: str = "fast",
                      ) -> tuple[dict[str, ct.TimeResponseData], list[ControlSummary]]:
     """Simulate each control through ``scenario`` and summarise.
+
+    ``engine`` selects the integration path of :func:`etadesign.simulate.simulate`
+    (default the compiled one; ``"python-control"`` is the reference).
 
     mu ratios (``summary.ratios``) are normalised to the Standard control
     when it is among ``controls``.
@@ -97,7 +101,7 @@ def compare_controls(controls: Sequence[str] = ("standard", "regfm_a1", "eta"), 
         plant = plant_factory(source="voltage" if c == "regfm_a1" else "current",
                               **(plant_params or {}))
         cl = build_closed_loop(plant, IBRConfig(control=c, **(configs or {}).get(c, {})))
-        resp = simulate(cl, scenario)
+        resp = simulate(cl, scenario, engine=engine)
         responses[c] = resp
         summaries.append(summarise(c, resp, t_mu=min(t_mu, scenario.t_final), t_event=t_event))
     ref = next((s for s in summaries if s.control == "standard"), None)

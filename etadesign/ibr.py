@@ -33,7 +33,7 @@ import numpy as np
 
 from blocks.converter import inner_current_loop
 from blocks.core import check_choice
-from blocks.estimators import cf_filter, cf_pll
+from blocks.estimators import cf_filter, cf_meter_bank, cf_pll
 from blocks.eta import eta_control
 from blocks.limiter import circle_limiter
 from blocks.outer import frequency_droop, voltage_pi
@@ -42,7 +42,7 @@ from blocks.signals import complex_sum, pade_delay, rotation
 
 __all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop"]
 
-CONTROLS = ("standard", "eta", "regfm_a1")
+CONTROLS = ("standard", "eta", "regfm_a1", "none")
 ESTIMATORS = ("filter", "pll")
 
 #: Time constant of the CF meters that give the "measured" mu variant (s).
@@ -55,8 +55,9 @@ class IBRConfig:
 
     Parameters
     ----------
-    control : {"standard", "eta", "regfm_a1"}
-        Assembly.
+    control : {"standard", "eta", "regfm_a1", "none"}
+        Assembly; ``"none"`` for a plant without an IBR (the all-machine
+        original system).
     estimator : {"filter", "pll"}
         CF estimator of the controls: the derivative filter ``cf_filter``
         (an "ideal" measurement of bandwidth 1/T_m) or the SRF-PLL pair
@@ -109,7 +110,10 @@ class ClosedLoop:
     config : IBRConfig
     plant : Block
     buses : tuple of str
-        Buses whose voltages are outputs ``v_<bus>_d``, ``v_<bus>_q``.
+        Buses whose voltages are outputs ``v_<bus>_d``, ``v_<bus>_q`` (``h``,
+        ``k`` for the Thevenin plant, the bus numbers for a network plant).
+    ibr_bus : str
+        Which of them is the IBR's terminal bus.
     systems, connections, ext_inputs, ext_outputs : list
         The recipe of the interconnection (subsystems, ``[destination,
         source]`` pairs, ``(subsystem input, name)`` and ``(subsystem output,
@@ -122,6 +126,7 @@ class ClosedLoop:
     config: IBRConfig
     plant: Any
     buses: tuple[str, ...] = ("h", "k")
+    ibr_bus: str = "h"
     residual: float = float("nan")
     systems: list = field(default_factory=list)
     connections: list = field(default_factory=list)
@@ -158,6 +163,18 @@ class ClosedLoop:
             outlist=[p for p, _ in self.ext_outputs] + [p for p, _ in extra_outputs],
             outputs=[n for _, n in self.ext_outputs] + [n for _, n in extra_outputs],
             name=name or f"{self.sys.name}_modified", check_unused=False)
+
+    def fused(self):
+        """The interconnection compiled into one right-hand side (cached).
+
+        See :func:`etadesign.fast.compile_system`; raises ``TypeError`` for a
+        plant that is not a traced block (the network plant).
+        """
+        if getattr(self, "_fused", None) is None:
+            from etadesign.fast import compile_system
+
+            self._fused = compile_system(self.sys)
+        return self._fused
 
     def rhs(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """dx/dt of the closed loop."""
@@ -199,23 +216,40 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     """
     cfg = config or IBRConfig()
     op = plant.operating_point
-    want = "voltage" if cfg.control == "regfm_a1" else "current"
+    want = {"regfm_a1": "voltage", "none": None}.get(cfg.control, "current")
     if plant.source != want:
         raise ValueError(f"build_closed_loop: control {cfg.control!r} needs a plant with "
                          f"source={want!r}, got {plant.source!r}")
     systems = [plant]
     conn: list[list[str]] = []
-    outs: list[tuple[str, str]] = [
-        ("plant.v_h_d", "v_h_d"), ("plant.v_h_q", "v_h_q"), ("plant.v_k_d", "v_k_d"),
-        ("plant.v_k_q", "v_k_q"), ("plant.v_h_mag", "v_h_mag"), ("plant.P", "P"),
-        ("plant.Q", "Q"), ("plant.i_mag", "i_mag"), ("plant.omega_g", "omega_g"),
-        ("plant.i_hk_d", "i_net_d"), ("plant.i_hk_q", "i_net_q"), ("plant.solvable", "solvable"),
-    ]
+    labels = list(plant.output_labels)
+    network_buses = [lab[2:-2] for lab in labels if lab.startswith("V_") and lab.endswith("_d")]
+    if network_buses:
+        buses = tuple(network_buses)
+        bus_src = {b: (f"plant.V_{b}_d", f"plant.V_{b}_q") for b in buses}
+        ibr_bus = str(getattr(plant, "ibr_bus", "2"))
+    else:
+        buses = ("h", "k")
+        bus_src = {b: (f"plant.v_{b}_d", f"plant.v_{b}_q") for b in buses}
+        ibr_bus = "h"
+    outs: list[tuple[str, str]] = []
+    for b in buses:
+        outs += [(bus_src[b][0], f"v_{b}_d"), (bus_src[b][1], f"v_{b}_q")]
+    for name in ("v_h_mag", "P", "Q", "i_mag", "omega_g", "solvable"):
+        if name in labels:
+            outs.append((f"plant.{name}", name))
+    if "i_hk_d" in labels and cfg.control != "none":
+        outs += [("plant.i_hk_d", "i_net_d"), ("plant.i_hk_q", "i_net_q")]
+    machine_outs = [lab for lab in labels
+                    if lab.startswith(("omega_G", "P_G", "Q_G", "delta_G")) or lab == "omega_coi"]
+    outs += [(f"plant.{lab}", lab) for lab in machine_outs]
 
     def link(dst: str, src: str) -> None:
         conn.append([dst, src])
 
-    if cfg.control == "regfm_a1":
+    if cfg.control == "none":
+        pass
+    elif cfg.control == "regfm_a1":
         v_h = op.v_h
         e0 = v_h + 1j * plant.values["X_L"] * op.i
         gfm = regfm_a1(name="gfm", **{"P_ref": op.P, "Q_ref": op.Q, "V_ref": abs(v_h),
@@ -297,13 +331,12 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
                                  "frame; use backcalc='eta' with eta-control")
             outs += [("eta.i_eta_d", "i_eta_d"), ("eta.i_eta_q", "i_eta_q")]
     if meters:
-        for bus in ("h", "k"):
-            mt = cf_filter(name=f"meter_{bus}", T_m=METER_T)
-            systems.append(mt)
-            link(f"meter_{bus}.v_d", f"plant.v_{bus}_d")
-            link(f"meter_{bus}.v_q", f"plant.v_{bus}_q")
-            outs += [(f"meter_{bus}.rho", f"rho_meas_{bus}"),
-                     (f"meter_{bus}.omega", f"omega_meas_{bus}")]
+        systems.append(cf_meter_bank(name="meters", buses=buses, T_m=METER_T))
+        for b in buses:
+            link(f"meters.v_{b}_d", bus_src[b][0])
+            link(f"meters.v_{b}_q", bus_src[b][1])
+            outs += [(f"meters.rho_{b}", f"rho_meas_{b}"),
+                     (f"meters.omega_{b}", f"omega_meas_{b}")]
     ext_inputs = [("plant.dG_load", "dG_load"), ("plant.dB_load", "dB_load")]
     sys = ct.interconnect(
         systems, connections=conn,
@@ -312,9 +345,11 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
         name=f"{cfg.control}_closed_loop", check_unused=False,
     )
     cl = ClosedLoop(sys=sys, x0=np.zeros(sys.nstates), u0=np.zeros(sys.ninputs),
-                    config=cfg, plant=plant, systems=systems, connections=conn,
-                    ext_inputs=ext_inputs, ext_outputs=outs)
-    if cfg.control == "regfm_a1":
+                    config=cfg, plant=plant, buses=buses, ibr_bus=ibr_bus, systems=systems,
+                    connections=conn, ext_inputs=ext_inputs, ext_outputs=outs)
+    if cfg.control == "none":
+        seed = {}
+    elif cfg.control == "regfm_a1":
         seed = {"gfm_P_f": op.P, "gfm_Q_f": op.Q, "gfm_V_f": abs(op.v_h),
                 "gfm_delta": gfm.values["delta0"]}
     else:

@@ -29,13 +29,14 @@ def plot_comparison(responses: Mapping[str, ct.TimeResponseData], *, f_nom: floa
     """
     with plt.rc_context(PAPER_STYLE):
         fig, axes = plt.subplots(2, 3, figsize=(10, 5.2), sharex=True, constrained_layout=True)
+        h = getattr(next(iter(responses.values())), "ibr_bus", "h")
         panels = [
-            ("v_h_mag", 1.0, "Voltage $|v_h|$ (pu)"),
-            ("omega_meas_h", 1 / (2 * np.pi), "Frequency at bus h (Hz, 10 ms meter)"),
+            ("v_h_mag", 1.0, f"Voltage $|v_{{{h}}}|$ (pu)"),
+            (f"omega_meas_{h}", 1 / (2 * np.pi), f"Frequency at bus {h} (Hz, 10 ms meter)"),
             ("P", 1.0, "IBR active power $P$ (pu)"),
             ("omega_g", f_nom, "Grid frequency (Hz)"),
             ("i_mag", 1.0, "IBR current $|\\bar\\imath|$ (pu)"),
-            ("mu_h", 1.0, "Index $\\mu_h$ (exact, –)"),
+            (f"mu_{h}", 1.0, f"Index $\\mu_{{{h}}}$ (exact, –)"),
         ]
         for ax, (sig, scale, label) in zip(axes.flat, panels, strict=True):
             for c, r in responses.items():

@@ -117,6 +117,8 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         "mu_variants": {"exact": "model CF, chords |Δ ln v| at jumps",
                         "measured": "CF through a 10 ms first-order derivative filter"},
         "comparison": rows,
+        "engine": next(iter(responses.values())).engine,
+        "solver": next(iter(responses.values())).method,
         "wall_time_s": {s.control: s.wall_time_s for s in summaries},
     }
     sections = ["## Time-domain comparison of the three controls", "", table, "",

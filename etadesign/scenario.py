@@ -1,8 +1,9 @@
 """Typed perturbations and scenarios.
 
-An event is an object with a time ``t`` and an ``apply(closed_loop, u)``
+An event is an object with a time ``t`` and an ``apply(closed_loop, u, x)``
 method that changes the closed loop (its external inputs, or the plant's
-network) and returns the new external input vector.  The simulator
+network) given the state ``x`` at the event, and returns the new external
+input vector.  The simulator
 integrates piecewise between event times and re-solves the algebraic
 network at each event, so no discontinuous input is ever fed to an adaptive
 solver.
@@ -25,7 +26,7 @@ class Event(Protocol):
 
     t: float
 
-    def apply(self, cl: Any, u: np.ndarray) -> np.ndarray: ...
+    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray: ...
 
     def describe(self) -> str: ...
 
@@ -63,8 +64,9 @@ class LoadStep:
                 raise ValueError(f"LoadStep: parameter {name!r} = {v!r} must be a finite number "
                                  "(pu)")
 
-    def apply(self, cl: Any, u: np.ndarray) -> np.ndarray:
-        vk2 = abs(cl.plant.operating_point.v_k) ** 2
+    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        op = cl.plant.operating_point
+        vk2 = abs(getattr(op, "v_load", op.v_k)) ** 2
         u = u.copy()
         labels = cl.sys.input_labels
         u[labels.index("dG_load")] += self.dP / vk2

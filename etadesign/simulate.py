@@ -29,7 +29,7 @@ from etadesign.scenario import Scenario
 
 __all__ = ["simulate", "SimulationError", "output_grid", "ENGINES"]
 
-ENGINES = ("python-control",)
+ENGINES = ("python-control", "fast")
 
 
 class SimulationError(RuntimeError):
@@ -57,7 +57,7 @@ def output_grid(t0: float, t1: float, grid: OutputGrid = OutputGrid()) -> np.nda
 
 
 def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-control",
-             method: str = "LSODA", rtol: float = 1e-6, atol: float = 1e-8,
+             method: str | None = None, rtol: float = 1e-6, atol: float = 1e-8,
              grid: OutputGrid = OutputGrid()) -> ct.TimeResponseData:
     """Simulate ``cl`` from its equilibrium through ``scenario``.
 
@@ -67,11 +67,18 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         Closed loop from :func:`etadesign.ibr.build_closed_loop`.
     scenario : Scenario
         Events and final time.
-    engine : {"python-control"}
-        Integration engine.
-    method : str
-        ``scipy.integrate.solve_ivp`` method (LSODA: the stiff 1 ms current
-        loops beside the 50 s wash-out make it the fastest of scipy's).
+    engine : {"python-control", "fast"}
+        ``"python-control"``: ``control.input_output_response`` on the
+        interconnection (the reference).  ``"fast"``: the interconnection
+        compiled into one right-hand side with its analytic Jacobian
+        (:mod:`etadesign.fast`), same equations, same segments.
+    method : str, optional
+        Solver.  python-control engine: a ``solve_ivp`` method, default
+        ``"BDF"`` (measured fastest on these stiff loops: 1 ms current loops
+        beside a 50 s wash-out; LSODA with finite-difference Jacobians was
+        4.5x slower on the 30 s eta load step).  Fast engine: default
+        ``"odeint"`` (LSODA with the analytic Jacobian), or any method of
+        :func:`etadesign.fast.integrate.integrate`.
     rtol, atol : float
         Solver tolerances.
     grid : OutputGrid
@@ -94,31 +101,35 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         raise ValueError(f"simulate: engine {engine!r} is not one of {list(ENGINES)}")
     t_start = _time.perf_counter()
     sys = cl.sys
+    if hasattr(cl.plant, "reset"):
+        cl.plant.reset()                 # a network plant starts from its pre-event topology
+    fused = cl.fused() if engine == "fast" else None
+    method = method or ("odeint" if engine == "fast" else "BDF")
     x, u = cl.x0.copy(), cl.u0.copy()
     bounds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
     T, X, U, Y = [], [], [], []
     ev_iter = iter(scenario.events)
-    for k in range(len(bounds) - 1):
-        if k > 0:
-            u = next(ev_iter).apply(cl, u)
-        t0, t1 = bounds[k], bounds[k + 1]
-        if t1 <= t0:
-            continue
-        tk = output_grid(t0, t1, grid)
-        Uk = np.tile(u[:, None], (1, tk.size))
-        try:
-            r = ct.input_output_response(
-                sys, tk, Uk, x, solve_ivp_method=method,
-                solve_ivp_kwargs={"rtol": rtol, "atol": atol}, return_x=True)
-        except (RuntimeError, ValueError) as err:
-            raise SimulationError(f"simulate: segment [{t0}, {t1}] s failed: {err}") from err
-        if not r.success:
-            raise SimulationError(f"simulate: solver failed in [{t0}, {t1}] s: {r.message}")
-        T.append(r.time)
-        X.append(np.atleast_2d(r.states))
-        U.append(Uk)
-        Y.append(np.atleast_2d(r.outputs))
-        x = X[-1][:, -1].copy()
+    try:
+        for k in range(len(bounds) - 1):
+            if k > 0:
+                u = next(ev_iter).apply(cl, u, x)
+            t0, t1 = bounds[k], bounds[k + 1]
+            if t1 <= t0:
+                continue
+            tk = output_grid(t0, t1, grid)
+            Uk = np.tile(u[:, None], (1, tk.size))
+            if fused is None:
+                xk, yk = _segment_python_control(sys, tk, Uk, x, method, rtol, atol)
+            else:
+                xk, yk = _segment_fast(fused, tk, u, x, method, rtol, atol)
+            T.append(tk)
+            X.append(xk)
+            U.append(Uk)
+            Y.append(yk)
+            x = xk[:, -1].copy()
+    finally:
+        if hasattr(cl.plant, "reset"):
+            cl.plant.reset()
     t = np.concatenate(T)
     xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
     labels = list(sys.output_labels)
@@ -126,30 +137,62 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         bad = t[ys[labels.index("solvable")] < 0.5][0]
         raise SimulationError(f"simulate: the network has no solution from t = {bad:.4f} s "
                               "(voltage collapse at the IBR bus)")
-    extra, extra_labels = _derived(cl, t, xs, us, ys, labels)
+    extra, extra_labels = _derived(cl, t, xs, us, ys, labels, fused)
     resp = ct.TimeResponseData(
         t, np.vstack([ys, extra]), xs, us,
         output_labels=labels + extra_labels, state_labels=list(sys.state_labels),
         input_labels=list(sys.input_labels), sysname=sys.name,
         title=f"{cl.config.control}: {scenario.name}", issiso=False, squeeze=False)
     resp.events = [ev.describe() for ev in scenario.events]
+    resp.engine, resp.method = engine, method
+    resp.buses, resp.ibr_bus = tuple(cl.buses), cl.ibr_bus
     resp.wall_time = _time.perf_counter() - t_start
     resp.frame = getattr(cl.plant, "frame", None)
     resp.omega_o = float(cl.plant.values["omega_o"])
     return resp
 
 
-def _derived(cl: ClosedLoop, t, xs, us, ys, labels):
+def _segment_python_control(sys, tk, Uk, x, method, rtol, atol):
+    try:
+        r = ct.input_output_response(
+            sys, tk, Uk, x, solve_ivp_method=method,
+            solve_ivp_kwargs={"rtol": rtol, "atol": atol}, return_x=True)
+    except (RuntimeError, ValueError) as err:
+        raise SimulationError(f"simulate: segment [{tk[0]}, {tk[-1]}] s failed: {err}") from err
+    if not r.success:
+        raise SimulationError(f"simulate: solver failed in [{tk[0]}, {tk[-1]}] s: {r.message}")
+    return np.atleast_2d(r.states), np.atleast_2d(r.outputs)
+
+
+def _segment_fast(fused, tk, u, x, method, rtol, atol):
+    from etadesign.fast.integrate import integrate
+
+    try:
+        tr = integrate(fused, x, u, (tk[0], tk[-1]), tk, method=method, rtol=rtol, atol=atol)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError) as err:
+        raise SimulationError(f"simulate: segment [{tk[0]}, {tk[-1]}] s failed: {err}") from err
+    return tr.x, tr.y
+
+
+def _derived(cl: ClosedLoop, t, xs, us, ys, labels, fused=None):
     """Exact CF and mu of every bus, and the measured mu."""
     sys = cl.sys
     omega_o = float(cl.plant.values["omega_o"])
     n = t.size
+    if fused is not None:
+        rhs_fn, out_fn = fused.rhs, fused.out
+    else:
+        def rhs_fn(x, u):
+            return sys._rhs(0.0, x, u)
+
+        def out_fn(x, u):
+            return sys._out(0.0, x, u)
     dy = np.empty_like(ys)
     for i in range(n):
-        f = sys._rhs(t[i], xs[:, i], us[:, i])
+        f = rhs_fn(xs[:, i], us[:, i])
         h = 1e-6 / max(1.0, float(np.max(np.abs(f))))
-        dy[:, i] = (sys._out(t[i], xs[:, i] + h * f, us[:, i])
-                    - sys._out(t[i], xs[:, i] - h * f, us[:, i])) / (2 * h)
+        dy[:, i] = (out_fn(xs[:, i] + h * f, us[:, i])
+                    - out_fn(xs[:, i] - h * f, us[:, i])) / (2 * h)
     out, names = [], []
     mu_tot = np.zeros(n)
     mu_meas_tot = np.zeros(n)

@@ -99,3 +99,20 @@ def test_load_step_power_balance_at_the_end(comparison):
     # droop: the IBR raises its current by -(f - 1)/R  (R = 0.06) at the new frequency
     t = r.time
     assert value_at(t, y["i_d"], 5.0) > value_at(t, y["i_d"], 0.5)
+
+
+@pytest.mark.parametrize("control", ["standard", "eta", "regfm_a1"])
+def test_fast_engine_equals_python_control(control):
+    """Same equations, same segments: the compiled path reproduces the reference path."""
+    plant = thevenin_plant(source="voltage" if control == "regfm_a1" else "current")
+    cl = build_closed_loop(plant, IBRConfig(control=control))
+    sc = load_step_scenario(t_final=2.0)
+    kw = {"rtol": 1e-9, "atol": 1e-11}
+    ref = simulate(cl, sc, engine="python-control", method="LSODA", **kw)
+    fast = simulate(cl, sc, engine="fast", **kw)
+    np.testing.assert_array_equal(ref.time, fast.time)
+    assert ref.output_labels == fast.output_labels
+    pu = [i for i, n in enumerate(ref.output_labels)
+          if n.startswith(("v_", "P", "Q", "i_", "omega_g", "mu"))]
+    assert np.max(np.abs(ref.outputs[pu] - fast.outputs[pu])) < 1e-6
+    assert np.max(np.abs(ref.states - fast.states)) < 1e-6
