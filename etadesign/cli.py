@@ -42,6 +42,41 @@ def _powerflow(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    import json
+
+    from etadesign.export import write_result_csv
+    from etadesign.ibr import IBRConfig, build_closed_loop
+    from etadesign.plants import wscc9_plant
+    from etadesign.scenario import Scenario, parse_event
+    from etadesign.simulate import simulate
+
+    if args.case != "wscc9":
+        raise SystemExit(f"etadesign simulate: unknown case {args.case!r}; accepted: wscc9")
+    control = "none" if args.original else args.control
+    plant = wscc9_plant(original=args.original,
+                        control_source="voltage" if control == "regfm_a1" else "current",
+                        machine=args.machine, exciters=False if args.no_exciters else None,
+                        governors=not args.no_governors, agc=False if args.no_agc else None,
+                        frame=args.frame)
+    cl = build_closed_loop(plant, IBRConfig(control=control))
+    events = [ev for spec in (args.event or []) for ev in parse_event(spec)]
+    resp = simulate(cl, Scenario(events=events, t_final=args.tf, name="cli"))
+    out = write_result_csv(resp, f"{args.out}/result.csv")
+    meta = {"case": "wscc9", "original": args.original, "control": control,
+            "machine": args.machine, "exciters": not args.no_exciters,
+            "governors": not args.no_governors, "agc": not args.no_agc,
+            "frame": args.frame, "events": resp.events, "t_final_s": args.tf,
+            "engine": resp.engine, "solver": resp.method, "wall_time_s": resp.wall_time,
+            "equilibrium_residual": cl.residual}
+    (out.parent / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    print(f"{control} on wscc9 ({args.machine}), {len(events)} event(s), {args.tf:g} s: "
+          f"mu = {y['mu'][-1]:.4g} (exact), {y.get('mu_meas', [float('nan')])[-1]:.4g} "
+          f"(measured); {resp.wall_time:.1f} s wall; written {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``etadesign`` console command."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -68,9 +103,28 @@ def main(argv: list[str] | None = None) -> int:
     pf.add_argument("--original", action="store_true", help="the all-machine original system")
     pf.add_argument("--json", action="store_true", help="print JSON")
     pf.set_defaults(func=_powerflow)
+    sim = sub.add_parser("simulate", help="simulate a network case through events")
+    sim.add_argument("--case", default="wscc9")
+    sim.add_argument("--original", action="store_true", help="the all-machine original system")
+    sim.add_argument("--machine", default="two-axis", choices=["classical", "two-axis"])
+    sim.add_argument("--no-exciters", action="store_true")
+    sim.add_argument("--no-governors", action="store_true")
+    sim.add_argument("--no-agc", action="store_true")
+    sim.add_argument("--control", default="eta", choices=["standard", "regfm_a1", "eta"])
+    sim.add_argument("--frame", default="voltage", choices=["voltage", "fixed"],
+                     help="IBR synchronisation frame (ideal PLL, or fixed at the initial angle)")
+    sim.add_argument("--event", action="append", metavar="SPEC", nargs="+",
+                     help="load:bus=5,scale=1.2,t=1 | load:bus=5,dp=0.504,t=1 | "
+                          "fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2 | trip:branch=5-7,t=1 | "
+                          "trip:gen=G3,t=1")
+    sim.add_argument("--tf", type=float, default=30.0, help="final time (s)")
+    sim.add_argument("--out", required=True, help="output folder (result.csv, run.json)")
+    sim.set_defaults(func=_simulate)
     sub.add_parser("verify", help="symbolic verification of the derivations "
                    "(etadesign verify [--json FILE])")
     args = parser.parse_args(argv)
+    if getattr(args, "event", None):
+        args.event = [spec for group in args.event for spec in group]
     if args.command is None:
         args = parser.parse_args(["report", *argv])
     return args.func(args)

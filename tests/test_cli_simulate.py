@@ -1,0 +1,71 @@
+"""etadesign simulate and the network events."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from etadesign.cli import main
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import thevenin_plant
+from etadesign.scenario import LoadChange, Scenario, parse_event
+from etadesign.simulate import simulate
+
+
+def _read(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    head = rows[0]
+    data = np.array(rows[1:], float)
+    return {h: data[:, i] for i, h in enumerate(head)}
+
+
+def test_simulate_original_system_writes_the_columns(tmp_path):
+    assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
+                 "--no-governors", "--event", "load:bus=5,scale=1.2,t=0.5", "--tf", "1.5",
+                 "--out", str(tmp_path)]) == 0
+    c = _read(tmp_path / "result.csv")
+    for b in range(1, 10):
+        assert f"V_{b}" in c and f"angle_{b}" in c and f"mu_{b}" in c and f"mu_meas_{b}" in c
+    for g in ("G1", "G2", "G3"):
+        assert f"omega_{g}" in c and f"P_{g}" in c and f"Q_{g}" in c
+    assert c["V_2"][0] == pytest.approx(1.025, abs=1e-9)
+    assert c["angle_2"][0] == pytest.approx(0.0, abs=1e-9)
+    # the event is a repeated time sample; the machines decelerate after it
+    i = int(np.flatnonzero(np.diff(c["t"]) == 0)[0])
+    assert c["t"][i] == pytest.approx(0.5)
+    assert c["V_5"][i + 1] < c["V_5"][i]
+    assert np.all(c["omega_G1"][c["t"] > 0.6] < 1.0)
+    assert c["mu"][-1] > c["mu"][i + 1] > 0
+
+
+def test_simulate_paper_system_fault(tmp_path):
+    assert main(["simulate", "--case", "wscc9", "--control", "standard", "--event",
+                 "fault:bus=7,r=0.03,x=0.3,t=0.2,clear=0.4", "--tf", "1.0",
+                 "--out", str(tmp_path)]) == 0
+    c = _read(tmp_path / "result.csv")
+    t = c["t"]
+    during = (t > 0.25) & (t < 0.39)
+    assert np.all(c["V_7"][during] < 0.8)           # the 0.03 + j0.3 fault at bus 7
+    assert c["V_7"][-1] > 0.95                      # cleared
+    assert "P_IBR" in c and "Q_IBR" in c
+
+
+@pytest.mark.parametrize("spec,text", [
+    ("load:bus=5,t=1", "scale"),
+    ("fault:bus=7,x=0.3,t=1,clear=0.5", "clear"),
+    ("fault:bus=7,r=0,x=0,t=1", "impedance"),
+    ("explode:bus=1,t=1", "unknown event"),
+    ("load:bus=5,dp=abc,t=1", "not a number"),
+    ("load:bus=5,dp=0.5,t=1,colour=red", "unknown key"),
+    ("load:bus=5,dp=0.5", "needs t="),
+])
+def test_bad_event_specs(spec, text):
+    with pytest.raises(ValueError, match=text):
+        parse_event(spec)
+
+
+def test_network_event_on_the_thevenin_plant_is_refused():
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="standard"))
+    with pytest.raises(TypeError, match="no network"):
+        simulate(cl, Scenario(events=(LoadChange(0.5, bus=5, scale=1.1),), t_final=1.0))
