@@ -235,6 +235,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     outs: list[tuple[str, str]] = []
     for b in buses:
         outs += [(bus_src[b][0], f"v_{b}_d"), (bus_src[b][1], f"v_{b}_q")]
+    if network_buses and cfg.control != "none":
+        # the IBR bus and its adjacent bus under the assembly's own names too
+        outs += [(f"plant.{n}", n) for n in ("v_h_d", "v_h_q", "v_k_d", "v_k_q")]
     for name in ("v_h_mag", "P", "Q", "i_mag", "omega_g", "solvable"):
         if name in labels:
             outs.append((f"plant.{name}", name))
