@@ -1,0 +1,150 @@
+"""The method's WSCC 9-bus studies on the full-network plant, beside the published numbers.
+
+Load step (+16 % of the total load P at bus 5, t = 1 s) and three-phase fault
+(bus 7 through 0.03 + j0.3 pu, 200 ms) for the Standard, REGFM_A1 and eta
+controls at bus 2 and the all-machine original system as a fourth reference.
+mu is read at 5 s in both variants; the measured one is the one compared with
+the published tables, where mu is normalised to the Standard control.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import control as ct
+
+from etadesign.comparison import ControlSummary, summarise
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import wscc9_plant
+from etadesign.scenario import Fault, LoadStep, Scenario
+from etadesign.simulate import simulate
+
+__all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "paper_comparison", "StudyResult"]
+
+#: Published mu@5s, normalised to Standard: (study, quantity) -> control -> value.
+PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
+    ("load_step", "mu_2@5s"): {"standard": 1.0, "regfm_a1": 0.806, "eta": 0.020},
+    ("load_step", "mu@5s"): {"standard": 1.0, "regfm_a1": 0.806, "eta": 0.022},
+    ("fault", "mu_2@5s"): {"standard": 1.0, "regfm_a1": 0.416, "eta": 0.19},
+    ("fault", "mu@5s"): {"standard": 1.0, "regfm_a1": 0.441, "eta": 0.178},
+}
+
+#: Controls of the studies; "original" is the all-machine system (G2 a machine).
+STUDY_CONTROLS = ("original", "standard", "regfm_a1", "eta")
+
+#: Why the toolkit may differ from the published ratios (the models and values the
+#: paper leaves unstated); attached to every row outside 0.5-2.
+LIKELY_CAUSES = {
+    "regfm_a1": "REGFM_A1 taken with the paper's literal T_omega = 20 s, m_p = 0.001 "
+                "(M = 20 000 s, D = 1000 pu): almost an infinite bus at bus 2, hence a much "
+                "smaller mu than the published 0.806; filters and limits unstated.",
+    "eta": "governor, AGC, load model and the CF estimators of the published runs are "
+           "unstated; the toolkit uses TGOV1, an integral AGC, constant-impedance loads and "
+           "an ideal 1 ms CF estimator.",
+    "standard": "reference of the normalisation.",
+}
+
+
+#: The summary field behind each published quantity and mu variant.
+_ATTR = {("mu_2@5s", "measured"): "mu_meas_h", ("mu_2@5s", "exact"): "mu_h",
+         ("mu@5s", "measured"): "mu_meas", ("mu@5s", "exact"): "mu"}
+
+
+@dataclass
+class StudyResult:
+    """Responses and summaries of one study."""
+
+    study: str
+    scenario: Scenario
+    responses: dict[str, ct.TimeResponseData]
+    summaries: list[ControlSummary]
+
+
+def _scenario(study: str, t_final: float | None) -> Scenario:
+    if study == "load_step":
+        return Scenario(events=(LoadStep(t=1.0, dP=0.16 * 3.15),), t_final=t_final or 30.0,
+                        name="load step +16 % at bus 5")
+    if study == "fault":
+        return Scenario(events=(Fault(t=1.0, bus=7, r=0.03, x=0.3, clear=1.2),),
+                        t_final=t_final or 5.0, name="fault at bus 7, 200 ms")
+    raise ValueError(f"wscc9_study: study {study!r} is not one of ['load_step', 'fault']")
+
+
+def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTROLS, *,
+                t_final: float | None = None, t_mu: float = 5.0, machine: str = "two-axis",
+                configs: dict[str, dict[str, Any]] | None = None,
+                plant_options: dict[str, Any] | None = None,
+                progress: bool = False) -> StudyResult:
+    """Run one of the method's 9-bus studies for the given controls.
+
+    Returns the responses and summaries; ``summary.ratios`` normalise mu to
+    the Standard control (when it ran).
+    """
+    scenario = _scenario(study, t_final)
+    it: Any = list(controls)
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(it, desc=f"wscc9 {study}", unit="run")
+    responses, summaries = {}, []
+    for c in it:
+        if c not in STUDY_CONTROLS:
+            raise ValueError(f"wscc9_study: control {c!r} is not one of {list(STUDY_CONTROLS)}")
+        original = c == "original"
+        plant = wscc9_plant(original=original,
+                            control_source="voltage" if c == "regfm_a1" else "current",
+                            machine=machine, **(plant_options or {}))
+        cl = build_closed_loop(plant, IBRConfig(control="none" if original else c,
+                                                **(configs or {}).get(c, {})))
+        resp = simulate(cl, scenario)
+        responses[c] = resp
+        summaries.append(_summary(c, resp, t_mu, scenario.events[0].t))
+    ref = next((s for s in summaries if s.control == "standard"), None)
+    if ref is not None:
+        for s in summaries:
+            s.ratios = {k: getattr(s, k) / getattr(ref, k)
+                        for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}
+    return StudyResult(study, scenario, responses, summaries)
+
+
+def _summary(control: str, resp, t_mu: float, t_event: float) -> ControlSummary:
+    if control != "original":
+        return summarise(control, resp, t_mu=t_mu, t_event=t_event)
+    # no IBR: the same figures with the bus-2 machine's terminal in place of the IBR bus
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    from etadesign.metrics import frequency_nadir, rocof, value_at
+    t = resp.time
+    return ControlSummary(
+        control=control, mu_h=value_at(t, y["mu_2"], t_mu), mu=value_at(t, y["mu"], t_mu),
+        mu_meas_h=value_at(t, y["mu_meas_2"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
+        nadir_hz=frequency_nadir(t, y["omega_coi"], t_from=t_event),
+        rocof_hz_s=rocof(t, y["omega_coi"]), peak_current_pu=float("nan"),
+        max_eta_deviation=float("nan"), rms_eta_deviation=float("nan"), t_mu=t_mu,
+        wall_time_s=resp.wall_time)
+
+
+def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
+    """Rows {study, quantity, control, variant, paper, toolkit, ratio, note}.
+
+    One row per published number and mu variant; ``ratio`` = toolkit / paper;
+    ``note`` explains the likely cause wherever the ratio lies outside 0.5-2.
+    """
+    rows = []
+    for res in results:
+        by = {s.control: s for s in res.summaries}
+        for (study, quantity), paper in PAPER_TABLES.items():
+            if study != res.study:
+                continue
+            for control, p in paper.items():
+                if control not in by:
+                    continue
+                s = by[control]
+                for variant in ("measured", "exact"):
+                    tk = s.ratios.get(_ATTR[quantity, variant], float("nan"))
+                    ratio = tk / p
+                    note = "" if 0.5 <= ratio <= 2 else LIKELY_CAUSES.get(control, "")
+                    rows.append({"study": study, "quantity": quantity, "control": control,
+                                 "variant": variant, "paper": p, "toolkit": tk,
+                                 "ratio": ratio, "note": note})
+    return rows

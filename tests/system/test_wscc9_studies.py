@@ -1,0 +1,54 @@
+"""The method's 9-bus studies: orderings the physics implies, identities, determinism."""
+
+import numpy as np
+import pytest
+
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import wscc9_plant
+from etadesign.scenario import LoadStep, Scenario
+from etadesign.simulate import simulate
+from etadesign.studies import PAPER_TABLES, paper_comparison, wscc9_study
+
+
+@pytest.fixture(scope="module")
+def load_step():
+    return wscc9_study("load_step", t_final=5.0)
+
+
+def test_load_step_ordering(load_step):
+    s = {x.control: x for x in load_step.summaries}
+    for var in ("mu_meas", "mu", "mu_meas_h", "mu_h"):
+        print(var, {c: round(x.ratios[var], 4) for c, x in s.items()})
+        assert getattr(s["eta"], var) < getattr(s["regfm_a1"], var) < getattr(s["standard"], var)
+    nadirs = {c: x.nadir_hz for c, x in s.items()}
+    print("nadir (Hz)", nadirs)
+    assert abs(nadirs["eta"]) == min(abs(v) for v in nadirs.values())
+
+
+def test_paper_comparison_rows(load_step):
+    rows = paper_comparison([load_step])
+    published = [(q, c) for (st, q), tab in PAPER_TABLES.items() if st == "load_step" for c in tab]
+    assert len(rows) == 2 * len(published)
+    for r in rows:
+        assert set(r) == {"study", "quantity", "control", "variant", "paper", "toolkit",
+                          "ratio", "note"}
+        assert r["ratio"] == pytest.approx(r["toolkit"] / r["paper"])
+        assert (0.5 <= r["ratio"] <= 2) or r["note"]
+
+
+def test_zero_gain_eta_reproduces_standard():
+    sc = Scenario(events=(LoadStep(t=0.5, dP=0.504),), t_final=1.5)
+    std = simulate(build_closed_loop(wscc9_plant(), IBRConfig(control="standard")), sc)
+    eta0 = simulate(build_closed_loop(wscc9_plant(), IBRConfig(control="eta",
+                                                               eta={"K_eta": 0.0})), sc)
+    common = [n for n in std.output_labels if n in eta0.output_labels]
+    a = np.array([std.outputs[std.output_labels.index(n)] for n in common])
+    b = np.array([eta0.outputs[eta0.output_labels.index(n)] for n in common])
+    assert np.max(np.abs(a - b)) < 1e-6 * max(1.0, np.max(np.abs(a)))
+
+
+def test_results_are_deterministic():
+    sc = Scenario(events=(LoadStep(t=0.2, dP=0.504),), t_final=0.6)
+    runs = [simulate(build_closed_loop(wscc9_plant(), IBRConfig(control="eta")), sc)
+            for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].outputs, runs[1].outputs)
