@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="etadesign", description=__doc__)
     sub = parser.add_subparsers(dest="command")
     rep = sub.add_parser("report", help="run the design study and write the report")
-    rep.add_argument("--case", default="thevenin", choices=["thevenin"])
+    rep.add_argument("--case", default="thevenin", choices=["thevenin", "wscc9"])
     rep.add_argument("--out", default="report", help="output folder (default: report)")
     rep.add_argument("--tf", type=float, default=30.0, help="simulation horizon (s)")
     rep.add_argument("--t-mu", type=float, default=5.0, help="time at which mu is read (s)")

@@ -49,17 +49,25 @@ def _rows(summaries) -> list[dict[str, Any]]:
     return rows
 
 
+def _fmt(v: Any, spec: str) -> str:
+    """A table cell: '–' for a missing or non-finite number."""
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return format(v, spec)
+
+
 def _markdown(rows, t_mu: float) -> str:
     head = ("| control | μ_h@{t} (exact) | μ@{t} (exact) | μ_h@{t} (meas.) | μ@{t} (meas.) | "
             "μ_h / Std | μ / Std | μ_h / Std (meas.) | nadir (Hz) | RoCoF (Hz/s) | "
             "peak |i| (pu) |").format(t=f"{t_mu:g}s")
     lines = [head, "|" + "---|" * 11]
     for r in rows:
-        lines.append(
-            f"| {CONTROL_LABELS.get(r['control'], r['control'])} | {r['mu_h']:.4g} | "
-            f"{r['mu']:.4g} | {r['mu_meas_h']:.4g} | {r['mu_meas']:.4g} | "
-            f"{r['mu_h_ratio']:.3g} | {r['mu_ratio']:.3g} | {r['mu_meas_h_ratio']:.3g} | "
-            f"{r['nadir_hz']:.4f} | {r['rocof_hz_s']:.4f} | {r['peak_current_pu']:.3f} |")
+        cells = [CONTROL_LABELS.get(r["control"], r["control"])]
+        cells += [_fmt(r[k], ".4g") for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")]
+        cells += [_fmt(r[k], ".3g") for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio")]
+        cells += [_fmt(r["nadir_hz"], ".4f"), _fmt(r["rocof_hz_s"], ".4f"),
+                  _fmt(r["peak_current_pu"], ".3f")]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -89,10 +97,12 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     dict
         The content of ``report.json`` (schema: ``etadesign/report_schema.json``).
     """
-    if case != "thevenin":
-        raise ValueError(f"write_report: case {case!r} is not one of ['thevenin']")
+    if case not in ("thevenin", "wscc9"):
+        raise ValueError(f"write_report: case {case!r} is not one of ['thevenin', 'wscc9']")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if case == "wscc9":
+        return _write_wscc9(out, t_final, t_mu, progress)
     scenario = load_step_scenario(t_final=t_final)
     responses, summaries = compare_controls(scenario=scenario, t_mu=t_mu, progress=progress)
     rows = _rows(summaries)
@@ -141,6 +151,42 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
           f"{t_final:g} s; IBR synchronisation frame: {data['synchronisation_frame']}.", "",
           *sections]
     text = "\n".join(md)
+    (out / "report.md").write_text(text)
+    (out / "report.html").write_text(_html(text, out))
+    return data
+
+
+def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool) -> dict[str, Any]:
+    """The 9-bus report: the method's studies beside its tables."""
+    from etadesign.report_wscc9 import wscc9_section
+
+    data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress)
+    rows = _rows(load.summaries)
+    with open(out / "comparison.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    first = load.responses.get("eta", next(iter(load.responses.values())))
+    data: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION, "etadesign_version": __version__,
+        "python_control_version": ct.__version__, "python": platform.python_version(),
+        "case": "wscc9",
+        "scenario": {"name": load.scenario.name,
+                     "events": [e.describe() for e in load.scenario.events],
+                     "t_final_s": t_final},
+        "synchronisation_frame": first.frame, "mu_time_s": t_mu,
+        "mu_variants": {"exact": "model CF, chords |Δ ln v| at jumps",
+                        "measured": "CF through a 10 ms first-order derivative filter"},
+        "comparison": rows, "engine": first.engine, "solver": first.method,
+        "figures": figs, **data9,
+    }
+    data = _finite(data)
+    (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
+    text = "\n".join([
+        "# etadesign report — wscc9", "",
+        f"WSCC 9-bus system, the IBR at bus 2 through transformer 2–7 (η-control's adjacent "
+        f"bus 7); two-axis machines with IEEE Type-1 exciters, TGOV1 governors and AGC; "
+        f"constant-impedance loads; IBR frame: {first.frame}.", "", *md9])
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(_html(text, out))
     return data

@@ -21,7 +21,8 @@ from etadesign.plants import wscc9_plant
 from etadesign.scenario import Fault, LoadStep, Scenario
 from etadesign.simulate import simulate
 
-__all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "paper_comparison", "StudyResult"]
+__all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "paper_comparison", "StudyResult",
+           "ibr_currents", "fault_current_response", "regfm_sensitivity"]
 
 #: Published mu@5s, normalised to Standard: (study, quantity) -> control -> value.
 PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
@@ -38,13 +39,17 @@ STUDY_CONTROLS = ("original", "standard", "regfm_a1", "eta")
 #: paper leaves unstated); attached to every row outside 0.5-2.
 LIKELY_CAUSES = {
     "regfm_a1": "REGFM_A1 taken with the paper's literal T_omega = 20 s, m_p = 0.001 "
-                "(M = 20 000 s, D = 1000 pu): almost an infinite bus at bus 2, hence a much "
-                "smaller mu than the published 0.806; filters and limits unstated.",
+                "(M = 20 000 s, D = 1000 pu): almost an infinite bus at bus 2, so its mu is far "
+                "below the published ratio; the m_p sensitivity run moves it towards it "
+                "(filters and limits unstated).",
     "eta": "governor, AGC, load model and the CF estimators of the published runs are "
            "unstated; the toolkit uses TGOV1, an integral AGC, constant-impedance loads and "
            "an ideal 1 ms CF estimator.",
-    "standard": "reference of the normalisation.",
 }
+JUMP_CAUSE = ("exact variant: the algebraic voltage jumps at fault inception and clearing "
+              "(the same for every current-source control, whose current is a state) dominate "
+              "it and pull the ratio towards 1; the published simulator measures frequency "
+              "through filters, as the measured variant does.")
 
 
 #: The summary field behind each published quantity and mu variant.
@@ -143,8 +148,51 @@ def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
                 for variant in ("measured", "exact"):
                     tk = s.ratios.get(_ATTR[quantity, variant], float("nan"))
                     ratio = tk / p
-                    note = "" if 0.5 <= ratio <= 2 else LIKELY_CAUSES.get(control, "")
+                    note = ""
+                    if not 0.5 <= ratio <= 2:
+                        note = JUMP_CAUSE if (study == "fault" and variant == "exact"
+                                              and control == "eta") \
+                            else LIKELY_CAUSES.get(control, "")
                     rows.append({"study": study, "quantity": quantity, "control": control,
                                  "variant": variant, "paper": p, "toolkit": tk,
                                  "ratio": ratio, "note": note})
+    return rows
+
+
+def ibr_currents(resp: ct.TimeResponseData) -> tuple:
+    """IBR active and reactive currents in the frame of its terminal voltage (pu).
+
+    :math:`i_d = P/|v_h|`, :math:`i_q = -Q/|v_h|` (i_q < 0 is reactive
+    injection), the same definition for every control, REGFM_A1 included.
+    """
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    return y["P"] / y["v_h_mag"], -y["Q"] / y["v_h_mag"]
+
+
+def fault_current_response(resp: ct.TimeResponseData, t_on: float = 1.0,
+                           t_off: float = 1.2) -> dict[str, float]:
+    """Mean change of i_d and i_q during the fault against the pre-fault value."""
+    i_d, i_q = ibr_currents(resp)
+    t = resp.time
+    pre = t < t_on
+    on = (t > t_on) & (t < t_off)
+    return {"delta_i_d": float(i_d[on].mean() - i_d[pre][-1]),
+            "delta_i_q": float(i_q[on].mean() - i_q[pre][-1])}
+
+
+def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
+                      t_final: float = 5.0) -> list[dict[str, float]]:
+    """mu@5s of REGFM_A1 on the load step as its droop m_p varies (T_omega kept).
+
+    Normalised to a Standard run of the same scenario.  Supports (or refutes)
+    the reading that the literal m_p = 0.001 makes REGFM_A1 an infinite bus.
+    """
+    std = wscc9_study("load_step", ("standard",), t_final=t_final).summaries[0]
+    rows = []
+    for mp in m_p_values:
+        s = wscc9_study("load_step", ("regfm_a1",), t_final=t_final,
+                        configs={"regfm_a1": {"regfm": {"m_p": mp}}}).summaries[0]
+        rows.append({"m_p": mp, "inertia_M_s": 20.0 / mp, "damping_D_pu": 1 / mp,
+                     "mu_2_ratio_meas": s.mu_meas_h / std.mu_meas_h,
+                     "mu_ratio_meas": s.mu_meas / std.mu_meas})
     return rows

@@ -61,3 +61,14 @@ def test_schema_rejects_a_broken_report(tmp_path):
 def test_unknown_case_rejected():
     with pytest.raises(SystemExit):
         main(["report", "--case", "ieee14"])
+
+
+@pytest.mark.slow
+def test_wscc9_report(tmp_path):
+    """The 9-bus report (minutes: deselected by default, run with -m slow)."""
+    out = tmp_path / "rep9"
+    assert main(["report", "--case", "wscc9", "--out", str(out), "--tf", "6", "--quiet"]) == 0
+    data = json.loads((out / "report.json").read_text())
+    jsonschema.validate(data, json.loads(schema_path().read_text()))
+    assert len(data["paper_comparison"]) == 24
+    assert all(r["note"] or 0.5 <= r["ratio"] <= 2 for r in data["paper_comparison"])
