@@ -49,6 +49,28 @@ def _rows(summaries) -> list[dict[str, Any]]:
     return rows
 
 
+def _header(case: str, scenario, frame: str | None, t_final: float,
+            t_mu: float) -> dict[str, Any]:
+    """The provenance and conventions block of report.json."""
+    return {
+        "schema_version": SCHEMA_VERSION, "etadesign_version": __version__,
+        "python_control_version": ct.__version__, "python": platform.python_version(),
+        "case": case,
+        "scenario": {"name": scenario.name, "events": [e.describe() for e in scenario.events],
+                     "t_final_s": t_final},
+        "synchronisation_frame": frame, "mu_time_s": t_mu,
+        "mu_variants": {"exact": "model CF, chords |Δ ln v| at jumps",
+                        "measured": "CF through a 10 ms first-order derivative filter"},
+    }
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def _fmt(v: Any, spec: str) -> str:
     """A table cell: '–' for a missing or non-finite number."""
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
@@ -110,22 +132,11 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
                           f"{scenario.events[0].t:g} s")
     fig.savefig(out / "comparison.png")
     figures = ["comparison.png"]
-    with open(out / "comparison.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    _write_csv(out / "comparison.csv", rows)
     table = _markdown(rows, t_mu)
     (out / "comparison.md").write_text(table + "\n")
     data: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION,
-        "etadesign_version": __version__, "python_control_version": ct.__version__,
-        "python": platform.python_version(), "case": case,
-        "scenario": {"name": scenario.name, "events": [e.describe() for e in scenario.events],
-                     "t_final_s": t_final},
-        "synchronisation_frame": next(iter(responses.values())).frame,
-        "mu_time_s": t_mu,
-        "mu_variants": {"exact": "model CF, chords |Δ ln v| at jumps",
-                        "measured": "CF through a 10 ms first-order derivative filter"},
+        **_header(case, scenario, next(iter(responses.values())).frame, t_final, t_mu),
         "comparison": rows,
         "engine": next(iter(responses.values())).engine,
         "solver": next(iter(responses.values())).method,
@@ -162,21 +173,10 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool) -> dict
 
     data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress)
     rows = _rows(load.summaries)
-    with open(out / "comparison.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    _write_csv(out / "comparison.csv", rows)
     first = load.responses.get("eta", next(iter(load.responses.values())))
     data: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION, "etadesign_version": __version__,
-        "python_control_version": ct.__version__, "python": platform.python_version(),
-        "case": "wscc9",
-        "scenario": {"name": load.scenario.name,
-                     "events": [e.describe() for e in load.scenario.events],
-                     "t_final_s": t_final},
-        "synchronisation_frame": first.frame, "mu_time_s": t_mu,
-        "mu_variants": {"exact": "model CF, chords |Δ ln v| at jumps",
-                        "measured": "CF through a 10 ms first-order derivative filter"},
+        **_header("wscc9", load.scenario, first.frame, t_final, t_mu),
         "comparison": rows, "engine": first.engine, "solver": first.method,
         "figures": figs, **data9,
     }
