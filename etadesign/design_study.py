@@ -42,7 +42,7 @@ from etadesign.ibr import ClosedLoop, IBRConfig, build_closed_loop
 from etadesign.plants import thevenin_plant
 
 __all__ = ["DELAY_PLACEMENTS", "ETA_CURRENT", "MARGIN_OMEGA", "PAPER_DELAY_POINTS", "design_study",
-           "eta_loop_factory", "plot_delay_gain"]
+           "eta_loop_factory", "plot_delay_gain", "plot_loop"]
 
 #: Where the delay acts: the opened signals and, for each, the inputs they feed.
 DELAY_PLACEMENTS: dict[str, tuple[list[str], list[str] | None]] = {
@@ -64,12 +64,19 @@ PAPER_DELAY_POINTS = ((0.0, 1.0), (0.05, 0.2))
 
 
 def eta_loop_factory(plant_params: dict[str, Any] | None = None,
-                     config: dict[str, Any] | None = None) -> Callable[[float], ClosedLoop]:
-    """K_eta -> eta closed loop on the Thevenin plant (no meters, no Padé delay)."""
+                     config: dict[str, Any] | None = None, *,
+                     plant_factory: Callable[..., Any] = thevenin_plant
+                     ) -> Callable[[float], ClosedLoop]:
+    """K_eta -> eta closed loop on a plant (no meters, no Padé delay).
+
+    ``plant_factory`` is :func:`etadesign.plants.thevenin_plant` (default) or
+    :func:`etadesign.plants.wscc9_plant`; both expose the IBR bus h and its
+    adjacent bus k under the same signal names.
+    """
     def make(K: float) -> ClosedLoop:
         cfg = dict(config or {})
         eta = {**cfg.pop("eta", {}), "K_eta": K}
-        return build_closed_loop(thevenin_plant(**(plant_params or {})),
+        return build_closed_loop(plant_factory(**(plant_params or {})),
                                  IBRConfig(control="eta", eta=eta, **cfg), meters=False)
     return make
 
@@ -77,22 +84,29 @@ def eta_loop_factory(plant_params: dict[str, Any] | None = None,
 def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1),
                  gains: Sequence[float] = (0.2, 1.0), margin_delays: Sequence[float] = (0.0, 0.05),
                  k_max: float = 5.0, placements: Sequence[str] = ("remote", "aligned"),
-                 plant_params: dict[str, Any] | None = None, progress: bool = False
-                 ) -> dict[str, Any]:
-    """Run the linear study; returns a JSON-ready dict (see the module docstring)."""
-    make = eta_loop_factory(plant_params)
+                 plant_params: dict[str, Any] | None = None,
+                 plant_factory: Callable[..., Any] = thevenin_plant,
+                 figures_to: Any = None, progress: bool = False) -> dict[str, Any]:
+    """Run the linear study; returns a JSON-ready dict (see the module docstring).
+
+    With ``figures_to`` (a folder), the loop figure of K_eta = 1
+    (``loop_eta.png``: characteristic-loci gain and phase against frequency,
+    and the loci in the Nyquist plane) is written there.
+    """
+    make = eta_loop_factory(plant_params, plant_factory=plant_factory)
     cl = make(1.0)
     op = cl.plant.operating_point
     lin = linearise(cl.sys, cl.x0, cl.u0)
     modes = mode_table(lin.A, list(lin.state_labels), n_dominant=3)
     modes = [m for m in modes if abs(m.eigenvalue) > 1e-3]   # structural zeros (see delay_gain)
     em = electromechanical_modes(modes)
+    opd = {"v_h_pu": [op.v_h.real, op.v_h.imag], "v_k_pu": [op.v_k.real, op.v_k.imag],
+           "i_pu": [op.i.real, op.i.imag], "P_pu": op.P, "Q_pu": op.Q,
+           "equilibrium_residual": cl.residual}
+    if hasattr(op, "E"):
+        opd.update({"E_grid_pu": abs(op.E), "delta_grid_deg": float(np.degrees(op.delta))})
     out: dict[str, Any] = {
-        "operating_point": {
-            "v_h_pu": [op.v_h.real, op.v_h.imag], "v_k_pu": [op.v_k.real, op.v_k.imag],
-            "i_pu": [op.i.real, op.i.imag], "E_grid_pu": abs(op.E),
-            "delta_grid_deg": float(np.degrees(op.delta)), "P_pu": op.P, "Q_pu": op.Q,
-            "equilibrium_residual": cl.residual},
+        "operating_point": opd,
         "modes": [_mode_row(m) for m in modes],
         "electromechanical_modes": [_mode_row(m) for m in em],
     }
@@ -100,6 +114,10 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
     for K in gains:
         ol = open_loop_at(make(K), ETA_CURRENT)
         L = ol.loop_transfer()
+        if figures_to is not None and K == 1.0:
+            fig = plot_loop(L, title=f"Loop opened at the η current reference, K_η = {K:g}")
+            fig.savefig(f"{figures_to}/loop_eta.png")
+            out["loop_figure"] = "loop_eta.png"
         for tau in margin_delays:
             # below 0.1 rad/s the loop is dominated by the structural zero modes
             # (det(I + L(0)) = 0), where crossings carry no design information
@@ -131,6 +149,34 @@ def _margin_summary(m) -> dict[str, Any]:
             "gain_crossover_rad_s": m.gain_crossover_frequency,
             "phase_crossover_rad_s": m.phase_crossover_frequency,
             "stability_margin": m.stability_margin, "method": m.method}
+
+
+def plot_loop(L, *, omega: np.ndarray = MARGIN_OMEGA, title: str = ""):
+    """Characteristic loci of a 2x2 loop: gain and phase against frequency, Nyquist plane."""
+    import matplotlib.pyplot as plt
+
+    from etadesign.analysis.margins import characteristic_loci, plot_loci
+    from etadesign.plotting import PAPER_STYLE
+
+    loci = characteristic_loci(L, omega)
+    with plt.rc_context(PAPER_STYLE):
+        fig = plt.figure(figsize=(10, 3.4), constrained_layout=True)
+        ax_g, ax_p, ax_n = (fig.add_subplot(1, 3, k) for k in (1, 2, 3))
+        for i, lam in enumerate(loci.loci):
+            ax_g.semilogx(loci.omega, 20 * np.log10(np.abs(lam)), label=f"λ{i + 1}")
+            ax_p.semilogx(loci.omega, np.degrees(np.unwrap(np.angle(lam))), label=f"λ{i + 1}")
+        ax_g.axhline(0.0, color="k", lw=0.6)
+        ax_g.set_xlabel("Frequency (rad/s)")
+        ax_g.set_ylabel("|λ(jω)| (dB)")
+        ax_p.set_xlabel("Frequency (rad/s)")
+        ax_p.set_ylabel("arg λ(jω) (deg)")
+        ax_g.legend()
+        plot_loci(loci, ax=ax_n, title="Nyquist plane (characteristic loci)")
+        ax_n.set_xlim(-3, 3)                 # the neighbourhood of -1 decides the margins
+        ax_n.set_ylim(-3, 3)
+        if title:
+            fig.suptitle(title)
+    return fig
 
 
 def plot_delay_gain(maps: dict[str, Any]):

@@ -124,7 +124,7 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if case == "wscc9":
-        return _write_wscc9(out, t_final, t_mu, progress)
+        return _write_wscc9(out, t_final, t_mu, progress, analysis, taus)
     scenario = load_step_scenario(t_final=t_final)
     responses, summaries = compare_controls(scenario=scenario, t_mu=t_mu, progress=progress)
     rows = _rows(summaries)
@@ -149,10 +149,10 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     if analysis:
         from etadesign.design_study import design_study, plot_delay_gain
 
-        study = design_study(taus=taus, progress=progress)
+        study = design_study(taus=taus, progress=progress, figures_to=out)
         data.update(study)
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
-        figures.append("delay_gain.png")
+        figures += [study.pop("loop_figure"), "delay_gain.png"]
         sections += _analysis_markdown(study)
     data["figures"] = figures
     data = _finite(data)
@@ -167,11 +167,22 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     return data
 
 
-def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool) -> dict[str, Any]:
-    """The 9-bus report: the method's studies beside its tables."""
+def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysis: bool,
+                 taus: tuple[float, ...]) -> dict[str, Any]:
+    """The 9-bus report: the method's studies beside its tables, and the linear study."""
     from etadesign.report_wscc9 import wscc9_section
 
     data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress)
+    if analysis:
+        from etadesign.design_study import design_study, plot_delay_gain
+        from etadesign.plants import wscc9_plant
+
+        study = design_study(taus=taus, plant_factory=wscc9_plant, progress=progress,
+                             figures_to=out)
+        plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
+        figs = figs + [study.pop("loop_figure"), "delay_gain.png"]
+        data9.update(study)
+        md9 = md9 + _analysis_markdown(study)
     rows = _rows(load.summaries)
     _write_csv(out / "comparison.csv", rows)
     first = load.responses.get("eta", next(iter(load.responses.values())))
@@ -194,13 +205,15 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool) -> dict
 
 def _analysis_markdown(study: dict[str, Any]) -> list[str]:
     op = study["operating_point"]
+    grid = (f" grid EMF {op['E_grid_pu']:.4f} pu at {op['delta_grid_deg']:.2f}°;"
+            if "E_grid_pu" in op else "")
     lines = ["## Operating point", "",
              f"IBR terminal v_h = {op['v_h_pu'][0]:.4f}{op['v_h_pu'][1]:+.4f}j pu, remote bus "
              f"v_k = {op['v_k_pu'][0]:.4f}{op['v_k_pu'][1]:+.4f}j pu, P = {op['P_pu']:.3f} pu, "
-             f"Q = {op['Q_pu']:.3f} pu; grid EMF {op['E_grid_pu']:.4f} pu at "
-             f"{op['delta_grid_deg']:.2f}°; max |dx/dt| at t = 0: "
+             f"Q = {op['Q_pu']:.3f} pu;{grid} max |dx/dt| at t = 0: "
              f"{op['equilibrium_residual']:.1e}.", "",
              "## Modes of the η closed loop (K_η = 1, no delay)", "",
+             "Structural zero modes (|λ| < 1e-3 1/s) left out.", "",
              "| eigenvalue (1/s) | f (Hz) | ζ | dominant states (participation) |",
              "|---|---|---|---|"]
     for m in study["modes"]:
@@ -212,7 +225,7 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
     if em:
         lines += ["", "Electromechanical mode(s): " + "; ".join(
             f"{m['frequency_hz']:.3f} Hz, ζ = {m['damping_ratio']:.4f}" for m in em)
-            + ". With the stiff source at bus h and no damping in the grid source, this swing "
+            + ". With the stiff IBR bus and undamped machines (D = 0, no stabiliser), the swing "
             "mode is barely damped; the delay–gain boundary below is set by it at larger delays."]
     lines += ["", "## Margins of the loop opened at the η current reference", "",
               "Characteristic loci of the 2×2 return ratio, τ an exact delay (e^{-sτ}) on the "
@@ -225,7 +238,7 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
         lines.append(f"| {r['k_eta']:g} | {r['tau_s'] * 1e3:g} | {f(r['gain_margin_db'])} | "
                      f"{f(r['phase_margin_deg'])} | {f(r['delay_margin_s'], 1e3)} | "
                      f"{f(r['gain_crossover_rad_s'])} |")
-    lines += ["", "## Delay–gain map", "",
+    lines += ["", "![loop](loop_eta.png)", "", "## Delay–gain map", "",
               "Largest stable K_η for each delay (bisection on the rightmost exact root).", "",
               "| τ (ms) | " + " | ".join(f"K* ({k})" for k in study["delay_gain_map"]) + " |",
               "|---|" + "---|" * len(study["delay_gain_map"])]
