@@ -97,8 +97,7 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
     cl = make(1.0)
     op = cl.plant.operating_point
     lin = linearise(cl.sys, cl.x0, cl.u0)
-    modes = mode_table(lin.A, list(lin.state_labels), n_dominant=3)
-    modes = [m for m in modes if abs(m.eigenvalue) > 1e-3]   # structural zeros (see delay_gain)
+    modes = _modes_without_structural_zeros(lin)
     em = electromechanical_modes(modes)
     opd = {"v_h_pu": [op.v_h.real, op.v_h.imag], "v_k_pu": [op.v_k.real, op.v_k.imag],
            "i_pu": [op.i.real, op.i.imag], "P_pu": op.P, "Q_pu": op.Q,
@@ -134,6 +133,26 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
         maps[name] = {**dg.as_dict(), "affinity_error": fam.affinity_error}
     out["delay_gain_map"] = maps
     return out
+
+
+def _modes_without_structural_zeros(lin, zero_tol: float = 1e-3) -> list:
+    """Mode table of ``lin`` without the structural zero modes (see :mod:`delay_gain`).
+
+    The zero modes are repeated (defective) eigenvalues at the origin, which the
+    mode table reports with a warning; that warning is expected here and kept
+    back, any other is passed on.
+    """
+    import re
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        modes = mode_table(lin.A, list(lin.state_labels), n_dominant=3)
+    for w in caught:
+        near = re.search(r"near ([-+0-9.e]+)", str(w.message))
+        if not (near and abs(float(near.group(1))) < zero_tol):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return [m for m in modes if abs(m.eigenvalue) > zero_tol]
 
 
 def _mode_row(m) -> dict[str, Any]:
