@@ -98,7 +98,9 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
     op = cl.plant.operating_point
     lin = linearise(cl.sys, cl.x0, cl.u0)
     modes = _modes_without_structural_zeros(lin)
-    em = electromechanical_modes(modes)
+    # electromechanical: in the 0.1-3 Hz band and carried by rotor angles and speeds
+    em = [m for m in electromechanical_modes(modes)
+          if any(("omega" in n or "delta" in n) for n, _ in m.dominant[:2])]
     opd = {"v_h_pu": [op.v_h.real, op.v_h.imag], "v_k_pu": [op.v_k.real, op.v_k.imag],
            "i_pu": [op.i.real, op.i.imag], "P_pu": op.P, "Q_pu": op.Q,
            "equilibrium_residual": cl.residual}
