@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import control as ct
+import numpy as np
 
 from etadesign.comparison import ControlSummary, summarise
 from etadesign.ibr import IBRConfig, build_closed_loop
@@ -22,7 +23,8 @@ from etadesign.scenario import Fault, LoadStep, Scenario
 from etadesign.simulate import simulate
 
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "paper_comparison", "StudyResult",
-           "ibr_currents", "fault_current_response", "regfm_sensitivity"]
+           "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
+           "current_limit_study"]
 
 #: Published mu@5s, normalised to Standard: (study, quantity) -> control -> value.
 PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
@@ -104,7 +106,7 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
                                                 **(configs or {}).get(c, {})))
         resp = simulate(cl, scenario)
         responses[c] = resp
-        summaries.append(_summary(c, resp, t_mu, scenario.events[0].t))
+        summaries.append(_summary(c, resp, min(t_mu, scenario.t_final), scenario.events[0].t))
     ref = next((s for s in summaries if s.control == "standard"), None)
     if ref is not None:
         for s in summaries:
@@ -196,3 +198,47 @@ def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
                      "mu_2_ratio_meas": s.mu_meas_h / std.mu_meas_h,
                      "mu_ratio_meas": s.mu_meas / std.mu_meas})
     return rows
+
+
+def reserve_of_limit(i_max: float, p0: float = 1.63, v0: float = 1.025) -> dict[str, float]:
+    """Power reserve a current limit corresponds to.
+
+    ``reserve_paper = 1 - P0 / i_max`` (the method's reading: the limit taken as
+    the maximum output power in pu, 14 % at 1.9 pu and 32 % at 2.4 pu) and
+    ``reserve_at_v0 = 1 - P0 / (v0 i_max)`` (the apparent-power capability at the
+    operating voltage).
+    """
+    if not (i_max > 0):
+        raise ValueError(f"reserve_of_limit: parameter 'i_max' = {i_max!r} is outside (0, inf)")
+    return {"i_max_pu": i_max, "reserve_paper": 1 - p0 / i_max,
+            "reserve_at_v0": 1 - p0 / (v0 * i_max)}
+
+
+def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3, 2.4), *,
+                        K_wu: float = 100.0, t_final: float = 30.0,
+                        progress: bool = False) -> dict[str, Any]:
+    """eta-control through the load step for a range of current limits (back-calculation K_wu).
+
+    Returns per limit: the reserve, mu@5s (both variants), the largest |i|, the
+    largest |i_eta| and the time with the limit active; and the responses.
+    """
+    out, responses = [], {}
+    it: Any = list(i_max_values)
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(it, desc="current limits", unit="run")
+    for i_max in it:
+        res = wscc9_study("load_step", ("eta",), t_final=t_final,
+                          configs={"eta": {"limiter": {"i_max": i_max, "K_wu": K_wu}}})
+        r = res.responses["eta"]
+        y = dict(zip(r.output_labels, r.outputs, strict=True))
+        s = res.summaries[0]
+        active = y["sigma"] < 1 - 1e-9
+        dt = np.diff(r.time)
+        out.append({**reserve_of_limit(i_max), "K_wu": K_wu, "mu_2": s.mu_h, "mu": s.mu,
+                    "mu_meas_2": s.mu_meas_h, "mu_meas": s.mu_meas,
+                    "max_current_pu": float(np.max(y["i_mag"])),
+                    "max_i_eta_pu": float(np.max(np.hypot(y["i_eta_d"], y["i_eta_q"]))),
+                    "time_limited_s": float(np.sum(dt[active[:-1]]))})
+        responses[i_max] = r
+    return {"rows": out, "responses": responses}

@@ -52,3 +52,28 @@ def test_results_are_deterministic():
     runs = [simulate(build_closed_loop(wscc9_plant(), IBRConfig(control="eta")), sc)
             for _ in range(2)]
     np.testing.assert_array_equal(runs[0].outputs, runs[1].outputs)
+
+
+def test_reserve_of_limit_matches_the_method():
+    from etadesign.studies import reserve_of_limit
+    assert reserve_of_limit(1.9)["reserve_paper"] == pytest.approx(0.14, abs=0.005)
+    assert reserve_of_limit(2.4)["reserve_paper"] == pytest.approx(0.32, abs=0.005)
+    with pytest.raises(ValueError, match="i_max"):
+        reserve_of_limit(0.0)
+
+
+def test_current_limit_holds_and_eta_integrator_does_not_wind_up():
+    """i_max = 1.9 pu, K_wu = 100 on the load step.
+
+    Bound: with T_d = T_q the inner loop is a convex average of the limited
+    reference, so |i| <= i_max exactly (up to the solver tolerance, 1e-6 here).
+    No wind-up: |i_eta| stays bounded and the reference returns inside the
+    circle once the demand falls.
+    """
+    from etadesign.studies import current_limit_study
+    study = current_limit_study((1.9,), t_final=4.0)
+    row = study["rows"][0]
+    print(row)
+    assert row["time_limited_s"] > 0.1              # the limit is reached
+    assert row["max_current_pu"] <= 1.9 + 1e-6
+    assert row["max_i_eta_pu"] < 2.0                # bounded (it is ~0.6 pu unlimited)
