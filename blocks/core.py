@@ -374,6 +374,23 @@ class Block(ct.NonlinearIOSystem):
             states=list(spec.states) if spec.states else None, name=name,
         )
 
+    def set_parameters(self, **values: Any) -> dict[str, Any]:
+        """Change parameter values in place (validated); returns the previous values.
+
+        The update and output functions are regenerated from the spec, so an
+        interconnection holding this block sees the new values at once.  (A
+        fused right-hand side compiled earlier does not: compile it again.)
+        """
+        old = dict(self.values)
+        new = self.spec.resolve({**self.values, **values}, owner=self.name)
+        self.values = new
+        self.trace = self.spec.trace(new)
+        args = [self.trace.x, self.trace.u]
+        self.outfcn = _wrap(sp.lambdify(args, self.trace.g, modules="math", cse=True))
+        if self.spec.states:
+            self.updfcn = _wrap(sp.lambdify(args, self.trace.f, modules="math", cse=True))
+        return {k: old[k] for k in values}
+
     def initial_state(self, u: Sequence[float]) -> np.ndarray | None:
         """Steady-state states for constant inputs ``u``, or None if the block has no rule.
 

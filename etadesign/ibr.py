@@ -132,6 +132,7 @@ class ClosedLoop:
     connections: list = field(default_factory=list)
     ext_inputs: list = field(default_factory=list)
     ext_outputs: list = field(default_factory=list)
+    undo: list = field(default_factory=list)
 
     def interconnect(self, *, extra_inputs: list[tuple[list[str], str]] = (),
                      extra_outputs: list[tuple[str, str]] = (),

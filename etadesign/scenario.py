@@ -19,7 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 
 __all__ = ["Event", "LoadStep", "LoadChange", "Fault", "FaultClear", "BranchTrip",
-           "GeneratorTrip", "Scenario", "load_step_scenario", "parse_event"]
+           "GeneratorTrip", "SetpointChange", "Scenario", "load_step_scenario", "parse_event"]
 
 
 class Event(Protocol):
@@ -263,12 +263,52 @@ class GeneratorTrip:
         return f"generator {self.name} tripped at t = {self.t:g} s"
 
 
+@dataclass(frozen=True)
+class SetpointChange:
+    """Change of parameters of one block of the closed loop (a set point, a gain).
+
+    ``values`` maps parameter names of the block named ``block`` (for example
+    ``vpi``: ``v_ref``; ``droop``: ``i_d0``; ``eta``: ``K_eta``) to new values,
+    validated like the block's own parameters.  The simulator restores the
+    previous values at the end of the run.
+    """
+
+    t: float
+    block: str
+    values: tuple[tuple[str, float], ...]
+    changes_equations = True
+
+    def __post_init__(self) -> None:
+        _check_time("SetpointChange", self.t)
+        if not self.values:
+            raise ValueError("SetpointChange: give at least one parameter=value")
+        object.__setattr__(self, "values", tuple((str(k), v) for k, v in dict(self.values).items()))
+
+    def _target(self, cl: Any) -> Any:
+        blocks = {s.name: s for s in cl.sys.syslist}
+        blk = blocks.get(self.block)
+        if blk is None or not hasattr(blk, "set_parameters"):
+            raise ValueError(f"SetpointChange: no block {self.block!r} with parameters; blocks: "
+                             f"{sorted(n for n, b in blocks.items() if hasattr(b, 'spec'))}")
+        return blk
+
+    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        previous = self._target(cl).set_parameters(**dict(self.values))
+        cl.undo.append((self._target(cl), previous))
+        return u
+
+    def describe(self) -> str:
+        vals = ", ".join(f"{k} = {v:g}" for k, v in self.values)
+        return f"set point change of {self.block}: {vals} at t = {self.t:g} s"
+
+
 def parse_event(spec: str) -> list:
     """Events from a command-line spec.
 
     ``load:bus=5,scale=1.2,t=1``, ``load:bus=5,dp=0.504,t=1``,
     ``fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2``, ``trip:branch=5-7,t=1``,
-    ``trip:gen=G3,t=1``.
+    ``trip:gen=G3,t=1`` (``trip:gen=IBR,t=1`` trips the IBR),
+    ``setpoint:block=vpi,v_ref=1.03,t=1``.
     """
     kind, _, rest = spec.partition(":")
     try:
@@ -300,8 +340,12 @@ def parse_event(spec: str) -> list:
         ev = BranchTrip(t, int(a), int(b))
     elif kind == "trip" and "gen" in kv:
         ev = GeneratorTrip(t, kv.pop("gen"))
+    elif kind == "setpoint" and "block" in kv:
+        block = kv.pop("block")
+        ev = SetpointChange(t, block, tuple((k, num(k)) for k in list(kv)))
     else:
-        raise ValueError(f"parse_event: unknown event {spec!r}; kinds: load, fault, trip")
+        raise ValueError(f"parse_event: unknown event {spec!r}; kinds: load, fault, trip, "
+                         "setpoint")
     if kv:
         raise ValueError(f"parse_event: unknown key(s) {sorted(kv)} in {spec!r}")
     return [ev]

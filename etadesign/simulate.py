@@ -109,10 +109,15 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     bounds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
     T, X, U, Y = [], [], [], []
     ev_iter = iter(scenario.events)
+    cl.undo = []
     try:
         for k in range(len(bounds) - 1):
             if k > 0:
-                u = next(ev_iter).apply(cl, u, x)
+                ev = next(ev_iter)
+                u = ev.apply(cl, u, x)
+                if fused is not None and getattr(ev, "changes_equations", False):
+                    cl._fused = None
+                    fused = cl.fused()
             t0, t1 = bounds[k], bounds[k + 1]
             if t1 <= t0:
                 continue
@@ -130,6 +135,11 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     finally:
         if hasattr(cl.plant, "reset"):
             cl.plant.reset()
+        for blk, previous in reversed(cl.undo):
+            blk.set_parameters(**previous)
+        if cl.undo:
+            cl._fused = None
+        cl.undo = []
     t = np.concatenate(T)
     xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
     labels = list(sys.output_labels)

@@ -69,3 +69,30 @@ def test_network_event_on_the_thevenin_plant_is_refused():
     cl = build_closed_loop(thevenin_plant(), IBRConfig(control="standard"))
     with pytest.raises(TypeError, match="no network"):
         simulate(cl, Scenario(events=(LoadChange(0.5, bus=5, scale=1.1),), t_final=1.0))
+
+
+def test_setpoint_change_moves_the_voltage_and_is_undone():
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="standard"))
+    sc = Scenario(events=parse_event("setpoint:block=vpi,v_ref=1.035,t=0.5"), t_final=6.0)
+    r = simulate(cl, sc, engine="fast")
+    y = dict(zip(r.output_labels, r.outputs, strict=True))
+    assert y["v_h_mag"][0] == pytest.approx(1.025, abs=1e-9)
+    # the PI integrator drives |v_h| to the new set point (zero steady-state error)
+    assert y["v_h_mag"][-1] == pytest.approx(1.035, abs=2e-3)
+    vpi = next(b for b in cl.sys.syslist if b.name == "vpi")
+    assert vpi.values["v_ref"] == pytest.approx(1.025)          # restored after the run
+    with pytest.raises(ValueError, match="no block"):
+        simulate(cl, Scenario(events=parse_event("setpoint:block=nope,x=1,t=0.5"),
+                              t_final=1.0), engine="fast")
+    with pytest.raises(ValueError, match="'v_ref'"):
+        simulate(cl, Scenario(events=parse_event("setpoint:block=vpi,v_ref=-1,t=0.5"),
+                              t_final=1.0), engine="fast")
+
+
+def test_ibr_trip(tmp_path):
+    assert main(["simulate", "--case", "wscc9", "--control", "standard", "--event",
+                 "trip:gen=IBR,t=0.2", "--tf", "0.6", "--out", str(tmp_path)]) == 0
+    c = _read(tmp_path / "result.csv")
+    after = c["t"] > 0.2
+    assert np.max(np.abs(c["P_IBR"][after])) < 1e-9
+    assert c["P_IBR"][0] == pytest.approx(1.63, abs=1e-6)
