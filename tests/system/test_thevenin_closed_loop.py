@@ -91,13 +91,13 @@ def test_exact_mu_equals_arc_length_of_log_voltage(comparison):
         assert arc[-1] == pytest.approx(y["mu_h"][-1], rel=5e-3)
 
 
-def test_load_step_power_balance_at_the_end(comparison):
-    """Steady state after the step: the load change is shared by the IBR and the grid."""
+def test_droop_raises_the_active_current_after_the_step(comparison):
+    """Standard control: the frequency falls, the droop raises i_d (sign of -(f - 1)/R)."""
     responses, _ = comparison
     r = responses["standard"]
     y = dict(zip(r.output_labels, r.outputs, strict=True))
-    # droop: the IBR raises its current by -(f - 1)/R  (R = 0.06) at the new frequency
     t = r.time
+    assert value_at(t, y["omega_g"], 5.0) < 1.0
     assert value_at(t, y["i_d"], 5.0) > value_at(t, y["i_d"], 0.5)
 
 
