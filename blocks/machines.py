@@ -195,12 +195,14 @@ def _classical_spec() -> BlockSpec:
         s = _classical_stator(x, u, p, m)
         i, v = s["i"], u.cx("v")
         sv = v * i.conj()
+        i_r = _to_rotor(i, x.delta, m)
         return {"i_d": i.d, "i_q": i.q, "P": sv.d, "Q": sv.q, "T_E": s["T_E"],
-                "v_t": m.mag(v), "delta": x.delta, "omega": x.omega}
+                "v_t": m.mag(v), "delta": x.delta, "omega": x.omega,
+                "i_rd": i_r.d, "i_rq": i_r.q}
 
     return BlockSpec(
         name="machine", states=("delta", "omega"), inputs=("v_d", "v_q", "T_M"),
-        outputs=_OUTPUTS,
+        outputs=_OUTPUTS + ("i_rd", "i_rq"),
         params=(_H, _D, _XDP,
                 Param("E", 1.0, "pu", "internal EMF magnitude |E'| (constant)", **_POS),
                 _RS, _WS),

@@ -16,7 +16,8 @@ def result_columns(resp: ct.TimeResponseData) -> dict[str, np.ndarray]:
 
     ``t`` (s); per bus ``V_<bus>`` (pu) and ``angle_<bus>`` (deg, network frame,
     unwrapped); per machine ``omega_<G>`` (pu); per device ``P_<dev>``,
-    ``Q_<dev>`` (pu on 100 MVA, devices ``G1``.. and ``IBR``); per bus
+    ``Q_<dev>`` (pu on 100 MVA, devices ``G1``.. and ``IBR``); per machine
+    ``i_d_<G>``, ``i_q_<G>`` (stator current in its rotor frame, pu); per bus
     ``mu_<bus>`` (exact) and ``mu_meas_<bus>`` (measured).  A repeated time is
     an event (left and right values).
     """
@@ -32,6 +33,9 @@ def result_columns(resp: ct.TimeResponseData) -> dict[str, np.ndarray]:
         cols[f"omega_{g}"] = y[f"omega_{g}"]
     for g in machines:
         cols[f"P_{g}"], cols[f"Q_{g}"] = y[f"P_{g}"], y[f"Q_{g}"]
+    for g in machines:
+        if f"i_d_{g}" in y:      # stator current in the machine's rotor (d, q) frame
+            cols[f"i_d_{g}"], cols[f"i_q_{g}"] = y[f"i_d_{g}"], y[f"i_q_{g}"]
     if "i_net_d" in y:
         cols["P_IBR"], cols["Q_IBR"] = y["P"], y["Q"]
     if "omega_coi" in y:

@@ -245,7 +245,8 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     if "i_hk_d" in labels and cfg.control != "none":
         outs += [("plant.i_hk_d", "i_net_d"), ("plant.i_hk_q", "i_net_q")]
     machine_outs = [lab for lab in labels
-                    if lab.startswith(("omega_G", "P_G", "Q_G", "delta_G")) or lab == "omega_coi"]
+                    if lab.startswith(("omega_G", "P_G", "Q_G", "delta_G", "i_d_G", "i_q_G"))
+                    or lab == "omega_coi"]
     outs += [(f"plant.{lab}", lab) for lab in machine_outs]
 
     def link(dst: str, src: str) -> None:

@@ -96,3 +96,17 @@ def test_ibr_trip(tmp_path):
     after = c["t"] > 0.2
     assert np.max(np.abs(c["P_IBR"][after])) < 1e-9
     assert c["P_IBR"][0] == pytest.approx(1.63, abs=1e-6)
+
+
+@pytest.mark.parametrize("machine", ["two-axis", "classical"])
+def test_machine_rotor_frame_currents(machine):
+    """|I_d + j I_q| = |S| / |V| at each machine bus; the q axis leads by delta - pi/2."""
+    from etadesign.plants import wscc9_plant
+    plant = wscc9_plant(original=True, machine=machine,
+                        governors=machine == "two-axis")
+    cl = build_closed_loop(plant, IBRConfig(control="none"))
+    y = cl.outputs(cl.x0)
+    for g, bus in (("G1", 1), ("G2", 2), ("G3", 3)):
+        s = abs(complex(y[f"P_{g}"], y[f"Q_{g}"]))
+        v = abs(complex(y[f"v_{bus}_d"], y[f"v_{bus}_q"]))
+        assert np.hypot(y[f"i_d_{g}"], y[f"i_q_{g}"]) == pytest.approx(s / v, rel=1e-10)

@@ -244,6 +244,7 @@ class _Slot:
     in_service: bool = True
     oy: tuple[int, int, int, int] = (0, 0, 0, 0)
     om: tuple[int, int, int, int] = (0, 0, 0, 0)
+    oir: tuple[int, int, int, int] = (0, 0, 0, 0)
 
 
 @dataclass
@@ -553,12 +554,16 @@ class NetworkPlant(ct.NonlinearIOSystem):
         outputs += ["i_inj_d", "i_inj_q"]
         outputs += [f"V_{b}_{a}" for b in self.bus_numbers for a in ("d", "q")]
         for s in self._slots:
-            outputs += [f"omega_{s.name}", f"P_{s.name}", f"Q_{s.name}", f"delta_{s.name}"]
+            outputs += [f"omega_{s.name}", f"P_{s.name}", f"Q_{s.name}", f"delta_{s.name}",
+                        f"i_d_{s.name}", f"i_q_{s.name}"]
         outputs += ["omega_coi"]
         self._oi = {o: j for j, o in enumerate(outputs)}
         for s in self._slots:
             s.oy = tuple(self._oi[f"{q}_{s.name}"] for q in ("omega", "P", "Q", "delta"))
             s.om = tuple(s.out[q] for q in ("i_d", "i_q", "P", "Q"))
+            # stator current in the rotor (d, q) frame of Sauer & Pai, from the block itself
+            s.oir = (self._oi[f"i_d_{s.name}"], self._oi[f"i_q_{s.name}"],
+                     s.out["i_rd"], s.out["i_rq"])
 
         # ---- network
         self._in_service = [True] * len(case.branches)
@@ -1122,6 +1127,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             if not s.in_service:
                 y[jw] = w_m
                 y[jd] = xm[0]
+                y[s.oir[0]] = y[s.oir[1]] = 0.0
                 continue
             vb = vl[s.row]
             t_m = s.T_M0
@@ -1152,6 +1158,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             y[jp] = fm[nx + kp]
             y[jq] = fm[nx + kr]
             y[jd] = xm[0]
+            y[s.oir[0]], y[s.oir[1]] = fm[nx + s.oir[2]], fm[nx + s.oir[3]]
         # IBR current and control frame
         rh = self._index[self.h]
         vh = vl[rh]

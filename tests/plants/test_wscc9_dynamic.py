@@ -260,7 +260,7 @@ def test_governors_and_agc_restore_frequency_after_load_step():
     plant.apply_load_change(5, dp=0.504, x=plant.x0)
     T = np.linspace(0.0, 60.0, 121)
     U = np.tile(plant.u0[:, None], (1, T.size))
-    res = ct.input_output_response(plant, T, U, plant.x0, solve_ivp_method="LSODA",
+    res = ct.input_output_response(plant, T, U, plant.x0, solve_ivp_method="BDF",
                                    solve_ivp_kwargs={"rtol": 1e-7, "atol": 1e-9})
     w = res.outputs[plant.output_labels.index("omega_coi")]
     z = res.states[plant.state_labels.index("agc_z")]
