@@ -83,11 +83,12 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
                 t_final: float | None = None, t_mu: float = 5.0, machine: str = "two-axis",
                 configs: dict[str, dict[str, Any]] | None = None,
                 plant_options: dict[str, Any] | None = None,
-                progress: bool = False) -> StudyResult:
+                progress: bool = False, engine: str = "python-control") -> StudyResult:
     """Run one of the method's 9-bus studies for the given controls.
 
-    Returns the responses and summaries; ``summary.ratios`` normalise mu to
-    the Standard control (when it ran).
+    ``engine`` is passed to :func:`etadesign.simulate.simulate`.  Returns the
+    responses and summaries; ``summary.ratios`` normalise mu to the Standard
+    control (when it ran).
     """
     scenario = _scenario(study, t_final)
     it: Any = list(controls)
@@ -104,7 +105,7 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
                             machine=machine, **(plant_options or {}))
         cl = build_closed_loop(plant, IBRConfig(control="none" if original else c,
                                                 **(configs or {}).get(c, {})))
-        resp = simulate(cl, scenario)
+        resp = simulate(cl, scenario, engine=engine)
         responses[c] = resp
         summaries.append(_summary(c, resp, min(t_mu, scenario.t_final), scenario.events[0].t))
     ref = next((s for s in summaries if s.control == "standard"), None)
@@ -183,16 +184,18 @@ def fault_current_response(resp: ct.TimeResponseData, t_on: float = 1.0,
 
 
 def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
-                      t_final: float = 5.0) -> list[dict[str, float]]:
+                      t_final: float = 5.0, engine: str = "python-control"
+                      ) -> list[dict[str, float]]:
     """mu@5s of REGFM_A1 on the load step as its droop m_p varies (T_omega kept).
 
     Normalised to a Standard run of the same scenario.  Supports (or refutes)
     the reading that the literal m_p = 0.001 makes REGFM_A1 an infinite bus.
     """
-    std = wscc9_study("load_step", ("standard",), t_final=t_final).summaries[0]
+    std = wscc9_study("load_step", ("standard",), t_final=t_final,
+                      engine=engine).summaries[0]
     rows = []
     for mp in m_p_values:
-        s = wscc9_study("load_step", ("regfm_a1",), t_final=t_final,
+        s = wscc9_study("load_step", ("regfm_a1",), t_final=t_final, engine=engine,
                         configs={"regfm_a1": {"regfm": {"m_p": mp}}}).summaries[0]
         rows.append({"m_p": mp, "inertia_M_s": 20.0 / mp, "damping_D_pu": 1 / mp,
                      "mu_2_ratio_meas": s.mu_meas_h / std.mu_meas_h,
@@ -216,7 +219,8 @@ def reserve_of_limit(i_max: float, p0: float = 1.63, v0: float = 1.025) -> dict[
 
 def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3, 2.4), *,
                         K_wu: float = 100.0, t_final: float = 30.0,
-                        progress: bool = False) -> dict[str, Any]:
+                        progress: bool = False, engine: str = "python-control"
+                        ) -> dict[str, Any]:
     """eta-control through the load step for a range of current limits (back-calculation K_wu).
 
     Returns per limit: the reserve, mu@5s (both variants), the largest |i|, the
@@ -228,7 +232,7 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
         from tqdm.auto import tqdm
         it = tqdm(it, desc="current limits", unit="run")
     for i_max in it:
-        res = wscc9_study("load_step", ("eta",), t_final=t_final,
+        res = wscc9_study("load_step", ("eta",), t_final=t_final, engine=engine,
                           configs={"eta": {"limiter": {"i_max": i_max, "K_wu": K_wu}}})
         r = res.responses["eta"]
         y = dict(zip(r.output_labels, r.outputs, strict=True))

@@ -337,6 +337,13 @@ class FusedSystem:
         return self.has_jacobian and self.nx >= SPARSE_MIN_STATES \
             and self.jac_density < SPARSE_DENSITY
 
+    def refresh_parameters(self) -> None:
+        """Re-read the event-dependent parameters of the subsystems (after an event).
+
+        A system of blocks only has none; subsystems with algebraic equations
+        (a network plant) change their numeric parameters at events.
+        """
+
     def reset_counters(self) -> None:
         """Zero ``n_rhs``, ``n_out`` and ``n_jac``."""
         self.n_rhs = self.n_out = self.n_jac = 0
