@@ -37,6 +37,7 @@ from typing import Any
 
 from blocks.governors import tgov1_values
 from etadesign.cases import WSCC9_EXCITER, WSCC9_MACHINES, wscc9
+from etadesign.network import check_x_over_r, with_line_rx
 from etadesign.plants.network import NetworkPlant, network_plant
 
 __all__ = ["wscc9_plant", "WSCC9_RATINGS_MVA", "wscc9_governor_data", "WSCC9_LOAD_STEP_BUS"]
@@ -59,8 +60,8 @@ def wscc9_governor_data(names: tuple[str, ...] = ("G1", "G2", "G3"),
 def wscc9_plant(original: bool = False, control_source: str = "current", *,
                 machine: str = "two-axis", exciters: bool | None = None,
                 governors: bool = True, agc: bool | None = None, frame: str = "voltage",
-                load_model: str = "impedance", name: str = "plant",
-                **options: Any) -> NetworkPlant:
+                load_model: str = "impedance", x_over_r: float | str | None = None,
+                name: str = "plant", **options: Any) -> NetworkPlant:
     """The WSCC 9-bus full-network plant.
 
     Parameters
@@ -83,6 +84,11 @@ def wscc9_plant(original: bool = False, control_source: str = "current", *,
         Control frame of the current-source IBR.
     load_model : {"impedance", "power", "zip"}
         Dynamic load model.
+    x_over_r : float or "base", optional
+        X/R ratio of every transmission line at unchanged |R + jX| and charging
+        (:func:`etadesign.network.with_line_rx`; the transformers, pure reactances, are kept).
+        ``None`` or ``"base"``: the case's own data (X >> R).  The power flow is solved for the
+        modified network.
     name : str
         System name.
     **options
@@ -92,8 +98,17 @@ def wscc9_plant(original: bool = False, control_source: str = "current", *,
     Returns
     -------
     NetworkPlant
+
+    Raises
+    ------
+    ValueError
+        Bad options; ``x_over_r`` not ``"base"`` or a finite real number > 0.
+    PowerFlowError
+        If the power flow of the (modified) case does not converge.
     """
     case = wscc9(original=original)
+    if x_over_r is not None:
+        case = with_line_rx(case, check_x_over_r(x_over_r, "wscc9_plant"))
     names = ("G1", "G2", "G3") if original else ("G1", "G3")
     machines = {n: WSCC9_MACHINES[n] for n in names}
     gov = wscc9_governor_data(names) if governors else None
