@@ -1,0 +1,365 @@
+r"""The method's R/X study on the WSCC 9-bus system: the load step with lossier lines.
+
+Every transmission line keeps the magnitude of its series impedance |R + jX| and has its
+X/R set to 2 and to 1 (beside the case's own data, X >> R: X/R between 4.4 and 8.5), as in
+the method's "Impact of R/X ratio".  What is changed, and what is not
+(:func:`etadesign.network.with_line_rx`):
+
+* the three step-up transformers (1-4, 2-7, 3-9) are pure reactances and are kept unchanged:
+  the ratio is a property of the lines, and the eta-control's known admittance, that of
+  transformer 2-7, stays the same;
+* the lines' shunt charging B/2 is unchanged;
+* loads, generation set points and machine data are unchanged; the power flow is solved
+  again for each ratio (the losses, the slack output and the voltages change with it), and
+  the constant-impedance loads are taken from the new voltages.
+
+For each ratio the load step of :func:`etadesign.studies.wscc9_study` (+16 % of the total
+load P at bus 5, t = 1 s) runs for every control, the all-machine original system included
+(its lines modified alike).  mu is normalised to the Standard control of the same ratio.
+Per unit on 100 MVA, 60 Hz; mu (rad, shown as a pure number) read at ``t_mu``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from etadesign.cases import wscc9
+from etadesign.network import check_x_over_r, is_transformer, solve_power_flow, with_line_rx
+from etadesign.studies import STUDY_CONTROLS, StudyResult, wscc9_study
+
+__all__ = ["RX_RATIOS", "SETTLE_S", "RXStudyResult", "rx_study", "rx_section", "rx_label",
+           "power_flow_summary"]
+
+#: The method's ratios: the case's own lines (X >> R), X = 2R and X = R.
+RX_RATIOS: tuple[float | str, ...] = ("base", 2.0, 1.0)
+
+#: Row fields taken from each control's summary: row key -> ControlSummary field.
+_FIELDS = {"mu_2": "mu_h", "mu": "mu", "mu_meas_2": "mu_meas_h", "mu_meas": "mu_meas"}
+
+
+def rx_label(x_over_r: float | str) -> str:
+    """Label of a ratio: ``"X ≫ R (base)"``, ``"X = 2R"``, ``"X = R"``, else ``"X/R = <v>"``."""
+    if x_over_r == "base":
+        return "X ≫ R (base)"
+    v = float(x_over_r)
+    if v == 1.0:
+        return "X = R"
+    if v.is_integer():
+        return f"X = {v:g}R"
+    return f"X/R = {v:g}"
+
+
+def _key(x_over_r: float | str) -> str:
+    """JSON key / file name part of a ratio: ``"base"``, ``"2"``, ``"0.5"``."""
+    return "base" if x_over_r == "base" else f"{float(x_over_r):g}"
+
+
+def power_flow_summary(x_over_r: float | str = "base") -> dict[str, float]:
+    """Power flow of the study's 9-bus case with the lines at the given X/R.
+
+    Parameters
+    ----------
+    x_over_r : float or "base"
+        X/R of every line (:func:`etadesign.network.with_line_rx`).
+
+    Returns
+    -------
+    dict
+        ``losses_pu`` (total series and shunt losses), ``slack_p_pu``, ``slack_q_pu`` (G1),
+        ``ibr_q_pu`` (reactive output of the IBR), ``v_min_pu`` and ``v_min_bus``, the
+        Newton ``iterations``; pu on 100 MVA.
+
+    Raises
+    ------
+    ValueError
+        Bad ``x_over_r``.
+    PowerFlowError
+        If the power flow does not converge.
+    """
+    pf = solve_power_flow(with_line_rx(wscc9(), x_over_r))
+    i = int(np.argmin(pf.vm))
+    return {"losses_pu": float(np.sum(pf.s_bus.real)), "slack_p_pu": float(pf.slack_p),
+            "slack_q_pu": float(pf.slack_q), "ibr_q_pu": float(pf.gen_q["IBR"]),
+            "v_min_pu": float(pf.vm[i]), "v_min_bus": int(pf.bus_numbers[i]),
+            "iterations": int(pf.iterations)}
+
+
+@dataclass
+class RXStudyResult:
+    """Results of the R/X study.
+
+    Attributes
+    ----------
+    ratios : tuple
+        The X/R ratios, in the order run (``"base"`` or a float).
+    results : dict
+        Ratio -> :class:`etadesign.studies.StudyResult` of the load step.
+    rows : list of dict
+        One row per ratio and control: ``x_over_r``, ``control``, mu (``mu_2``, ``mu``,
+        ``mu_meas_2``, ``mu_meas``), the same normalised to the Standard control of the same
+        ratio (``*_ratio``, NaN without a Standard run), ``nadir_hz`` (CoI), and the largest
+        deviations from the pre-step values of the bus-2 voltage magnitude ``max_dv_2_pu`` and
+        of its 10 ms-meter frequency ``max_df_2_hz``, from :data:`SETTLE_S` after the step.
+    power_flow : dict
+        Ratio key (``"base"``, ``"2"``, ...) -> :func:`power_flow_summary`.
+    t_mu : float
+        Time of the mu reading, s.
+    """
+
+    ratios: tuple[float | str, ...]
+    results: dict[float | str, StudyResult]
+    rows: list[dict[str, Any]]
+    power_flow: dict[str, dict[str, float]] = field(default_factory=dict)
+    t_mu: float = 5.0
+
+    def row(self, x_over_r: float | str, control: str) -> dict[str, Any]:
+        """The row of one ratio and control (``KeyError`` if absent)."""
+        key = _key(x_over_r)
+        for r in self.rows:
+            if _key(r["x_over_r"]) == key and r["control"] == control:
+                return r
+        raise KeyError((x_over_r, control))
+
+
+#: Start of the deviation window after the event, s: five time constants of the 10 ms
+#: meter, past the algebraic jump of the voltage at the step (the converter current is a
+#: state, so no control changes that jump).
+SETTLE_S = 0.05
+
+
+def _deviations(resp, t_event: float) -> tuple[float, float]:
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    t = resp.time
+    v = np.hypot(y["v_2_d"], y["v_2_q"])
+    f = y["omega_meas_2"] / (2 * np.pi)
+    pre = np.flatnonzero(t < t_event)
+    i0 = pre[-1] if pre.size else 0
+    after = t >= t_event + SETTLE_S
+    return (float(np.max(np.abs(v[after] - v[i0]))),
+            float(np.max(np.abs(f[after] - f[i0]))))
+
+
+def _reusable(base: StudyResult | None, controls: Sequence[str], t_final: float,
+              t_mu: float, engine: str) -> bool:
+    if base is None or base.study != "load_step":
+        return False
+    if not math.isclose(base.scenario.t_final, t_final) or \
+            not set(controls) <= set(base.responses):
+        return False
+    t_read = min(t_mu, t_final)
+    return all(math.isclose(s.t_mu, t_read) for s in base.summaries) and all(
+        getattr(r, "engine", engine) == engine for r in base.responses.values())
+
+
+def rx_study(ratios: Sequence[float | str] = RX_RATIOS,
+             controls: Sequence[str] = STUDY_CONTROLS, *, t_final: float = 30.0,
+             t_mu: float = 5.0, engine: str = "python-control", progress: bool = False,
+             base: StudyResult | None = None) -> RXStudyResult:
+    """The load step on the 9-bus system for several X/R ratios of its lines.
+
+    Parameters
+    ----------
+    ratios : sequence of float or "base"
+        X/R of every line (|R + jX| and B kept, transformers unchanged; module docstring);
+        ``"base"`` is the case's own data.
+    controls : sequence of str
+        Controls of :data:`etadesign.studies.STUDY_CONTROLS`; ``"original"`` is the
+        all-machine system with the same lines.
+    t_final : float
+        Horizon, s.
+    t_mu : float
+        Time of the mu reading, s.
+    engine : str
+        Simulation engine (:func:`etadesign.simulate.simulate`).
+    progress : bool
+        Progress bars.
+    base : StudyResult, optional
+        A load-step result of the unmodified case, reused for ``"base"`` when its horizon,
+        mu time, engine and controls match (otherwise ``"base"`` is run).
+
+    Returns
+    -------
+    RXStudyResult
+
+    Raises
+    ------
+    ValueError
+        A ratio that is not ``"base"`` or a finite real number > 0, an unknown control, an
+        empty ``ratios``.
+    PowerFlowError
+        If the power flow of a modified case does not converge (the message names the case,
+        hence the ratio).
+    """
+    checked = tuple(check_x_over_r(r, "rx_study") for r in ratios)
+    if not checked:
+        raise ValueError("rx_study: parameter 'ratios' = (); accepted: at least one ratio")
+    controls = tuple(controls)
+    results: dict[float | str, StudyResult] = {}
+    rows: list[dict[str, Any]] = []
+    pf: dict[str, dict[str, float]] = {}
+    for ratio in checked:
+        pf[_key(ratio)] = power_flow_summary(ratio)
+        if ratio == "base" and _reusable(base, controls, t_final, t_mu, engine):
+            assert base is not None
+            res = base
+        else:
+            res = wscc9_study("load_step", controls, t_final=t_final, t_mu=t_mu,
+                              plant_options={"x_over_r": ratio}, progress=progress,
+                              engine=engine)
+        results[ratio] = res
+        by = {s.control: s for s in res.summaries}
+        ref = by.get("standard")
+        t_event = res.scenario.events[0].t
+        for c in controls:
+            s = by[c]
+            row: dict[str, Any] = {"x_over_r": ratio, "control": c}
+            row.update({k: float(getattr(s, a)) for k, a in _FIELDS.items()})
+            row.update({f"{k}_ratio": (float(getattr(s, a) / getattr(ref, a))
+                                       if ref is not None else float("nan"))
+                        for k, a in _FIELDS.items()})
+            row["nadir_hz"] = float(s.nadir_hz)
+            row["max_dv_2_pu"], row["max_df_2_hz"] = _deviations(res.responses[c], t_event)
+            rows.append(row)
+    return RXStudyResult(checked, results, rows, pf, min(t_mu, t_final))
+
+
+# ---- report section ------------------------------------------------------------------------
+
+def _v2(r):
+    y = dict(zip(r.output_labels, r.outputs, strict=True))
+    return np.hypot(y["v_2_d"], y["v_2_q"])
+
+
+def _f2(r):
+    return r.outputs[r.output_labels.index("omega_meas_2")] / (2 * np.pi)
+
+
+def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
+    import matplotlib.pyplot as plt
+
+    from etadesign.plotting import PAPER_STYLE
+    from etadesign.report_wscc9 import _COLORS, _LABELS
+
+    x = np.arange(len(study.ratios))
+    with plt.rc_context(PAPER_STYLE):
+        fig, axes = plt.subplots(1, 2, figsize=(8, 3.0), constrained_layout=True)
+        for ax, (k, label) in zip(axes, (("mu_meas_2", "μ_2@5s at bus 2 (measured, –)"),
+                                         ("mu_meas", "μ@5s, all buses (measured, –)")),
+                                  strict=True):
+            for c in controls:
+                ax.plot(x, [study.row(r, c)[k] for r in study.ratios], "o-",
+                        color=_COLORS.get(c), label=_LABELS.get(c, c))
+            ax.set_yscale("log")
+            ax.set_xticks(x, [rx_label(r) for r in study.ratios])
+            ax.set_xlabel("X/R of the lines (|Z| kept)")
+            ax.set_ylabel(label)
+        axes[0].legend(loc="best")
+        fig.suptitle(f"WSCC 9-bus — load step: μ at {study.t_mu:g} s against the lines' X/R")
+    return fig
+
+
+def _finding(study: RXStudyResult, controls: Sequence[str]) -> str:
+    first, last = study.ratios[0], study.ratios[-1]
+    parts = []
+    for c in controls:
+        a, b = study.row(first, c), study.row(last, c)
+        change = (b["mu_meas_2"] / a["mu_meas_2"] - 1) * 100
+        parts.append(f"{_label(c)} μ_2 {a['mu_meas_2']:.4g} → {b['mu_meas_2']:.4g} "
+                     f"({change:+.1f} %)")
+    text = (f"From {rx_label(first)} to {rx_label(last)} (measured μ_2@{study.t_mu:g}s): "
+            + "; ".join(parts) + ".")
+    if "eta" in controls and "standard" in controls:
+        ratios = ", ".join(f"{study.row(r, 'eta')['mu_meas_2_ratio']:.3g} ({rx_label(r)})"
+                           for r in study.ratios)
+        text += f" η-control / Standard, measured μ_2: {ratios}."
+    if "eta" in controls:
+        dv = ", ".join(f"{study.row(r, 'eta')['max_dv_2_pu'] * 1e3:.3g}" for r in study.ratios)
+        df = ", ".join(f"{study.row(r, 'eta')['max_df_2_hz'] * 1e3:.3g}" for r in study.ratios)
+        text += (f" Under η-control the largest bus-2 voltage deviation after the step is "
+                 f"{dv} mpu and the largest bus-2 frequency deviation {df} mHz for "
+                 + ", ".join(rx_label(r) for r in study.ratios) + ".")
+    losses = ", ".join(f"{study.power_flow[_key(r)]['losses_pu']:.4f}" for r in study.ratios)
+    text += (f" The lossier lines raise the network losses ({losses} pu), which the slack G1 "
+             "supplies; the power flow converges for every ratio.")
+    return text
+
+
+def _label(control: str) -> str:
+    from etadesign.report_wscc9 import _LABELS
+    return _LABELS.get(control, control)
+
+
+def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
+               ratios: Sequence[float | str] = RX_RATIOS,
+               controls: Sequence[str] = STUDY_CONTROLS, engine: str = "python-control",
+               progress: bool = True, base: StudyResult | None = None
+               ) -> tuple[dict[str, Any], list[str], list[str]]:
+    """Run the R/X study and write its figures for the 9-bus report.
+
+    Parameters
+    ----------
+    out : Path
+        Directory of the figures.
+    t_final, t_mu, ratios, controls, engine, progress, base
+        As in :func:`rx_study`.
+
+    Returns
+    -------
+    tuple
+        (json data, markdown lines, figure names).  Figures: ``wscc9_rx_eta_v_f.png`` and
+        ``wscc9_rx_standard_v_f.png`` (bus-2 voltage and measured frequency, one line per
+        ratio; the method's figure is the first), ``wscc9_rx_mu.png`` (measured mu against
+        the ratio, one line per control).
+    """
+    import matplotlib.pyplot as plt
+
+    from etadesign.report_wscc9 import plot_panels
+
+    out = Path(out)
+    study = rx_study(ratios, controls, t_final=t_final, t_mu=t_mu, engine=engine,
+                     progress=progress, base=base)
+    figs = []
+    for c in ("eta", "standard"):
+        if c not in controls:
+            continue
+        by_ratio = {rx_label(r): study.results[r].responses[c] for r in study.ratios}
+        name = f"wscc9_rx_{c}_v_f.png"
+        plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
+                    (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
+                    f"WSCC 9-bus — load step at bus 5, {_label(c)}: lines' X/R"
+                    ).savefig(out / name)
+        figs.append(name)
+    _plot_mu(study, controls).savefig(out / "wscc9_rx_mu.png")
+    figs.append("wscc9_rx_mu.png")
+    plt.close("all")
+
+    rows = [{**r, "x_over_r": _key(r["x_over_r"])} for r in study.rows]
+    data = {"ratios": [_key(r) for r in study.ratios], "t_final_s": t_final,
+            "t_mu_s": study.t_mu, "transformers": "unchanged (pure reactances)",
+            "charging": "unchanged", "rows": rows, "power_flow": study.power_flow}
+    md = ["### R/X of the lines (load step; |R + jX| and charging kept, transformers "
+          "unchanged)", "",
+          "| X/R | control | μ_2 meas. | μ meas. | μ_2 exact | μ exact | μ_2 meas. / Std | "
+          "μ meas. / Std | μ_2 exact / Std | μ exact / Std | nadir (Hz) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in study.rows:
+        md.append(f"| {rx_label(r['x_over_r'])} | {_label(r['control'])} | "
+                  f"{r['mu_meas_2']:.4g} | {r['mu_meas']:.4g} | {r['mu_2']:.4g} | "
+                  f"{r['mu']:.4g} | {r['mu_meas_2_ratio']:.4g} | {r['mu_meas_ratio']:.4g} | "
+                  f"{r['mu_2_ratio']:.4g} | {r['mu_ratio']:.4g} | {r['nadir_hz']:.4f} |")
+    case = wscc9()
+    base_rx = [br.x / br.r for br in case.branches if not is_transformer(case, br)]
+    md += ["", f"μ at {study.t_mu:g} s, normalised (/ Std) to the Standard control of the "
+           f"same X/R; the case's own lines have X/R between {min(base_rx):.2g} and "
+           f"{max(base_rx):.2g}.", "",
+           _finding(study, controls), ""]
+    md += [f"![{name}]({name})" for name in figs] + [""]
+    json.dumps(data)  # fail early if not serialisable
+    return data, md, figs
