@@ -241,6 +241,19 @@ def _f2(r):
     return r.outputs[r.output_labels.index("omega_meas_2")] / (2 * np.pi)
 
 
+def _clip(fig, fns, responses, t_event: float) -> None:
+    """y limits of each panel from the response outside the first SETTLE_S after the step."""
+    for ax, fn in zip(fig.axes, fns, strict=True):
+        vals = []
+        for r in responses:
+            keep = (r.time < t_event) | (r.time >= t_event + SETTLE_S)
+            vals.append(fn(r)[keep])
+        lo, hi = float(min(v.min() for v in vals)), float(max(v.max() for v in vals))
+        pad = max(0.08 * (hi - lo), 1e-4 * max(abs(hi), 1e-12))
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.ticklabel_format(axis="y", useOffset=False)
+
+
 def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
     import matplotlib.pyplot as plt
 
@@ -250,13 +263,15 @@ def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
     x = np.arange(len(study.ratios))
     with plt.rc_context(PAPER_STYLE):
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.0), constrained_layout=True)
-        for ax, (k, label) in zip(axes, (("mu_meas_2", "μ_2@5s at bus 2 (measured, –)"),
-                                         ("mu_meas", "μ@5s, all buses (measured, –)")),
+        t = f"{study.t_mu:g} s"
+        for ax, (k, label) in zip(axes, (("mu_meas_2", f"μ_2 at {t}, bus 2 (measured, –)"),
+                                         ("mu_meas", f"μ at {t}, all buses (measured, –)")),
                                   strict=True):
             for c in controls:
                 ax.plot(x, [study.row(r, c)[k] for r in study.ratios], "o-",
                         color=_COLORS.get(c), label=_LABELS.get(c, c))
             ax.set_yscale("log")
+            ax.yaxis.set_minor_formatter(plt.NullFormatter())
             ax.set_xticks(x, [rx_label(r) for r in study.ratios])
             ax.set_xlabel("X/R of the lines (|Z| kept)")
             ax.set_ylabel(label)
@@ -282,9 +297,19 @@ def _finding(study: RXStudyResult, controls: Sequence[str]) -> str:
     if "eta" in controls:
         dv = ", ".join(f"{study.row(r, 'eta')['max_dv_2_pu'] * 1e3:.3g}" for r in study.ratios)
         df = ", ".join(f"{study.row(r, 'eta')['max_df_2_hz'] * 1e3:.3g}" for r in study.ratios)
-        text += (f" Under η-control the largest bus-2 voltage deviation after the step is "
-                 f"{dv} mpu and the largest bus-2 frequency deviation {df} mHz for "
-                 + ", ".join(rx_label(r) for r in study.ratios) + ".")
+        text += (f" Under η-control the largest bus-2 voltage deviation after the step "
+                 f"(from {SETTLE_S * 1e3:g} ms on) is {dv} mpu and the largest bus-2 frequency "
+                 f"deviation {df} mHz for " + ", ".join(rx_label(r) for r in study.ratios)
+                 + ".")
+        a, b = study.row(first, "eta"), study.row(last, "eta")
+        v_better = b["max_dv_2_pu"] < a["max_dv_2_pu"]
+        f_same = abs(b["max_df_2_hz"] / a["max_df_2_hz"] - 1) < 0.5
+        text += (" The method reports an almost unchanged frequency and a better voltage "
+                 f"transient at {rx_label(last)}: here the voltage deviation "
+                 + ("shrinks" if v_better else "does not shrink")
+                 + " and the frequency deviation "
+                 + ("stays within 50 %" if f_same else "changes by more than 50 %")
+                 + f" of its value at {rx_label(first)}.")
     losses = ", ".join(f"{study.power_flow[_key(r)]['losses_pu']:.4f}" for r in study.ratios)
     text += (f" The lossier lines raise the network losses ({losses} pu), which the slack G1 "
              "supplies; the power flow converges for every ratio.")
@@ -315,7 +340,9 @@ def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
     tuple
         (json data, markdown lines, figure names).  Figures: ``wscc9_rx_eta_v_f.png`` and
         ``wscc9_rx_standard_v_f.png`` (bus-2 voltage and measured frequency, one line per
-        ratio; the method's figure is the first), ``wscc9_rx_mu.png`` (measured mu against
+        ratio, the method's figure being the first; y limits from the response outside the
+        first :data:`SETTLE_S` after the step, whose algebraic jump would hide it),
+        ``wscc9_rx_mu.png`` (measured mu against
         the ratio, one line per control).
     """
     import matplotlib.pyplot as plt
@@ -326,15 +353,18 @@ def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
     study = rx_study(ratios, controls, t_final=t_final, t_mu=t_mu, engine=engine,
                      progress=progress, base=base)
     figs = []
+    t_event = study.results[study.ratios[0]].scenario.events[0].t
     for c in ("eta", "standard"):
         if c not in controls:
             continue
         by_ratio = {rx_label(r): study.results[r].responses[c] for r in study.ratios}
         name = f"wscc9_rx_{c}_v_f.png"
-        plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
-                    (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
-                    f"WSCC 9-bus — load step at bus 5, {_label(c)}: lines' X/R"
-                    ).savefig(out / name)
+        fig = plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
+                          (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
+                          f"WSCC 9-bus — load step at bus 5, {_label(c)}, per X/R of the lines "
+                          f"(jump at the step off scale)")
+        _clip(fig, (_v2, _f2), by_ratio.values(), t_event)
+        fig.savefig(out / name)
         figs.append(name)
     _plot_mu(study, controls).savefig(out / "wscc9_rx_mu.png")
     figs.append("wscc9_rx_mu.png")
