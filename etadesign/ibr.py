@@ -168,8 +168,8 @@ class ClosedLoop:
     def fused(self):
         """The interconnection compiled into one right-hand side (cached).
 
-        See :func:`etadesign.fast.compile_system`; raises ``TypeError`` for a
-        plant that is not a traced block (the network plant).
+        See :func:`etadesign.fast.compile_system` (the network plant enters
+        through its DAE form, :meth:`NetworkPlant.algebraic_trace`).
         """
         if getattr(self, "_fused", None) is None:
             from etadesign.fast import compile_system

@@ -104,6 +104,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     if hasattr(cl.plant, "reset"):
         cl.plant.reset()                 # a network plant starts from its pre-event topology
     fused = cl.fused() if engine == "fast" else None
+    if fused is not None:
+        fused.refresh_parameters(reseed=True)
     method = method or ("odeint" if engine == "fast" else "BDF")
     x, u = cl.x0.copy(), cl.u0.copy()
     bounds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
@@ -118,6 +120,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                 if fused is not None and getattr(ev, "changes_equations", False):
                     cl._fused = None
                     fused = cl.fused()
+                if fused is not None:
+                    fused.refresh_parameters()   # a network event changes its matrices
             t0, t1 = bounds[k], bounds[k + 1]
             if t1 <= t0:
                 continue
@@ -135,6 +139,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     finally:
         if hasattr(cl.plant, "reset"):
             cl.plant.reset()
+            if getattr(cl, "_fused", None) is not None:
+                cl._fused.refresh_parameters(reseed=True)
         for blk, previous in reversed(cl.undo):
             blk.set_parameters(**previous)
         if cl.undo:

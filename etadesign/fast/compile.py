@@ -178,7 +178,13 @@ class FusedSystem:
     x_symbols, u_symbols : list of sympy.Symbol
         Symbols of the states and inputs in ``f_expr`` and ``y_expr``.
     f_expr, y_expr : list of sympy.Expr
-        The closed system's right-hand side and outputs.
+        The closed system's right-hand side and outputs (in the states, the
+        inputs and, with algebraic subsystems, ``z_symbols`` and ``p_symbols``).
+    z_symbols, p_symbols, h_expr : list
+        Algebraic unknowns, event parameters and residuals ``h = 0`` of the
+        subsystems written as DAEs (empty for blocks only).
+    algebraic : etadesign.fast.algebraic.AlgebraicPart or None
+        Their solver: every evaluation solves ``z`` first.
     backend : str
     stats : CompileStats
     jac_pattern_x, jac_pattern_u : scipy.sparse.csc_matrix or None
@@ -207,6 +213,10 @@ class FusedSystem:
     jac_pattern_x: sps.csc_matrix | None = None
     jac_pattern_u: sps.csc_matrix | None = None
     tapes: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
+    z_symbols: list[sp.Symbol] = field(default_factory=list)
+    p_symbols: list[sp.Symbol] = field(default_factory=list)
+    h_expr: list[sp.Expr] = field(default_factory=list)
+    algebraic: Any = field(repr=False, default=None)
     n_rhs: int = 0
     n_out: int = 0
     n_jac: int = 0
@@ -257,7 +267,10 @@ class FusedSystem:
         Xt = np.array(X.T, dtype=np.float64, order="C")
         Ut = np.array(U.T, dtype=np.float64, order="C")
         Yt = np.empty((nt, self.ny))
-        if self.tapes and (self.nx or self.nu):      # the interpreter loops over rows itself
+        if self.algebraic is not None:
+            self.algebraic.rows(self.tapes.get("out"), self.algebraic.raw_out, Xt.ravel(),
+                                Ut.ravel(), self.nx, self.ny, Yt.ravel())
+        elif self.tapes and (self.nx or self.nu):    # the interpreter loops over rows itself
             self._out(Xt.ravel(), Ut.ravel(), Yt.ravel())
         else:
             for k in range(nt):
@@ -337,12 +350,18 @@ class FusedSystem:
         return self.has_jacobian and self.nx >= SPARSE_MIN_STATES \
             and self.jac_density < SPARSE_DENSITY
 
-    def refresh_parameters(self) -> None:
+    def refresh_parameters(self, reseed: bool = False) -> None:
         """Re-read the event-dependent parameters of the subsystems (after an event).
 
         A system of blocks only has none; subsystems with algebraic equations
         (a network plant) change their numeric parameters at events.
+        ``reseed``: also restart the algebraic iteration from the operating
+        point's solution (so that a run does not depend on earlier runs).
         """
+        if self.algebraic is not None:
+            self.algebraic.refresh()
+            if reseed:
+                self.algebraic.seed(self.algebraic.z_start)
 
     def reset_counters(self) -> None:
         """Zero ``n_rhs``, ``n_out`` and ``n_jac``."""
@@ -370,31 +389,44 @@ def _csc_coords(p: sps.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
 class _Layout:
     """Offsets of each subsystem's states, inputs and outputs in the global vectors."""
 
-    blocks: list[Block]
+    blocks: list[Any]
+    traces: list[Any]
     x_off: list[int]
     u_off: list[int]
     in_names: list[str]
     out_names: list[str]
     owner_out: list[tuple[int, int]]
+    algebraic: list[int] = field(default_factory=list)
+
+
+def _trace_of(sub: Any) -> Any:
+    """A subsystem's trace: a Block's, or the DAE form of a subsystem that has one."""
+    if isinstance(sub, Block):
+        return sub.trace
+    make = getattr(sub, "algebraic_trace", None)
+    if make is None:
+        raise TypeError(
+            f"compile_system: subsystem {sub.name!r} is a {type(sub).__name__}, not a "
+            "blocks.core.Block and without an algebraic_trace(); only traced subsystems can "
+            "be fused (a linear system can be built with blocks.signals.linear_block)")
+    return make()
 
 
 def _layout(sys: ct.InterconnectedSystem) -> _Layout:
     if not isinstance(sys, ct.InterconnectedSystem):
         raise TypeError(f"compile_system: expected a control.InterconnectedSystem, got "
                         f"{type(sys).__name__} {getattr(sys, 'name', '')!r}")
-    lay = _Layout([], [], [], [], [], [])
+    lay = _Layout([], [], [], [], [], [], [])
     nx = nu = 0
     for b, sub in enumerate(sys.syslist):
-        if not isinstance(sub, Block):
-            raise TypeError(
-                f"compile_system: subsystem {sub.name!r} of {sys.name!r} is a "
-                f"{type(sub).__name__}, not a blocks.core.Block; only traced blocks can be "
-                "fused (a linear system can be built with blocks.signals.linear_block)")
-        tr = sub.trace
+        tr = _trace_of(sub)
         if (len(tr.x), len(tr.u), len(tr.g)) != (sub.nstates, sub.ninputs, sub.noutputs):
             raise ValueError(f"compile_system: the trace of subsystem {sub.name!r} does not "
                              "match its python-control signals")
+        if hasattr(tr, "h"):
+            lay.algebraic.append(b)
         lay.blocks.append(sub)
+        lay.traces.append(tr)
         lay.x_off.append(nx)
         lay.u_off.append(nu)
         lay.in_names += [f"{sub.name}.{s}" for s in sub.input_labels]
@@ -458,15 +490,17 @@ class _Resolver:
     """Depth-first resolution of internal signals in feedthrough order."""
 
     def __init__(self, sys: ct.InterconnectedSystem, lay: _Layout,
-                 X: Sequence[sp.Symbol], U: Sequence[sp.Symbol]):
+                 X: Sequence[sp.Symbol], U: Sequence[sp.Symbol],
+                 extra: Sequence[dict[sp.Basic, sp.Basic]] = ()):
         self.sys, self.lay, self.U = sys, lay, U
         # per block: symbol -> global expression (states now, inputs as they resolve),
         # and the memo of the replacement (valid because entries never change)
         self.maps: list[dict[sp.Basic, sp.Basic]] = []
         self.memos: list[dict[sp.Basic, sp.Basic]] = []
-        for b, blk in enumerate(lay.blocks):
+        extra = list(extra) or [{} for _ in lay.blocks]
+        for b, tr in enumerate(lay.traces):
             off = lay.x_off[b]
-            self.maps.append({s: X[off + k] for k, s in enumerate(blk.trace.x)})
+            self.maps.append({s: X[off + k] for k, s in enumerate(tr.x)} | extra[b])
             self.memos.append({})
         self.inp: dict[int, sp.Expr] = {}
         self.out: dict[int, sp.Expr] = {}
@@ -505,9 +539,8 @@ class _Resolver:
         return self.inp[i]
 
     def _bind_inputs(self, b: int, used: Iterable[sp.Basic]) -> dict[sp.Basic, sp.Basic]:
-        blk = self.lay.blocks[b]
         mapping = self.maps[b]
-        for k, s in enumerate(blk.trace.u):
+        for k, s in enumerate(self.lay.traces[b].u):
             if s in used and s not in mapping:
                 mapping[s] = self.input(self.lay.u_off[b] + k)
         return mapping
@@ -518,16 +551,16 @@ class _Resolver:
             key = ("out", j)
             self._enter(key)
             b, k = self.lay.owner_out[j]
-            g = self.lay.blocks[b].trace.g[k]
+            g = self.lay.traces[b].g[k]
             g = sp.sympify(g)
             mapping = self._bind_inputs(b, _symbols_in(g))
             self.out[j] = _replace(g, mapping, self.memos[b])
             self._leave(key)
         return self.out[j]
 
-    def dynamics(self, b: int) -> list[sp.Expr]:
-        """Right-hand side of block ``b`` in the global symbols."""
-        fs = [sp.sympify(f) for f in self.lay.blocks[b].trace.f]
+    def dynamics(self, b: int, which: str = "f") -> list[sp.Expr]:
+        """Right-hand side (or, ``which="h"``, residuals) of block ``b`` in global symbols."""
+        fs = [sp.sympify(f) for f in getattr(self.lay.traces[b], which)]
         used = _symbols_in(*fs)
         mapping = self._bind_inputs(b, used)
         return [_replace(f, mapping, self.memos[b]) for f in fs]
@@ -1065,18 +1098,42 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     nx, nu, ny = sys.nstates, sys.ninputs, sys.noutputs
     X = [sp.Symbol(f"x_{i}", real=True) for i in range(nx)]
     U = [sp.Symbol(f"u_{k}", real=True) for k in range(nu)]
+    # algebraic unknowns, event parameters and the convergence flag of DAE subsystems
+    Z: list[sp.Symbol] = []
+    P: list[sp.Symbol] = []
+    OK = sp.Symbol("alg_ok", real=True)
+    extra_maps: list[dict[sp.Basic, sp.Basic]] = []
+    p_sources, z_seed = [], []
+    for b, tr in enumerate(lay.traces):
+        m: dict[sp.Basic, sp.Basic] = {}
+        if b in lay.algebraic:
+            zs = [sp.Symbol(f"z_{len(Z) + i}", real=True) for i in range(len(tr.z))]
+            ps = [sp.Symbol(f"p_{len(P) + i}", real=True) for i in range(len(tr.p))]
+            m = dict(zip(tr.z, zs, strict=True)) | dict(zip(tr.p, ps, strict=True))
+            m[tr.ok] = OK
+            Z, P = Z + zs, P + ps
+            p_sources.append(tr.p_values)
+            sub = lay.blocks[b]
+            z_seed.append(tr.z_values(sub.x0, sub.u0) if hasattr(sub, "x0")
+                          else np.zeros(len(zs)))
+        extra_maps.append(m)
+    nz = len(Z)
+    W = U + Z + P + [OK] if nz else U          # the programs' (extended) input vector
 
     # 1. substitution, in feedthrough order
     t0 = time.perf_counter()
-    res = _Resolver(sys, lay, X, U)
+    res = _Resolver(sys, lay, X, U, extra_maps)
     f_expr: list[sp.Expr] = []
     for b, blk in enumerate(lay.blocks):
         if blk.nstates:
             f_expr += res.dynamics(b)
+    h_expr: list[sp.Expr] = []
+    for b in lay.algebraic:
+        h_expr += res.dynamics(b, "h")
     y_expr = [res.system_output(r) for r in range(ny)]
     for i in range(len(lay.in_names)):          # every input, so that any loop is reported
         res.input(i)
-    stray = _symbols_in(*f_expr, *y_expr) - (set(X) | set(U))
+    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(X) - set(W)
     if stray:
         raise ValueError(f"compile_system: free symbols {sorted(map(str, stray))} left after "
                          "substitution (a block traced with symbolic parameters?)")
@@ -1084,9 +1141,10 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
 
     # 2. common subexpressions
     t0 = time.perf_counter()
-    reps, reduced = sp.cse(f_expr + y_expr, symbols=sp.numbered_symbols("c_"),
+    reps, reduced = sp.cse(f_expr + y_expr + h_expr, symbols=sp.numbered_symbols("c_"),
                            optimizations=None, order="none")
-    f_red, y_red = list(reduced[:nx]), list(reduced[nx:])
+    f_red, y_red = list(reduced[:nx]), list(reduced[nx:nx + ny])
+    h_red = list(reduced[nx + ny:])
     stats.t_cse = time.perf_counter() - t0
 
     # 3. Jacobians (forward mode over the program)
@@ -1095,24 +1153,50 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     jac_assign: list[tuple[sp.Symbol, sp.Expr]] = []
     rhs_assign = _needed(reps, f_red)
     out_assign = _needed(reps, y_red)
+    programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red)}
+    alg_pats: dict[str, sps.csc_matrix] = {}
+    if nz:
+        alg_assign = _needed(reps, h_red)
+        extra_h, rows_h = _forward_derivatives(alg_assign, X + U + Z, h_red,
+                                               sp.numbered_symbols("e_"))
+        hz_dense = [rows_h[i].get(nx + nu + j, sp.Integer(0)) for i in range(nz)
+                    for j in range(nz)]
+        programs["alg"] = (alg_assign, h_red)
+        programs["alg_z"] = (_needed(alg_assign + extra_h, hz_dense), hz_dense)
     if jacobian:
         t0 = time.perf_counter()
-        extra, rows = _forward_derivatives(rhs_assign, X + U, f_red, sp.numbered_symbols("d_"))
+        extra, rows = _forward_derivatives(rhs_assign, X + U + Z, f_red,
+                                           sp.numbered_symbols("d_"))
         pat_x, ex = _pattern([{m: e for m, e in r.items() if m < nx} for r in rows], nx)
-        pat_u, eu = _pattern([{m - nx: e for m, e in r.items() if m >= nx} for r in rows], nu)
+        pat_u, eu = _pattern([{m - nx: e for m, e in r.items() if nx <= m < nx + nu}
+                              for r in rows], nu)
         jac_entries = ex + eu
+        if nz:
+            alg_pats["fz"], ez = _pattern([{m - nx - nu: e for m, e in r.items()
+                                            if m >= nx + nu} for r in rows], nz)
+            jac_entries += ez
+            alg_pats["hx"], hx = _pattern([{m: e for m, e in r.items() if m < nx}
+                                           for r in rows_h], nx)
+            alg_pats["hu"], hu = _pattern([{m - nx: e for m, e in r.items()
+                                            if nx <= m < nx + nu} for r in rows_h], nu)
+            alg_pats["fx"], alg_pats["fu"] = pat_x, pat_u
+            programs["alg_jac"] = (_needed(alg_assign + extra_h, hx + hu), hx + hu)
+            # total derivative: F_x + F_z dz/dx, dz/dx = -H_z^-1 H_x (any z couples)
+            couple = sps.csc_matrix(np.ones((nz, nz)))
+            pat_x = ((pat_x + alg_pats["fz"] @ couple @ alg_pats["hx"]) != 0).astype(float)
+            pat_u = ((pat_u + alg_pats["fz"] @ couple @ alg_pats["hu"]) != 0).astype(float)
+            pat_x, pat_u = sps.csc_matrix(pat_x), sps.csc_matrix(pat_u)
+            pat_x.sort_indices()
+            pat_u.sort_indices()
         jac_assign = _needed(rhs_assign + extra, jac_entries)
         stats.nnz_jac_x, stats.nnz_jac_u = pat_x.nnz, pat_u.nnz
         stats.t_jacobian = time.perf_counter() - t0
+        programs["jac"] = (jac_assign, jac_entries)
     stats.n_assign_rhs, stats.n_assign_out = len(rhs_assign), len(out_assign)
     stats.n_assign_jac = len(jac_assign)
 
-    programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red)}
-    if jacobian:
-        programs["jac"] = (jac_assign, jac_entries)
-
     def sources() -> dict[str, str]:
-        return {k: _source(f"fused_{k}", a, o, X, U) for k, (a, o) in programs.items()}
+        return {k: _source(f"fused_{k}", a, o, X, W) for k, (a, o) in programs.items()}
 
     # 4. code and backend
     t0 = time.perf_counter()
@@ -1120,7 +1204,7 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     kernels: dict[str, Kernel] = {}
     if backend == "numba":
         for k, (a, o) in programs.items():
-            tapes[k] = _TapeBuilder(X, U, dict(a)).tape(o)
+            tapes[k] = _TapeBuilder(X, W, dict(a)).tape(o)
         ninstr = {k: int(code[2]) for k, (code, _) in tapes.items()}
         stats.n_ops_rhs, stats.n_ops_out = ninstr["rhs"], ninstr["out"]
         stats.n_ops_jac = ninstr.get("jac", 0)
@@ -1133,6 +1217,16 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
         t0 = time.perf_counter()
         make = _python_kernel if backend == "numpy" else _numba_source_kernel
         kernels = {k: make(s, f"fused_{k}") for k, s in src.items()}
+    algebraic = None
+    if nz:
+        from etadesign.fast.algebraic import AlgebraicPart
+
+        algebraic = AlgebraicPart(
+            nu, nz, p_sources, kernels["alg"], kernels["alg_z"],
+            tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
+        algebraic.seed(np.concatenate(z_seed))
+        algebraic.patterns = alg_pats
+        kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, alg_pats, pat_x, pat_u)
     stats.t_backend = time.perf_counter() - t0
     stats.t_total = time.perf_counter() - t_start
     return FusedSystem(
@@ -1140,5 +1234,56 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
         output_labels=list(sys.output_labels), x_symbols=X, u_symbols=U, f_expr=f_expr,
         y_expr=y_expr, backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
         _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=pat_x, jac_pattern_u=pat_u,
-        tapes=tapes,
+        tapes=tapes, z_symbols=Z, p_symbols=P, h_expr=h_expr, algebraic=algebraic,
     )
+
+
+def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, nz: int,
+                       pats: dict[str, sps.csc_matrix], pat_x: Any, pat_u: Any
+                       ) -> dict[str, Kernel]:
+    """Kernels of (x, u) that solve the algebraic unknowns first (``alg.solve``)."""
+    rhs_k, out_k, jac_k = kernels["rhs"], kernels["out"], kernels.get("jac")
+    alg.raw_out = out_k
+    hz_k, hj_k = kernels["alg_z"], kernels.get("alg_jac")
+
+    def rhs(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        rhs_k(x, alg.solve(x, u), out)
+
+    def output(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        out_k(x, alg.solve(x, u), out)
+
+    new = {"rhs": rhs, "out": output}
+    if jac_k is None:
+        return new
+    coords = {k: _csc_coords(p) for k, p in pats.items()}
+    n_f = [pats[k].nnz for k in ("fx", "fu", "fz")]
+    n_h = [pats[k].nnz for k in ("hx", "hu")]
+    rx, cx = _csc_coords(pat_x)
+    ru, cu = _csc_coords(pat_u)
+
+    def dense(k: str, vals: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        M = np.zeros(shape)
+        M[coords[k][0], coords[k][1]] = vals
+        return M
+
+    def jac(x: np.ndarray, u: np.ndarray, vals: np.ndarray) -> None:
+        w = alg.solve(x, u)
+        fv = np.empty(sum(n_f))
+        jac_k(x, w, fv)
+        hv = np.empty(sum(n_h))
+        hj_k(x, w, hv)
+        hz = np.empty(nz * nz)
+        hz_k(x, w, hz)
+        a, b = n_f[0], n_f[0] + n_f[1]
+        Fx, Fu = dense("fx", fv[:a], (nx, nx)), dense("fu", fv[a:b], (nx, nu))
+        Fz = dense("fz", fv[b:], (nx, nz))
+        Hxu = np.hstack([dense("hx", hv[:n_h[0]], (nz, nx)),
+                         dense("hu", hv[n_h[0]:], (nz, nu))])
+        S = np.linalg.solve(hz.reshape(nz, nz), Hxu)
+        A = Fx - Fz @ S[:, :nx]
+        B = Fu - Fz @ S[:, nx:]
+        vals[:rx.size] = A[rx, cx]
+        vals[rx.size:] = B[ru, cu]
+
+    new["jac"] = jac
+    return new

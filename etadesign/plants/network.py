@@ -837,6 +837,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             lu = splu(A)
         except RuntimeError as err:
             raise ValueError(f"network matrix is singular: {err}") from err
+        self._lu = lu
         rows = np.array(ports, dtype=int)
         E = np.zeros((nb, rows.size), dtype=complex)
         E[rows, np.arange(rows.size)] = 1.0
@@ -861,6 +862,64 @@ class NetworkPlant(ct.NonlinearIOSystem):
                                c_hk=(c_h, c_k), version=self._version,
                                eye=np.eye(2 * rows.size), branches=active)
         self._cache_key = None
+
+    # ------------------------------------------------------------------ fused form
+    def algebraic_trace(self):
+        """The plant as a semi-explicit DAE over the device traces (cached).
+
+        See :mod:`etadesign.plants.network_trace`; used by
+        :func:`etadesign.fast.compile_system`.
+        """
+        if getattr(self, "_algebraic_trace", None) is None:
+            from etadesign.plants.network_trace import network_trace
+
+            self._algebraic_trace = network_trace(self)
+        return self._algebraic_trace
+
+    def _fast_ports(self) -> list[int]:
+        """Bus rows of the fused form's port voltages (fixed whatever the events)."""
+        rows: list[int] = []
+        for row in ([s.row for s in self._slots]
+                    + ([self._index[self.h]] if self.has_ibr else [])
+                    + [self._index[self.load_input_bus]]
+                    + [self._index[b] for b in self._fast_load_buses()]):
+            if row not in rows:
+                rows.append(row)
+        return rows
+
+    def _fast_load_buses(self) -> list[int]:
+        if not hasattr(self, "_fast_loads_fixed"):
+            self._fast_loads_fixed = [] if self.load_model == "impedance" \
+                else sorted(self._load_s0)
+        return self._fast_loads_fixed
+
+    def _fast_loads(self) -> list[tuple[int, int]]:
+        ports = self._fast_ports()
+        return [(self._index[b], ports.index(self._index[b])) for b in self._fast_load_buses()]
+
+    def _fast_parameters(self) -> np.ndarray:
+        """Current values of the fused form's parameters (the order of its ``p``)."""
+        ports = self._fast_ports()
+        nb = len(self.bus_numbers)
+        E = np.zeros((nb, len(ports)), dtype=complex)
+        E[ports, np.arange(len(ports))] = 1.0
+        W = self._lu.solve(E)
+        vals = np.empty((nb, len(ports), 2))
+        vals[:, :, 0], vals[:, :, 1] = W.real, W.imag
+        c_h, c_k = self._topo.c_hk
+        out = [vals.ravel(), [c_h.real, c_h.imag, c_k.real, c_k.imag],
+               [1.0 if s.in_service else 0.0 for s in self._slots],
+               [1.0 if self._ibr_in_service else 0.0]]
+        extra = sorted(set(self._load_s0) - set(self._fast_load_buses())) \
+            if self.load_model != "impedance" else []
+        if extra:
+            raise ValueError(f"{self.name}: a {self.load_model!r} load was added at bus(es) "
+                             f"{extra}, which had none; the fused form has a port for every "
+                             "load bus of the case only (use engine='python-control')")
+        for b in self._fast_load_buses():
+            s0, y0 = self._load_s0[b], self._load_fold(b)
+            out.append([s0.real, s0.imag, self._load_v0[b], y0.real, y0.imag])
+        return np.concatenate([np.asarray(o, dtype=float) for o in out])
 
     # ------------------------------------------------------------------ network solve
     def _solve(self, x: np.ndarray, u: np.ndarray, xl: list[float] | None = None) -> tuple:

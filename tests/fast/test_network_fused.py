@@ -1,0 +1,168 @@
+"""The fused full-network plant against the network plant's own evaluation.
+
+The reference is python-control's sweep over the interconnection, with the
+:class:`~etadesign.plants.network.NetworkPlant` solving its network by its own
+port solver; the fused system writes the plant as a DAE over the device traces
+(:mod:`etadesign.plants.network_trace`) and solves the port voltages by
+Newton's method on the compiled residual.  Equal within 1e-10 (relative to
+each component's magnitude over the sample) at random states and inputs,
+before and after events; Jacobians equal central differences; simulations of
+both engines agree within their tolerances.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from etadesign.fast import compile_system
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import wscc9_plant
+from etadesign.scenario import BranchTrip, Fault, GeneratorTrip, LoadStep, Scenario
+from etadesign.simulate import simulate
+
+from .test_compile import _central_fd, _max_rel, _row_rel
+
+CONFIGS = {
+    "eta": dict(control="eta"),
+    "standard": dict(control="standard"),
+    "regfm_a1": dict(control="regfm_a1", source="voltage"),
+    "original": dict(control="none", original=True),
+    "eta_classical_zip": dict(control="eta", machine="classical", load_model="zip"),
+}
+
+
+@cache
+def _loop(name: str):
+    c = dict(CONFIGS[name])
+    control = c.pop("control")
+    source = c.pop("source", "current")
+    plant = wscc9_plant(control_source=source, **c)
+    cl = build_closed_loop(plant, IBRConfig(control=control))
+    return cl, compile_system(cl.sys)
+
+
+def _points(cl, n: int, seed: int, spread: float = 0.02):
+    rng = np.random.default_rng(seed)
+    return [(cl.x0 + spread * np.maximum(np.abs(cl.x0), 1.0) * rng.standard_normal(cl.x0.size),
+             cl.u0 + rng.uniform(-0.1, 0.1, cl.sys.ninputs)) for _ in range(n)]
+
+
+def _compare(cl, fs, pts) -> tuple[float, float]:
+    f_fast = np.array([fs.rhs(x, u) for x, u in pts])
+    f_ref = np.array([cl.sys._rhs(0.0, x, u) for x, u in pts])
+    y_fast = np.array([fs.out(x, u) for x, u in pts])
+    y_ref = np.array([cl.sys._out(0.0, x, u) for x, u in pts])
+    return _max_rel(f_fast, f_ref), _max_rel(y_fast, y_ref)
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)
+                                  if n == "eta_classical_zip" else n for n in CONFIGS])
+def test_rhs_and_outputs_equal_the_network_plant(name):
+    cl, fs = _loop(name)
+    assert fs.algebraic is not None and fs.algebraic.nz == len(fs.z_symbols) > 0
+    assert fs.output_labels == list(cl.sys.output_labels)
+    assert np.max(np.abs(fs.rhs(cl.x0, cl.u0))) < 1e-8          # the plant's own tolerance
+    ef, ey = _compare(cl, fs, _points(cl, 12, seed=1))
+    assert ef < 1e-10 and ey < 1e-10, (name, ef, ey)
+    assert fs.algebraic.n_fail == 0
+
+
+@pytest.mark.parametrize("name", ["eta", "regfm_a1"])
+def test_jacobians_equal_central_differences(name):
+    cl, fs = _loop(name)
+    for x, u in _points(cl, 2, seed=3):
+        A, B = fs.linearize(x, u)
+        A_fd = _central_fd(lambda z, u=u: cl.sys._rhs(0.0, z, u), x)
+        B_fd = _central_fd(lambda v, x=x: cl.sys._rhs(0.0, x, v), u)
+        assert _row_rel(A, A_fd) < 1e-6, name
+        assert _row_rel(B, B_fd) < 1e-6, name
+        outside = fs.jac_pattern_x.toarray() == 0
+        assert np.all(A_fd[outside] == 0)
+
+
+def test_out_many_equals_pointwise():
+    cl, fs = _loop("eta")
+    pts = _points(cl, 6, seed=2)
+    X = np.column_stack([x for x, _ in pts])
+    U = np.column_stack([u for _, u in pts])
+    Y = fs.out_many(X, U)
+    for k, (x, u) in enumerate(pts):
+        np.testing.assert_allclose(Y[:, k], fs.out(x, u), rtol=0, atol=1e-11)
+
+
+def test_equal_after_every_kind_of_event():
+    cl, fs = _loop("eta")
+    plant = cl.plant
+    events = [lambda: plant.apply_fault(7, 0.03, 0.3),
+              lambda: plant.trip_branch(5, 7),
+              lambda: plant.apply_load_change(5, dp=0.5),
+              lambda: plant.trip_generator("G3"),
+              lambda: plant.trip_generator(plant.ibr_name)]
+    try:
+        for k, apply in enumerate(events):
+            plant.reset()
+            apply()
+            fs.refresh_parameters()
+            ef, ey = _compare(cl, fs, _points(cl, 4, seed=10 + k, spread=0.005))
+            assert ef < 1e-10 and ey < 1e-10, (plant.events[-1], ef, ey)
+    finally:
+        plant.reset()
+        fs.refresh_parameters(reseed=True)
+    ef, ey = _compare(cl, fs, _points(cl, 3, seed=20))
+    assert ef < 1e-10 and ey < 1e-10
+
+
+def test_unsolvable_network_is_flagged():
+    """A bolted fault at the IBR bus: no voltage-aligned solution; 'solvable' drops."""
+    cl, fs = _loop("eta")
+    plant = cl.plant
+    try:
+        plant.apply_fault(2, 0.0, 1e-6)
+        fs.refresh_parameters()
+        y = dict(zip(fs.output_labels, fs.out(cl.x0, cl.u0), strict=True))
+        y_ref = dict(zip(cl.sys.output_labels, cl.sys._out(0.0, cl.x0, cl.u0), strict=True))
+        assert y["solvable"] == y_ref["solvable"]
+    finally:
+        plant.reset()
+        fs.refresh_parameters(reseed=True)
+
+
+SCENARIOS = {
+    "load_step": Scenario(events=(LoadStep(t=0.3, dP=0.16 * 3.15),), t_final=1.0),
+    "fault": Scenario(events=(Fault(t=0.3, bus=7, r=0.03, x=0.3, clear=0.5),), t_final=1.0),
+}
+
+
+def _agree(name: str, sc: Scenario, tol: float) -> None:
+    cl, _ = _loop(name)
+    kw = dict(rtol=1e-7, atol=1e-9)
+    fast = simulate(cl, sc, engine="fast", **kw)
+    ref = simulate(cl, sc, engine="python-control", **kw)
+    assert fast.engine == "fast"
+    lab = list(ref.output_labels)
+    for sig in ("v_2_d", "v_2_q", "P", "Q", "omega_coi", "omega_meas_2", "i_mag"):
+        i = lab.index(sig)
+        assert np.max(np.abs(fast.outputs[i] - ref.outputs[i])) < tol, (name, sig)
+    assert np.max(np.abs(fast.states - ref.states)) < 10 * tol
+
+
+@pytest.mark.parametrize("study", list(SCENARIOS))
+def test_both_engines_agree_on_the_eta_studies(study):
+    _agree("eta", SCENARIOS[study], 1e-5)
+
+
+SLOW_SCENARIOS = {
+    "branch_trip": Scenario(events=(BranchTrip(t=0.5, from_bus=5, to_bus=7),), t_final=3.0),
+    "generator_trip": Scenario(events=(GeneratorTrip(t=0.5, name="G3"),), t_final=3.0),
+    **SCENARIOS,
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["standard", "regfm_a1", "original", "eta_classical_zip"])
+@pytest.mark.parametrize("study", list(SLOW_SCENARIOS))
+def test_both_engines_agree_everywhere(name, study):
+    _agree(name, SLOW_SCENARIOS[study], 1e-5)
