@@ -141,5 +141,9 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
                f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" for s in sens)
            + ".", ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
+    from etadesign.study_rx import rx_section  # the R/X study (reuses the base load step)
+    data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,
+                                                     base=load)
+    md, figs = md + md_rx, figs + figs_rx
     json.dumps(data)  # fail early if not serialisable
     return data, md, figs, load
