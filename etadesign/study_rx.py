@@ -35,7 +35,7 @@ from etadesign.network import check_x_over_r, is_transformer, solve_power_flow, 
 from etadesign.studies import STUDY_CONTROLS, StudyResult, wscc9_study
 
 __all__ = ["RX_RATIOS", "SETTLE_S", "RXStudyResult", "rx_study", "rx_section", "rx_label",
-           "power_flow_summary"]
+           "power_flow_summary", "plot_rx_panels"]
 
 #: The method's ratios: the case's own lines (X >> R), X = 2R and X = R.
 RX_RATIOS: tuple[float | str, ...] = ("base", 2.0, 1.0)
@@ -254,6 +254,36 @@ def _clip(fig, fns, responses, t_event: float) -> None:
         ax.ticklabel_format(axis="y", useOffset=False)
 
 
+def plot_rx_panels(study: RXStudyResult, control: str = "eta"):
+    """Bus-2 voltage and measured frequency of one control, one line per X/R (the method's
+    figure of the R/X study, :func:`etadesign.report_wscc9.plot_panels` layout).
+
+    Parameters
+    ----------
+    study : RXStudyResult
+        The study.
+    control : str
+        A control the study ran.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Time in s, voltage in pu, frequency in Hz; the y limits are those of the response
+        outside the first :data:`SETTLE_S` after the step (the algebraic jump at the step,
+        off scale, would hide it).
+    """
+    from etadesign.report_wscc9 import plot_panels
+
+    by_ratio = {rx_label(r): study.results[r].responses[control] for r in study.ratios}
+    fig = plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
+                      (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
+                      f"WSCC 9-bus — load step at bus 5, {_label(control)}, per X/R of the "
+                      "lines (jump at the step off scale)")
+    t_event = study.results[study.ratios[0]].scenario.events[0].t
+    _clip(fig, (_v2, _f2), by_ratio.values(), t_event)
+    return fig
+
+
 def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
     import matplotlib.pyplot as plt
 
@@ -347,25 +377,14 @@ def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
     """
     import matplotlib.pyplot as plt
 
-    from etadesign.report_wscc9 import plot_panels
-
     out = Path(out)
     study = rx_study(ratios, controls, t_final=t_final, t_mu=t_mu, engine=engine,
                      progress=progress, base=base)
     figs = []
-    t_event = study.results[study.ratios[0]].scenario.events[0].t
     for c in ("eta", "standard"):
-        if c not in controls:
-            continue
-        by_ratio = {rx_label(r): study.results[r].responses[c] for r in study.ratios}
-        name = f"wscc9_rx_{c}_v_f.png"
-        fig = plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
-                          (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
-                          f"WSCC 9-bus — load step at bus 5, {_label(c)}, per X/R of the lines "
-                          f"(jump at the step off scale)")
-        _clip(fig, (_v2, _f2), by_ratio.values(), t_event)
-        fig.savefig(out / name)
-        figs.append(name)
+        if c in controls:
+            plot_rx_panels(study, c).savefig(out / f"wscc9_rx_{c}_v_f.png")
+            figs.append(f"wscc9_rx_{c}_v_f.png")
     _plot_mu(study, controls).savefig(out / "wscc9_rx_mu.png")
     figs.append("wscc9_rx_mu.png")
     plt.close("all")
