@@ -408,9 +408,10 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     taus = np.array([lk.tau for lk in links])
     h_max = float(min(dt, taus.min())) if taus.size else float(dt)
     if hasattr(cl.plant, "reset"):
-        cl.plant.reset()
+        cl.plant.reset()                 # a network plant starts from its pre-event topology
     opened = _open(cl, links)
     fused = opened.fused
+    fused.refresh_parameters(reseed=True)
     nw = len(links)
     x = cl.x0.copy()
     u_cl = cl.u0.copy()
@@ -442,6 +443,9 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     T_out: list[np.ndarray] = []
     X_out: list[np.ndarray] = []
     U_out: list[np.ndarray] = []
+    Y_out: list[np.ndarray] = []
+    D_out: list[tuple[np.ndarray, list[str]]] = []
+    labels_all = labels_cl + [f"{lk.name}_source" for lk in links]
     t_grid_arr = None if t_grid is None else np.sort(np.asarray(t_grid, float))
     cl.undo = []
     seg_bounds = [0.0] + [m[0] for m in marks] + [scenario.t_final]
@@ -469,27 +473,34 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             Ts, Xs, Us, Fs = _segment(fused, opened, hist, x, u_cl, f, t0, t1, h_seg, method,
                                       bounds, stats, stop, rtol, atol, newton_tol, max_newton)
             if t_grid_arr is None or Ts.size < 2:
-                T_out.append(Ts)
-                X_out.append(Xs.T)
-                U_out.append(Us.T)
+                te, Xe, Ue = Ts, Xs.T, Us.T
             else:
                 sel = t_grid_arr[(t_grid_arr > Ts[0] + _TTOL) & (t_grid_arr < Ts[-1] - _TTOL)]
                 te = np.concatenate([[Ts[0]], sel, [Ts[-1]]])
-                Xe = _hermite(Ts, Xs, Fs, te)
+                Xe = _hermite(Ts, Xs, Fs, te).T
                 Ue = np.tile(u_cl, (te.size, 1))
                 if nw:
                     Ue = np.hstack([Ue, np.array([Us[0, opened.nu_cl:]]
                                                  + [hist.delayed(tt) for tt in sel]
                                                  + [Us[-1, opened.nu_cl:]])])
-                T_out.append(te)
-                X_out.append(Xe.T)
-                U_out.append(Ue.T)
+                Ue = Ue.T
+            # outputs while the segment's equations hold (a network event changes them)
+            Ye = fused.out_many(Xe, Ue)
+            T_out.append(te)
+            X_out.append(Xe)
+            U_out.append(Ue)
+            Y_out.append(Ye)
+            if derived:
+                D_out.append(_derived(cl, te, Xe, Ue, Ye, labels_all, fused))
             x = Xs[-1].copy()
             if stop.stopped:
                 break
     finally:
         if hasattr(cl.plant, "reset"):
             cl.plant.reset()
+            for fz in {id(f): f for f in (fused, getattr(cl, "_fused", None))
+                       if f is not None}.values():
+                fz.refresh_parameters(reseed=True)
         for blk, previous in reversed(cl.undo):
             blk.set_parameters(**previous)
         if cl.undo:
@@ -497,9 +508,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         cl.undo = []
     t = np.concatenate(T_out)
     xs, us = np.hstack(X_out), np.hstack(U_out)
-    ys_all = fused.out_many(xs, us)          # the closed loop's outputs, then the sources z
-    labels_all = labels_cl + [f"{lk.name}_source" for lk in links]
-    extra, extra_labels = (_derived(cl, t, xs, us, ys_all, labels_all, fused) if derived
+    ys_all = np.hstack(Y_out)               # the closed loop's outputs, then the sources z
+    extra, extra_labels = (_stitch_derived(cl, D_out, Y_out, labels_cl) if derived
                            else (np.zeros((0, t.size)), []))
     ys = np.vstack([ys_all[:opened.ny_cl], us[opened.nu_cl:]])
     labels = labels_cl + [lk.name for lk in links]
@@ -521,6 +531,40 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     resp.stats = stats
     resp.wall_time = _time.perf_counter() - t_start
     return resp
+
+
+def _stitch_derived(cl: ClosedLoop, parts: list[tuple[np.ndarray, list[str]]],
+                    outputs: list[np.ndarray], labels: list[str]) -> tuple[np.ndarray, list[str]]:
+    r"""Join the derived signals computed segment by segment.
+
+    The CF is instantaneous; each cumulative mu continues from the previous
+    segment's end, plus (exact variant) the chord :math:`|\Delta \ln \bar v|`
+    of the jump between the segment's first sample and the previous last one.
+    """
+    from etadesign.metrics import log_voltage
+
+    names = parts[0][1]
+    blocks = [np.array(p[0], copy=True) for p in parts]
+    for i, name in enumerate(names):
+        if not name.startswith("mu_") or name == "mu_meas":
+            continue
+        bus = name[len("mu_meas_"):] if name.startswith("mu_meas_") else name[len("mu_"):]
+        exact = not name.startswith("mu_meas_")
+        jd, jq = labels.index(f"v_{bus}_d"), labels.index(f"v_{bus}_q")
+        for k in range(1, len(blocks)):
+            jump = 0.0
+            if exact:
+                a, b = outputs[k - 1][:, -1], outputs[k][:, 0]
+                lv = log_voltage(np.array([a[jd], b[jd]]), np.array([a[jq], b[jq]]))
+                jump = float(np.abs(lv[1] - lv[0]))
+            blocks[k][i] += blocks[k - 1][i, -1] + jump
+    out = np.hstack(blocks)
+    for total, prefix in (("mu", "mu_"), ("mu_meas", "mu_meas_")):
+        if total in names:
+            rows = [j for j, n in enumerate(names) if n.startswith(prefix) and n != "mu_meas"
+                    and (prefix == "mu_meas_" or not n.startswith("mu_meas_"))]
+            out[names.index(total)] = out[rows].sum(axis=0)
+    return out, names
 
 
 def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.ndarray,
@@ -635,17 +679,23 @@ def envelope_growth_rate(t: np.ndarray, s: np.ndarray, *, window: float, t_from:
     :math:`e_j` from :func:`oscillation_envelope`: in the linear regime a
     mode :math:`e^{\sigma t}` gives :math:`\sigma` (the rightmost root's real
     part once the other modes have decayed).  ``band``: keep only the windows
-    whose envelope lies within ``band`` decades below the largest and above
-    the smallest (the linear phase of a run that grows from rounding errors
-    into saturation).  NaN with fewer than three windows.
+    before the envelope first comes within ``band`` decades of its largest
+    value and that lie more than ``band`` decades above the smallest of
+    them (the linear phase of a run that grows from rounding errors into
+    saturation).  NaN with fewer than three windows.
     """
     tc, env = oscillation_envelope(t, s, window=window, t_from=t_from, t_to=t_to)
     ok = env > 0
     tc, env = tc[ok], env[ok]
     if band is not None and env.size:
-        lo, hi = np.log10(env.min()), np.log10(env.max())
-        sel = (np.log10(env) > lo + band) & (np.log10(env) < hi - band)
-        tc, env = tc[sel], env[sel]
+        le = np.log10(env)
+        first_high = int(np.argmax(le >= le.max() - band))     # saturation from here on
+        tc, le = tc[:first_high], le[:first_high]
+        if le.size:
+            sel = le > le.min() + band
+            tc, env = tc[sel], 10.0 ** le[sel]
+        else:
+            env = le
     if env.size < 3:
         return float("nan")
     return float(np.polyfit(tc, np.log(env), 1)[0])
@@ -691,14 +741,15 @@ def _plant_factory(plant: str | Callable[..., Any]) -> tuple[str, Callable[..., 
 
 
 def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
-                        signal: str = "i_mag", window: float = 1.0,
+                        signal: str = "i_mag", window: float = 1.0, fast_window: float = 0.05,
                         tol: float = GROWTH_TOL) -> dict[str, Any]:
     """Stable / unstable / marginal from a (delayed) run of the load step.
 
     * A run that stopped (``resp.diverged``) is unstable; its divergence time
-      is ``t_stop`` and its growth rate is fitted on 20 ms windows over the
-      linear phase (the windows more than two decades above the smallest and
-      below the largest envelope).
+      is ``t_stop`` and its growth rate is fitted on ``fast_window`` windows
+      (50 ms: at least half a period of oscillations above 31 rad/s, those of
+      the delay instabilities) over the linear phase (the windows more than
+      two decades above the smallest and below the largest envelope).
     * Otherwise the growth rate of the oscillation envelope of ``signal``
       (the IBR current magnitude by default, :func:`envelope_growth_rate`,
       1 s windows) is fitted from 1 s after the event to the end of the run
@@ -717,7 +768,7 @@ def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
     out["limiter_active_from_s"] = float(t[limited[0]]) if limited.size else None
     if out["diverged"]:
         out["divergence_after_event_s"] = out["t_stop_s"] - t_event
-        rate = envelope_growth_rate(t, s, window=0.02, t_from=0.0, t_to=out["t_stop_s"],
+        rate = envelope_growth_rate(t, s, window=fast_window, t_from=0.0, t_to=out["t_stop_s"],
                                     band=2.0)
         out.update(growth_rate_1_s=rate, fit_window_s=[0.0, out["t_stop_s"]],
                    verdict="unstable")
