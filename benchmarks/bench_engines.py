@@ -1,32 +1,50 @@
-"""Benchmark: python-control's engine against the fused, compiled engine.
+"""Benchmark: python-control's engine against the fused, compiled engine, side by side.
 
-Case ``thevenin_eta_load_step``: the eta-controlled IBR on the Thevenin plant,
-at its equilibrium until t = 1 s, then a load step dG_load = 0.16 pu until
-t = 30 s (5 s with ``--quick``).  Both engines integrate the same two segments
-(split at the step, the state carried over) with the same tolerances and
-output grid, in one process:
+Cases (all with eta-control; ``--quick`` shortens the horizons):
 
-* ``python-control``: ``control.input_output_response`` with
-  ``solve_ivp_method`` LSODA and BDF (its Jacobian by the solvers' finite
-  differences); right-hand-side calls are counted by wrapping ``sys._rhs``;
-* ``fast``: :func:`etadesign.fast.compile.compile_system` once, then
-  :func:`etadesign.fast.integrate.integrate_piecewise` with LSODA, BDF and
-  Radau (``solve_ivp``) and LSODA through ``odeint``, all on the analytic
-  Jacobian, and the fixed-step trapezoidal method (dt = 1 ms).
+* ``thevenin_eta_load_step``: Thevenin plant, load step dG = 0.16 pu at 1 s, 30 s (5 s);
+* ``wscc9_eta_load_step``: WSCC 9-bus, +16 % of the total load P at bus 5 at 1 s, 30 s (5 s);
+* ``wscc9_eta_fault``: WSCC 9-bus, fault at bus 7 through 0.03 + j0.3 pu, 1.0-1.2 s,
+  30 s (5 s);
+* ``wscc9_eta_stochastic_100s``: WSCC 9-bus, 100 s (10 s) at dt = 1 ms with
+  Ornstein-Uhlenbeck load noise on ``dG_load``, ``dB_load`` (sigma 0.02 / 0.01 pu,
+  tau 0.5 s), the semi-implicit Euler-Maruyama scheme, seed 1.
 
-Each configuration runs ``--repeats`` times; the median wall time is
-reported.  Accuracy: ``max_abs_diff`` is the largest difference of any
-output from python-control/LSODA on the common grid; ``max_abs_err_ref`` the
-largest difference from a reference run (fast engine, Radau,
-rtol = 1e-10, atol = 1e-12).
+Deterministic cases run through :func:`etadesign.simulate.simulate` (the same event
+segments for both engines; ``derived=False``, so only the integration is timed):
+
+* ``python-control``: ``control.input_output_response`` with ``solve_ivp`` (its Jacobian by
+  the solver's finite differences); the methods in ``--pc-methods`` (default BDF, measured
+  the fastest on these loops: LSODA was 4.5x slower on the Thevenin case and stalls on the
+  9-bus one; pass ``--pc-methods BDF,LSODA`` to measure it again).  RHS calls are counted
+  by wrapping the interconnection's ``_rhs``.
+* ``fast``: the fused system (:func:`etadesign.fast.compile_system`, compile time reported
+  separately), LSODA through ``odeint`` and BDF/Radau through ``solve_ivp``, all on the
+  analytic Jacobian.
+
+The stochastic case runs the same scheme, path and seed
+(:func:`etadesign.fast.integrate.euler_maruyama`) on the fused system (the compiled loop)
+and on python-control's evaluation of the interconnection (its ``_rhs``, and a
+finite-difference Jacobian at every refresh), the latter over the first
+``--pc-stochastic-s`` seconds only (it costs about 2 ms per RHS call).
+
+Each configuration runs ``--repeats`` times (python-control on the 9-bus: once unless
+given); the median wall time is reported.  ``max_abs_diff`` is the largest difference of
+any output (scaled by max(1, its peak): per unit for the per-unit signals, relative for
+those in rad/s) from the reference row of the case (python-control's fastest method) on
+the common grid; ``max_abs_err_ref`` the largest difference from a tight run (fast engine,
+Radau, rtol = 1e-10, atol = 1e-12).  An ``agreement`` row per network case runs both
+engines at rtol = 1e-9, atol = 1e-11 over 2 s: the difference left is the engines', not
+the tolerances'.
 
 Usage::
 
     python benchmarks/bench_engines.py [--quick] [--repeats N] [--json OUT.json]
+                                       [--cases a,b] [--pc-methods BDF,LSODA]
 
-The JSON file holds ``{"rows": [...], "compile": {...}, "per_call_us": {...},
-"settings": {...}}``; each row has ``case, engine, method, wall_s_median,
-rhs_evals, jac_evals, max_abs_diff`` and more.
+``OUT.json`` is a list of rows ``{case, engine, wall_s_median, rhs_evals, jac_evals,
+max_abs_diff, ...}`` (``engine`` is ``python-control`` or ``fast``; more keys: method,
+tolerances, horizon, compile time, ratio to the case's reference).
 """
 
 from __future__ import annotations
@@ -44,80 +62,140 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from etadesign.fast import compile_system
-from etadesign.fast.compile import FusedSystem
-from etadesign.fast.integrate import integrate_piecewise
+from etadesign.fast.integrate import NoiseSpec, euler_maruyama
 from etadesign.ibr import ClosedLoop, IBRConfig, build_closed_loop
-from etadesign.plants import thevenin_plant
+from etadesign.plants import thevenin_plant, wscc9_plant
+from etadesign.scenario import Fault, LoadStep, Scenario
+from etadesign.simulate import simulate
 
-CASE = "thevenin_eta_load_step"
-T_STEP = 1.0
-LOAD_STEP = 0.16
+CASES = ("thevenin_eta_load_step", "wscc9_eta_load_step", "wscc9_eta_fault",
+         "wscc9_eta_stochastic_100s")
 RTOL, ATOL = 1e-6, 1e-8
-DT_OUT = 0.01
-FIXED_DT = 1e-3
+TIGHT = {"rtol": 1e-10, "atol": 1e-12}
+AGREE = {"rtol": 1e-9, "atol": 1e-11}
+DT_EM = 1e-3
+NOISE = NoiseSpec(input_sigma={"dG_load": 0.02, "dB_load": 0.01}, input_tau=0.5)
 
 
-def build_case() -> ClosedLoop:
-    """The eta closed loop on the Thevenin plant, at its equilibrium."""
-    return build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
+def build(case: str) -> ClosedLoop:
+    """The eta closed loop of a case, at its equilibrium."""
+    plant = thevenin_plant() if case.startswith("thevenin") else wscc9_plant()
+    return build_closed_loop(plant, IBRConfig(control="eta"))
 
 
-def segments(cl: ClosedLoop, t_end: float) -> tuple[list[float], list[np.ndarray],
-                                                     list[np.ndarray]]:
-    """Breakpoints, constant inputs and output grids of the two segments."""
-    step = np.zeros(cl.sys.ninputs)
-    step[cl.sys.input_labels.index("dG_load")] = LOAD_STEP
-    bp = [0.0, T_STEP, t_end]
-    grids = [np.linspace(0.0, T_STEP, int(round(T_STEP / DT_OUT)) + 1),
-             np.linspace(T_STEP, t_end, int(round((t_end - T_STEP) / DT_OUT)) + 1)]
-    return bp, [cl.u0.copy(), step], grids
+def scenario(case: str, t_end: float, cl: ClosedLoop) -> Scenario:
+    """The event list of a deterministic case."""
+    if case == "thevenin_eta_load_step":
+        y = cl.outputs(cl.x0)                     # dG = dP/|v_k|^2 = 0.16 pu at the step
+        vk2 = y["v_k_d"] ** 2 + y["v_k_q"] ** 2
+        return Scenario(events=(LoadStep(t=1.0, dP=0.16 * vk2),), t_final=t_end)
+    if case == "wscc9_eta_load_step":
+        return Scenario(events=(LoadStep(t=1.0, dP=0.16 * 3.15),), t_final=t_end)
+    if case == "wscc9_eta_fault":
+        return Scenario(events=(Fault(t=1.0, bus=7, r=0.03, x=0.3, clear=1.2),),
+                        t_final=t_end)
+    raise ValueError(f"no deterministic scenario for case {case!r}")
 
 
-# --------------------------------------------------------------------------- engines
-def run_python_control(cl: ClosedLoop, method: str, t_end: float) -> dict[str, Any]:
-    """Both segments with ``control.input_output_response``; counts RHS calls."""
-    bp, inputs, grids = segments(cl, t_end)
-    sys_ = cl.sys
-    calls = [0]
-    rhs = type(sys_)._rhs
+# --------------------------------------------------------------------------- runners
+class _Counted:
+    """Counts the calls of the interconnection's RHS while active."""
 
-    def counted(t, x, u):
-        calls[0] += 1
-        return rhs(sys_, t, x, u)
+    def __init__(self, cl: ClosedLoop) -> None:
+        self.sys, self.calls = cl.sys, 0
 
-    sys_._rhs = counted                       # instance attribute shadows the method
-    try:
+    def __enter__(self) -> _Counted:
+        rhs = type(self.sys)._rhs
+
+        def counted(t, x, u):
+            self.calls += 1
+            return rhs(self.sys, t, x, u)
+
+        self.sys._rhs = counted                  # instance attribute shadows the method
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        del self.sys._rhs
+
+
+def run_simulate(cl: ClosedLoop, sc: Scenario, engine: str, method: str,
+                 tol: dict[str, float]) -> dict[str, Any]:
+    """One deterministic run; wall time, counts and outputs."""
+    if engine == "fast":
+        fs = cl.fused()
+        fs.reset_counters()
         start = time.perf_counter()
-        x = cl.x0
-        ys = []
-        for u, T in zip(inputs, grids, strict=True):
-            U = np.repeat(u[:, None], T.size, axis=1)
-            resp = ct.input_output_response(sys_, T, U, x, solve_ivp_method=method,
-                                            solve_ivp_kwargs={"rtol": RTOL, "atol": ATOL})
-            ys.append(resp.outputs)
-            x = resp.states[:, -1]
+        r = simulate(cl, sc, engine="fast", method=method, derived=False, **tol)
         wall = time.perf_counter() - start
-    finally:
-        del sys_._rhs
-    return {"wall_s": wall, "y": np.concatenate(ys, axis=1), "rhs_evals": calls[0],
-            "jac_evals": None, "lu": None}
+        return {"wall_s": wall, "y": r.outputs, "t": r.time, "rhs_evals": fs.n_rhs,
+                "jac_evals": fs.n_jac}
+    with _Counted(cl) as c:
+        start = time.perf_counter()
+        r = simulate(cl, sc, engine="python-control", method=method, derived=False, **tol)
+        wall = time.perf_counter() - start
+    return {"wall_s": wall, "y": r.outputs, "t": r.time, "rhs_evals": c.calls,
+            "jac_evals": None}
 
 
-def run_fast(fs: FusedSystem, cl: ClosedLoop, method: str, t_end: float,
-             rtol: float = RTOL, atol: float = ATOL) -> dict[str, Any]:
-    """Both segments with the fused system."""
-    bp, inputs, grids = segments(cl, t_end)
-    kw: dict[str, Any] = {"method": method, "rtol": rtol, "atol": atol}
-    if method in ("trapezoid", "bdf2"):
-        kw["dt"] = FIXED_DT
+class PythonControlModel:
+    """python-control's evaluation of an interconnection behind the fused-system interface.
+
+    ``rhs``/``out`` call the interconnection's ``_rhs``/``_out``; ``jac_x`` is central
+    differences of ``_rhs`` (2 nx calls).  Lets :func:`euler_maruyama` run the same scheme
+    on the reference engine.
+    """
+
+    has_jacobian = True
+    tapes: dict = {}
+    algebraic = None
+
+    def __init__(self, cl: ClosedLoop) -> None:
+        s = cl.sys
+        self.sys = s
+        self.nx, self.nu, self.ny = s.nstates, s.ninputs, s.noutputs
+        self.state_labels, self.input_labels = list(s.state_labels), list(s.input_labels)
+        self.output_labels = list(s.output_labels)
+        self.n_rhs = self.n_jac = self.n_out = 0
+
+    def index(self, label: str, kind: str = "state") -> int:
+        return {"state": self.state_labels, "input": self.input_labels,
+                "output": self.output_labels}[kind].index(label)
+
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self.n_rhs += 1
+        return self.sys._rhs(0.0, x, u)
+
+    def jac_x(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self.n_jac += 1
+        J = np.empty((self.nx, self.nx))
+        for j in range(self.nx):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            xp, xm = x.copy(), x.copy()
+            xp[j] += h
+            xm[j] -= h
+            J[:, j] = (self.rhs(xp, u) - self.rhs(xm, u)) / (2 * h)
+        return J
+
+    def out_many(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        self.n_out += X.shape[1]
+        return np.column_stack([self.sys._out(0.0, X[:, k], U[:, k])
+                                for k in range(X.shape[1])])
+
+
+def run_stochastic(cl: ClosedLoop, engine: str, t_end: float) -> dict[str, Any]:
+    """The stochastic case: semi-implicit Euler-Maruyama, dt = 1 ms, seed 1."""
+    model = cl.fused() if engine == "fast" else PythonControlModel(cl)
+    spec = NoiseSpec(u_mean=cl.u0, input_sigma=NOISE.input_sigma, input_tau=NOISE.input_tau)
+    n = int(round(t_end / DT_EM))
+    r0, j0 = model.n_rhs, model.n_jac
     start = time.perf_counter()
-    tr = integrate_piecewise(fs, cl.x0, bp, inputs, grids, **kw)
+    tr = euler_maruyama(model, cl.x0, spec, DT_EM, n, seed=1, save_every=10)
     wall = time.perf_counter() - start
     if not tr.stats.success:
-        raise RuntimeError(f"fast engine, {method}: {tr.stats.message}")
-    return {"wall_s": wall, "y": tr.y, "rhs_evals": tr.stats.n_rhs,
-            "jac_evals": tr.stats.n_jac, "lu": tr.stats.n_lu}
+        raise RuntimeError(f"{engine} stochastic run failed: {tr.stats.message}")
+    rhs = model.n_rhs - r0                        # python-control: FD Jacobian calls included
+    return {"wall_s": wall, "y": tr.y, "t": tr.t, "rhs_evals": rhs,
+            "jac_evals": model.n_jac - j0, "method": tr.stats.method}
 
 
 def median_run(fn: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]:
@@ -129,8 +207,108 @@ def median_run(fn: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]
     return res
 
 
-def per_call_us(fn: Callable[[], Any], n: int) -> float:
-    """Mean wall time of one call (µs)."""
+def _diff(a: dict[str, Any], b: dict[str, Any]) -> float:
+    """Largest output difference, each output scaled by max(1, its peak in ``b``).
+
+    Absolute for the per-unit signals (peaks below 1 pu or near it), relative for the
+    ones in rad/s (frequencies near 377 rad/s).
+    """
+    n = min(a["y"].shape[1], b["y"].shape[1])
+    if n == 0 or not np.allclose(a["t"][:n], b["t"][:n], rtol=0, atol=1e-9):
+        raise RuntimeError("benchmark: runs on different output grids")
+    scale = np.maximum(1.0, np.max(np.abs(b["y"][:, :n]), axis=1, keepdims=True))
+    return float(np.max(np.abs(a["y"][:, :n] - b["y"][:, :n]) / scale))
+
+
+# --------------------------------------------------------------------------- one case
+def bench_case(case: str, quick: bool, repeats: int | None, pc_methods: list[str],
+               pc_stochastic_s: float) -> list[dict[str, Any]]:
+    """Rows of one case (printed as they come)."""
+    network = case.startswith("wscc9")
+    cl = build(case)
+    t0 = time.perf_counter()
+    fs = cl.fused()
+    t_compile = time.perf_counter() - t0
+    print(f"\n== {case}: {fs.nx} states, {fs.nu} inputs, {fs.ny} outputs"
+          + (f", {fs.algebraic.nz} algebraic unknowns" if fs.algebraic is not None else "")
+          + f"; compile {t_compile:.2f} s ({fs.stats.summary()})")
+    x, u = cl.x0, cl.u0
+    per_call = {"python-control rhs": _per_call(lambda: cl.sys._rhs(0.0, x, u), 50),
+                "fast rhs": _per_call(lambda: fs.rhs(x, u), 2000),
+                "fast jac_x": _per_call(lambda: fs.jac_x(x, u), 200)}
+    print("per call: " + ", ".join(f"{k} {v:.1f} us" for k, v in per_call.items()))
+    rep_pc = repeats or (1 if network else 3)
+    rep_fast = repeats or 5
+    common = {"compile_s": t_compile, "nx": fs.nx, "per_call_us": per_call}
+    rows: list[dict[str, Any]] = []
+
+    if case.endswith("stochastic_100s"):
+        t_end = 10.0 if quick else 100.0
+        t_pc = min(pc_stochastic_s, t_end)
+        euler_maruyama(fs, cl.x0, NoiseSpec(u_mean=cl.u0), DT_EM, 10)   # compile the loop
+        fast = median_run(lambda: run_stochastic(cl, "fast", t_end), rep_fast)
+        pc = median_run(lambda: run_stochastic(cl, "python-control", t_pc), 1)
+        for engine, r, t in (("python-control", pc, t_pc), ("fast", fast, t_end)):
+            rows.append({"case": case, "engine": engine, "method": r["method"],
+                         "dt": DT_EM, "t_end": t, "wall_s_median": r["wall_s_median"],
+                         "wall_s_all": r["wall_s_all"], "wall_s_per_simulated_s":
+                         r["wall_s_median"] / t, "rhs_evals": r["rhs_evals"],
+                         "jac_evals": r["jac_evals"], "max_abs_diff": _diff(r, pc),
+                         "reference": engine == "python-control", **common})
+        ratio = rows[0]["wall_s_per_simulated_s"] / rows[1]["wall_s_per_simulated_s"]
+        for r in rows:
+            r["speedup_vs_reference"] = ratio if r["engine"] == "fast" else 1.0
+        _print(rows)
+        print(f"fast: {t_end:g} s simulated in {fast['wall_s_median']:.2f} s wall "
+              f"({'meets' if fast['wall_s_median'] < 2.0 or quick else 'misses'} the 2 s "
+              f"target); {ratio:.0f}x python-control per simulated second")
+        return rows
+
+    t_end = 5.0 if quick else 30.0
+    sc = scenario(case, t_end, cl)
+    tight = run_simulate(cl, sc, "fast", "Radau", TIGHT)
+    results = []
+    for m in pc_methods:
+        results.append(("python-control", m, RTOL, ATOL, median_run(
+            lambda m=m: run_simulate(cl, sc, "python-control", m,
+                                     {"rtol": RTOL, "atol": ATOL}), rep_pc)))
+    for m in ("odeint", "BDF", "Radau"):
+        results.append(("fast", m, RTOL, ATOL, median_run(
+            lambda m=m: run_simulate(cl, sc, "fast", m, {"rtol": RTOL, "atol": ATOL}),
+            rep_fast)))
+    ref = min((r for r in results if r[0] == "python-control"),
+              key=lambda r: r[4]["wall_s_median"])
+    for engine, m, rt, at, r in results:
+        rows.append({"case": case, "engine": engine, "method": m, "rtol": rt, "atol": at,
+                     "t_end": t_end, "wall_s_median": r["wall_s_median"],
+                     "wall_s_all": r["wall_s_all"], "rhs_evals": r["rhs_evals"],
+                     "jac_evals": r["jac_evals"], "max_abs_diff": _diff(r, ref[4]),
+                     "max_abs_err_ref": _diff(r, tight), "reference": r is ref[4],
+                     "speedup_vs_reference": ref[4]["wall_s_median"] / r["wall_s_median"],
+                     **common})
+    if network:
+        sc2 = scenario(case, 2.0, cl)
+        a = run_simulate(cl, sc2, "python-control", ref[1], AGREE)
+        b = run_simulate(cl, sc2, "fast", "Radau", AGREE)
+        for engine, m, r in (("python-control", ref[1], a), ("fast", "Radau", b)):
+            rows.append({"case": case, "engine": engine, "method": m, **AGREE,
+                         "t_end": 2.0, "wall_s_median": r["wall_s"], "wall_s_all":
+                         [r["wall_s"]], "rhs_evals": r["rhs_evals"],
+                         "jac_evals": r["jac_evals"], "max_abs_diff": _diff(r, a),
+                         "agreement": True, "reference": False, **common})
+    _print(rows)
+    best = min((r for r in rows if r["engine"] == "fast" and not r.get("agreement")),
+               key=lambda r: r["wall_s_median"])
+    print(f"reference: python-control {ref[1]} {ref[4]['wall_s_median']:.2f} s; fastest "
+          f"fast: {best['method']} {best['wall_s_median']:.3f} s; speed-up "
+          f"{best['speedup_vs_reference']:.0f}x (compile {t_compile:.1f} s not included)")
+    if network:
+        agree = [r for r in rows if r.get("agreement")][-1]["max_abs_diff"]
+        print(f"agreement at rtol 1e-9 over 2 s: max |y_fast - y_pc| = {agree:.2e}")
+    return rows
+
+
+def _per_call(fn: Callable[[], Any], n: int) -> float:
     fn()
     start = time.perf_counter()
     for _ in range(n):
@@ -138,102 +316,49 @@ def per_call_us(fn: Callable[[], Any], n: int) -> float:
     return (time.perf_counter() - start) / n * 1e6
 
 
-# --------------------------------------------------------------------------- main
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """Run the benchmark, print the table and write the JSON file."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="5 s instead of 30 s")
-    ap.add_argument("--repeats", type=int, default=None,
-                    help="runs per configuration (default 3, or 5 for the fast engine)")
-    ap.add_argument("--json", type=Path, default=None, help="write the results here")
-    args = ap.parse_args(argv)
-    t_end = 5.0 if args.quick else 30.0
-    rep_pc = args.repeats or 3
-    rep_fast = args.repeats or 5
-
-    cl = build_case()
-    t0 = time.perf_counter()
-    fs = compile_system(cl.sys)
-    t_compile_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fs = compile_system(cl.sys)
-    t_compile = time.perf_counter() - t0
-    compile_info = {"backend": fs.backend, "first_s": t_compile_first, "again_s": t_compile,
-                    "nx": fs.nx, "nu": fs.nu, "ny": fs.ny, "nnz_jac_x": fs.nnz,
-                    "stats": fs.stats.__dict__}
-    print(f"case {CASE}: {fs.nx} states, {fs.nu} inputs, {fs.ny} outputs, t_end = {t_end} s")
-    print(f"compile: {t_compile_first:.2f} s in a fresh process (one-time interpreter "
-          f"compilation included), {t_compile:.2f} s for the system alone")
-    print(f"  {fs.stats.summary()}")
-
-    x, u = cl.x0, cl.u0
-    calls = {"python-control rhs": per_call_us(lambda: cl.sys._rhs(0.0, x, u), 300),
-             "python-control out": per_call_us(lambda: cl.sys._out(0.0, x, u), 300),
-             "fast rhs": per_call_us(lambda: fs.rhs(x, u), 5000),
-             "fast out": per_call_us(lambda: fs.out(x, u), 5000),
-             "fast jac_x": per_call_us(lambda: fs.jac_x(x, u), 5000)}
-    fs.reset_counters()
-    print("per call: " + ", ".join(f"{k} {v:.1f} us" for k, v in calls.items()))
-
-    ref = run_fast(fs, cl, "Radau", t_end, rtol=1e-10, atol=1e-12)["y"]
-    results: list[tuple[str, str, dict[str, Any]]] = []
-    for method in ("LSODA", "BDF"):
-        results.append(("python-control", method,
-                        median_run(lambda m=method: run_python_control(cl, m, t_end), rep_pc)))
-    for method in ("LSODA", "BDF", "Radau", "odeint", "trapezoid"):
-        results.append(("fast", method,
-                        median_run(lambda m=method: run_fast(fs, cl, m, t_end), rep_fast)))
-
-    baseline = results[0][2]["y"]
-    rows = []
-    for engine, method, r in results:
-        rows.append({
-            "case": CASE, "engine": engine, "method": method, "rtol": RTOL, "atol": ATOL,
-            "fixed_dt": FIXED_DT if method == "trapezoid" else None,
-            "wall_s_median": r["wall_s_median"], "wall_s_all": r["wall_s_all"],
-            "rhs_evals": r["rhs_evals"], "jac_evals": r["jac_evals"], "lu": r["lu"],
-            "max_abs_diff": float(np.max(np.abs(r["y"] - baseline))),
-            "max_abs_err_ref": float(np.max(np.abs(r["y"] - ref))),
-        })
-    for engine in ("python-control", "fast"):
-        mine = [r for r in rows if r["engine"] == engine and r["method"] != "trapezoid"]
-        best = min(mine, key=lambda r: r["wall_s_median"])
-        for r in mine:
-            r["fastest"] = r is best
-    rows[-1]["fastest"] = False
-
-    hdr = (f"{'engine':<15}{'method':<11}{'wall s':>9}{'ratio':>8}{'rhs':>8}{'jac':>6}"
-           f"{'lu':>6}{'diff vs pc':>12}{'err vs ref':>12}")
+def _print(rows: list[dict[str, Any]]) -> None:
+    hdr = (f"{'engine':<15}{'method':<34}{'t_end':>6}{'wall s':>9}{'ratio':>8}{'rhs':>9}"
+           f"{'jac':>7}{'diff vs ref':>13}")
     print(hdr)
     print("-" * len(hdr))
-    base = rows[0]["wall_s_median"]
     for r in rows:
-        jac = "-" if r["jac_evals"] is None else str(r["jac_evals"])
-        if r["engine"] == "python-control":
-            jac = "fd"
-        lu = "-" if r["lu"] is None else str(r["lu"])
-        print(f"{r['engine']:<15}{r['method']:<11}{r['wall_s_median']:>9.3f}"
-              f"{base / r['wall_s_median']:>8.1f}{r['rhs_evals']:>8}{jac:>6}{lu:>6}"
-              f"{r['max_abs_diff']:>12.2e}{r['max_abs_err_ref']:>12.2e}")
-    pc_best = min((r for r in rows if r["engine"] == "python-control"),
-                  key=lambda r: r["wall_s_median"])
-    fast_best = min((r for r in rows if r["engine"] == "fast" and r["method"] != "trapezoid"),
-                    key=lambda r: r["wall_s_median"])
-    print(f"fastest python-control: {pc_best['method']} {pc_best['wall_s_median']:.3f} s; "
-          f"fastest fast: {fast_best['method']} {fast_best['wall_s_median']:.3f} s; speed-up "
-          f"{pc_best['wall_s_median'] / fast_best['wall_s_median']:.1f}x (compile "
-          f"{t_compile:.2f} s not included)")
+        jac = "fd" if r["jac_evals"] is None else str(r["jac_evals"])
+        tag = " (agreement)" if r.get("agreement") else ""
+        ratio = r.get("speedup_vs_reference")
+        print(f"{r['engine']:<15}{r['method'] + tag:<34}{r['t_end']:>6g}"
+              f"{r['wall_s_median']:>9.3f}{'' if ratio is None else f'{ratio:.1f}':>8}"
+              f"{r['rhs_evals']:>9}{jac:>7}{r['max_abs_diff']:>13.2e}")
 
-    out = {"rows": rows, "compile": compile_info, "per_call_us": calls,
-           "settings": {"t_end": t_end, "t_step": T_STEP, "load_step": LOAD_STEP,
-                        "rtol": RTOL, "atol": ATOL, "dt_out": DT_OUT,
-                        "repeats": {"python-control": rep_pc, "fast": rep_fast},
-                        "python": sys.version.split()[0], "control": ct.__version__,
-                        "numpy": np.__version__, "machine": platform.machine()}}
+
+# --------------------------------------------------------------------------- main
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    """Run the benchmark, print the tables and write the JSON list of rows."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short horizons")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="runs per configuration (default: fast 5, python-control 3 on "
+                         "Thevenin and 1 on the 9-bus)")
+    ap.add_argument("--json", type=Path, default=None, help="write the rows here")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
+    ap.add_argument("--pc-methods", default="BDF",
+                    help="solve_ivp methods of the python-control engine")
+    ap.add_argument("--pc-stochastic-s", type=float, default=2.0,
+                    help="simulated seconds of the python-control stochastic run")
+    args = ap.parse_args(argv)
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = sorted(set(cases) - set(CASES))
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; accepted: {list(CASES)}")
+    print(f"python {sys.version.split()[0]}, control {ct.__version__}, numpy "
+          f"{np.__version__}, {platform.machine()}")
+    rows: list[dict[str, Any]] = []
+    for case in cases:
+        rows += bench_case(case, args.quick, args.repeats, args.pc_methods.split(","),
+                           args.pc_stochastic_s)
     if args.json:
-        args.json.write_text(json.dumps(out, indent=2, default=float))
+        args.json.write_text(json.dumps(rows, indent=2, default=float))
         print(f"wrote {args.json}")
-    return out
+    return rows
 
 
 if __name__ == "__main__":

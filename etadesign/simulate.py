@@ -58,7 +58,7 @@ def output_grid(t0: float, t1: float, grid: OutputGrid = OutputGrid()) -> np.nda
 
 def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-control",
              method: str | None = None, rtol: float = 1e-6, atol: float = 1e-8,
-             grid: OutputGrid = OutputGrid()) -> ct.TimeResponseData:
+             grid: OutputGrid = OutputGrid(), derived: bool = True) -> ct.TimeResponseData:
     """Simulate ``cl`` from its equilibrium through ``scenario``.
 
     Parameters
@@ -83,6 +83,10 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         Solver tolerances.
     grid : OutputGrid
         Output sampling.
+    derived : bool
+        Add the exact CF and mu of every bus and the measured mu (outputs
+        ``rho_<bus>``, ``omega_<bus>``, ``mu_<bus>``, ``mu``, ...); they cost
+        three evaluations per output sample.
 
     Returns
     -------
@@ -153,7 +157,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         bad = t[ys[labels.index("solvable")] < 0.5][0]
         raise SimulationError(f"simulate: the network has no solution from t = {bad:.4f} s "
                               "(voltage collapse at the IBR bus)")
-    extra, extra_labels = _derived(cl, t, xs, us, ys, labels, fused)
+    extra, extra_labels = _derived(cl, t, xs, us, ys, labels, fused) if derived \
+        else (np.zeros((0, t.size)), [])
     resp = ct.TimeResponseData(
         t, np.vstack([ys, extra]), xs, us,
         output_labels=labels + extra_labels, state_labels=list(sys.state_labels),

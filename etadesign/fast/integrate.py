@@ -542,7 +542,7 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
                    scheme: str = "semi-implicit", theta: float = 1.0, jac_every: int = 10,
                    save_every: int = 1, t0: float = 0.0, rtol: float = 1e-6,
                    atol: float = 1e-8, newton_tol: float = 1e-3,
-                   max_newton: int = 6) -> Trajectory:
+                   max_newton: int = 6, compiled: bool | None = None) -> Trajectory:
     """Fixed-step stochastic integration (see the module docstring for the schemes).
 
     Parameters
@@ -572,6 +572,11 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
         Initial time.
     rtol, atol, newton_tol, max_newton
         Newton convergence of ``scheme="theta"`` (see :func:`integrate`).
+    compiled : bool, optional
+        Run the semi-implicit scheme as one compiled loop
+        (:mod:`etadesign.fast.compiled_em`; same path for the same seed).
+        Default: when the system is on the tape backend and the mean input is
+        constant.  ``True`` where that is not possible raises ``ValueError``.
 
     Returns
     -------
@@ -622,6 +627,46 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
         u = umean(t).copy()
         u[in_idx] += eta
         return u
+
+    from etadesign.fast.compiled_em import compiled_em_available, run_compiled_em
+
+    can_compile = (scheme == "semi-implicit" and compiled_em_available(fused)
+                   and not callable(spec.u_mean))
+    if compiled and not can_compile:
+        raise ValueError("euler_maruyama: compiled=True needs scheme='semi-implicit', a "
+                         "system on the numba tape backend and a constant mean input")
+    if can_compile and compiled is not False:
+        n_draw = len(st_idx) + len(in_idx)
+        noise = rng.standard_normal((n_steps, n_draw)) if n_draw else np.zeros((n_steps, 0))
+        mask = np.zeros(n_steps + 1, dtype=bool)
+        mask[keep] = True
+        Xs, Us, failed, n_jac, n_fail = run_compiled_em(
+            fused, x, umean(t0), np.asarray(in_idx, dtype=np.int64), a_ou, b_ou,
+            np.asarray(st_idx, dtype=np.int64), st_sig, noise, dt, n_steps, theta,
+            jac_every, mask)
+        stats.method += "/compiled"
+        slot = Xs.shape[0]
+        if failed >= 0:
+            slot = int(np.searchsorted(keep, failed, side="right"))
+            stats.success = False
+            stats.message = (f"state not finite at t = {t0 + failed * dt:.6g} s ({scheme} "
+                             f"scheme, dt = {dt:g} s)")
+        if n_fail:
+            stats.success = False
+            stats.message = (f"the algebraic equations had no solution at {n_fail} steps "
+                             "(network collapse)")
+        Xs, Us, ts = Xs[:slot], Us[:slot], ts[:slot]
+        stats.n_steps = int(round((ts[-1] - t0) / dt)) if ts.size else 0
+        stats.n_rhs, stats.n_jac = min(n_steps, failed if failed >= 0 else n_steps), n_jac
+        stats.n_lu = n_jac
+        fused.n_rhs += stats.n_rhs
+        fused.n_jac += n_jac
+        n0 = fused.n_out
+        y = fused.out_many(Xs.T, Us.T)
+        stats.n_out = fused.n_out - n0
+        stats.wall_s = time.perf_counter() - start
+        return Trajectory(ts, Xs.T.copy(), y, Us.T.copy(), stats, list(fused.state_labels),
+                          list(fused.input_labels), list(fused.output_labels))
 
     eye = np.eye(fused.nx)
     lu = None

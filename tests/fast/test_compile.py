@@ -374,6 +374,24 @@ def test_euler_maruyama_schemes(eta_loop):
     assert si.stats.n_jac == 30 and si.stats.n_rhs == 300
 
 
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+def test_compiled_euler_maruyama_follows_the_python_loop(eta_loop):
+    """The compiled loop: the same scheme, noise path and counts as the Python loop."""
+    cl, fs = eta_loop
+    noise = NoiseSpec(u_mean=cl.u0, input_sigma={"dG_load": 0.02, "dB_load": 0.01},
+                      input_tau=0.3, state_sigma={cl.sys.state_labels[0]: 1e-3})
+    py = euler_maruyama(fs, cl.x0, noise, 1e-3, 400, seed=11, compiled=False, save_every=3)
+    co = euler_maruyama(fs, cl.x0, noise, 1e-3, 400, seed=11, save_every=3)
+    assert co.stats.method.endswith("/compiled") and not py.stats.method.endswith("compiled")
+    np.testing.assert_array_equal(co.u, py.u)
+    np.testing.assert_array_equal(co.t, py.t)
+    scale = np.max(np.abs(py.x), axis=1, keepdims=True) + 1e-12
+    assert np.max(np.abs(co.x - py.x) / scale) < 1e-10
+    assert (co.stats.n_rhs, co.stats.n_jac) == (py.stats.n_rhs, py.stats.n_jac) == (400, 40)
+    with pytest.raises(ValueError, match="compiled=True"):
+        euler_maruyama(fs, cl.x0, noise, 1e-3, 10, seed=1, scheme="theta", compiled=True)
+
+
 def test_ornstein_uhlenbeck_input_statistics():
     fs = compile_system(ct.interconnect([lag(name="f", T=0.01)], inplist=["f.u"], inputs=["u"],
                                         outlist=["f.y"], outputs=["y"]), backend="numpy")

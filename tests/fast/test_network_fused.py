@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from etadesign.fast import compile_system
+from etadesign.fast.integrate import NoiseSpec, euler_maruyama
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import wscc9_plant
 from etadesign.scenario import BranchTrip, Fault, GeneratorTrip, LoadStep, Scenario
@@ -128,6 +129,20 @@ def test_unsolvable_network_is_flagged():
     finally:
         plant.reset()
         fs.refresh_parameters(reseed=True)
+
+
+def test_compiled_euler_maruyama_on_the_network():
+    """Stochastic load noise: the compiled loop (chord iterations on the network) follows
+    the Python loop (full Newton at every evaluation) to the network tolerance."""
+    cl, fs = _loop("eta")
+    noise = NoiseSpec(u_mean=cl.u0, input_sigma={"dG_load": 0.05, "dB_load": 0.02},
+                      input_tau=0.1)
+    py = euler_maruyama(fs, cl.x0, noise, 1e-3, 300, seed=5, compiled=False)
+    co = euler_maruyama(fs, cl.x0, noise, 1e-3, 300, seed=5)
+    assert co.stats.success and co.stats.method.endswith("/compiled")
+    np.testing.assert_array_equal(co.u, py.u)
+    assert np.max(np.abs(co.x - py.x)) < 1e-9
+    assert np.max(np.abs(co.x - cl.x0[:, None])) > 1e-4          # the noise moved it
 
 
 SCENARIOS = {
