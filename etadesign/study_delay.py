@@ -63,6 +63,7 @@ import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import control as ct
@@ -75,7 +76,7 @@ from etadesign.scenario import Scenario
 __all__ = ["DelayedLink", "delayed_links", "simulate_delayed", "oscillation_envelope",
            "envelope_growth_rate", "delay_study", "DELAY_METHODS",
            "INTERPOLATIONS", "network_plant_supported", "time_domain_verdict",
-           "GROWTH_TOL", "PLANTS"]
+           "GROWTH_TOL", "PLANTS", "delay_section", "delay_table", "plot_delay_runs"]
 
 DELAY_METHODS = ("trapezoid", "bdf2")
 INTERPOLATIONS = ("hermite", "linear")
@@ -606,7 +607,9 @@ def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.nda
         try:
             z = newton.solve(z, c, gamma, u_new, T[k + 1])
         except (RuntimeError, np.linalg.LinAlgError) as exc:
-            stop.reason, stop.t = f"Newton failed: {exc}", float(T[k + 1])
+            stop.reason = "no solution of the implicit step (Newton failed)"
+            stop.t = float(T[k + 1])
+            stats.message = str(exc)
             last = k
             break
         if not np.all(np.isfinite(z)):
@@ -901,3 +904,171 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         responses[(tau, K)] = resp
     return {"rows": rows, "responses": responses, "scenario": scenario,
             "affinity_error": fam.affinity_error}
+
+
+# --------------------------------------------------------------------------- report
+_PLANT_TITLES = {"wscc9": "WSCC 9-bus", "thevenin": "Thevenin plant"}
+
+
+def _instability_note(row: dict[str, Any], t_event: float) -> str:
+    """One sentence on how an unstable run behaved."""
+    what = f"At {_point_label(row)}"
+    lim = row.get("limiter_active_from_s")
+    if row["diverged"]:
+        early = lim is not None and lim < t_event
+        return (f"{what} the run diverges (stopped at {row['t_stop_s']:.3f} s: "
+                f"{row['stop_reason']}), growing at {row['growth_rate_1_s']:.3g} 1/s"
+                + (" from rounding errors before the step: the equilibrium itself is unstable."
+                   if early else "."))
+    return (f"{what} the oscillation grows at {row['growth_rate_1_s']:.3g} 1/s"
+            + (f" until the current limiter saturates it (from {lim:.2f} s) into a limit cycle."
+               if lim is not None else "."))
+
+
+def _point_label(row: dict[str, Any]) -> str:
+    tau_ms = 1e3 * row["tau_s"]
+    where = "" if tau_ms == 0 else f" ({row['placement']})"
+    return f"τ = {tau_ms:g} ms{where}, K_η = {row['k_eta']:g}"
+
+
+def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, Any],
+                    title: str) -> Any:
+    """IBR-bus frequency (10 ms meter) and IBR current magnitude of each run.
+
+    Two panels in the method's layout (:func:`etadesign.report_wscc9.plot_panels`);
+    a run that diverged ends with a cross at its stop time, and the axes
+    are scaled to the runs that did not (the diverging ones leave them within
+    a few tens of ms).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Rows of :func:`delay_study` (``placement``, ``tau_s``, ``k_eta``).
+    responses : mapping
+        ``(placement, tau, K) -> TimeResponseData``.
+    title : str
+        Figure title.
+    """
+    from etadesign.report_wscc9 import _sig, plot_panels
+
+    by_label = {}
+    for row in rows:
+        by_label[_point_label(row)] = responses[row["placement"], row["tau_s"], row["k_eta"]]
+    bus = next(iter(by_label.values())).ibr_bus
+    fig = plot_panels(by_label, (_sig(f"omega_meas_{bus}", 1 / (2 * np.pi)),
+                                 f"Frequency at bus {bus} (Hz, 10 ms meter)"),
+                      (_sig("i_mag"), "IBR current |i| (pu)"), title)
+    calm = [r for r in by_label.values() if not r.diverged]
+    for ax, name, scale in zip(fig.axes[:2], (f"omega_meas_{bus}", "i_mag"),
+                               (1 / (2 * np.pi), 1.0), strict=True):
+        for line, r in zip(ax.get_lines(), by_label.values(), strict=False):
+            if r.diverged:
+                y = r.outputs[r.output_labels.index(name)] * scale
+                ax.plot(r.time[-1], y[-1], "x", color=line.get_color(), ms=8)
+        if calm:
+            ys = np.concatenate([r.outputs[r.output_labels.index(name)] * scale for r in calm])
+            lo, hi = float(np.min(ys)), float(np.max(ys))
+            pad = 0.15 * (hi - lo) + 1e-6
+            ax.set_ylim(lo - pad, hi + pad)
+    return fig
+
+
+def delay_table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Markdown table of :func:`delay_study` rows."""
+    lines = ["| placement | τ (ms) | K_η | map: rightmost root (1/s) | map | K*(τ) | "
+             "time domain | growth rate (1/s) | diverged at (s) | agrees |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        re_, im_ = r["map_rightmost_root"]
+        k_lim = "–" if r.get("k_eta_limit") is None else f"{r['k_eta_limit']:.3g}"
+        stop = (f"{r['t_stop_s']:.3f}" if r["diverged"]
+                else "–")
+        g = r["growth_rate_1_s"]
+        lines.append(f"| {r['placement']} | {1e3 * r['tau_s']:g} | {r['k_eta']:g} | "
+                     f"{re_:+.4g} {im_:+.4g}j | {'stable' if r['map_stable'] else 'unstable'} | "
+                     f"{k_lim} | {r['verdict']} | {'–' if not np.isfinite(g) else f'{g:+.4g}'} | "
+                     f"{stop} | {'yes' if r['agrees'] else 'NO'} |")
+    return lines
+
+
+def delay_section(out: Path | str, *, plant: str | Callable[..., Any] = "wscc9",
+                  t_final: float = 30.0,
+                  points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)),
+                  placements: Sequence[str] = ("remote", "aligned"), dt: float = 1e-3,
+                  limits: bool = False, progress: bool = True,
+                  prefix: str = "wscc9_delay") -> tuple[dict[str, Any], list[str], list[str]]:
+    r"""Run the delay study for the placements and write its report section.
+
+    Parameters
+    ----------
+    out : path
+        Folder of the figure.
+    plant : {"wscc9", "thevenin"} or callable
+        Plant of :func:`delay_study`.  If the 9-bus plant cannot be compiled
+        (:func:`network_plant_supported` is False) the section says so and
+        holds no runs.
+    t_final : float
+        Horizon (s).
+    points : sequence of (float, float)
+        ``(tau, K_eta)`` points (default: the method's).
+    placements : sequence of str
+        Delay placements (:data:`etadesign.design_study.DELAY_PLACEMENTS`).
+    dt : float
+        Step of the delayed simulation (s).
+    limits : bool
+        Also compute :math:`K^*(\tau)` for each point (minutes per delay on the
+        9-bus plant; the report's delay-gain map gives it on a grid).
+    progress : bool
+        Progress bar.
+    prefix : str
+        Figure file name prefix (``<prefix>_f_i.png``).
+
+    Returns
+    -------
+    json_data : dict
+        ``{"plant", "t_final_s", "dt_s", "rows", "supported"}``; the report
+        stores it under ``data["wscc9"]["delay"]``.
+    md_lines : list of str
+    fig_names : list of str
+    """
+    out = Path(out)
+    name, _ = _plant_factory(plant)
+    md = ["### Remote-measurement delay in the time domain (exact delay)", ""]
+    if name == "wscc9" and not network_plant_supported():
+        md += ["Not run: the fast compiler does not support the network plant, which the "
+               "exact-delay simulation compiles.", ""]
+        return {"plant": name, "supported": False, "rows": []}, md, []
+    rows, responses = [], {}
+    for placement in placements:
+        st = delay_study(points, placement=placement, t_final=t_final, plant=plant, dt=dt,
+                         limits=limits, progress=progress)
+        for row in st["rows"]:
+            if placement != placements[0] and row["tau_s"] == 0.0:
+                continue               # no delay: the same run in every placement
+            rows.append(row)
+            responses[placement, row["tau_s"], row["k_eta"]] = \
+                st["responses"][row["tau_s"], row["k_eta"]]
+    fig = plot_delay_runs(rows, responses, f"{_PLANT_TITLES.get(name, name)} — η-control "
+                          "load step with a delayed remote measurement")
+    figs = [f"{prefix}_f_i.png"]
+    fig.savefig(out / figs[0])
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    agree = all(r["agrees"] for r in rows)
+    notes = [_instability_note(r, t_event=1.0) for r in rows if r["verdict"] == "unstable"]
+    md += [f"The load step with the remote bus voltage delayed by an exact τ (history buffer, "
+           f"trapezoidal rule, {dt * 1e3:g} ms steps, {t_final:g} s), beside the delay–gain "
+           "map's verdict (the rightmost root of the linearised delayed model). *remote*: "
+           "only v_k and its CF estimate are delayed; *aligned*: every input of the η law. "
+           "Time-domain verdict: the growth rate of the oscillation envelope of |i| "
+           f"(stable below −{GROWTH_TOL:g} 1/s, unstable above +{GROWTH_TOL:g} 1/s), fitted "
+           "before the current limiter saturates; a run that diverges is stopped and "
+           "reported with its growth over the linear phase.", "",
+           *delay_table(rows), "",
+           ("The time domain agrees with the map at every point." if agree else
+            "The time domain and the map DISAGREE at some point (see the table).")
+           + "".join(" " + n for n in notes), ""]
+    md += [f"![{n}]({n})" for n in figs] + [""]
+    data = {"plant": name, "supported": True, "t_final_s": float(t_final), "dt_s": dt,
+            "rows": rows}
+    return data, md, figs
