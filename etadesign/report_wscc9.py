@@ -145,5 +145,12 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
     data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,
                                                      base=load)
     md, figs = md + md_rx, figs + figs_rx
+    from etadesign.study_delay import delay_section  # the method's study 4
+    from etadesign.study_limits import limits_section  # the method's study 3
+    data["wscc9"]["current_limits"], md_lim, figs_lim = limits_section(
+        out, t_final=t_load, progress=progress)
+    data["wscc9"]["delay"], md_dly, figs_dly = delay_section(out, t_final=t_load,
+                                                             progress=progress)
+    md, figs = md + md_lim + md_dly, figs + figs_lim + figs_dly
     json.dumps(data)  # fail early if not serialisable
     return data, md, figs, load
