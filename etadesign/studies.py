@@ -22,7 +22,8 @@ from etadesign.plants import wscc9_plant
 from etadesign.scenario import Fault, LoadStep, Scenario
 from etadesign.simulate import simulate
 
-__all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "paper_comparison", "StudyResult",
+__all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
+           "paper_comparison", "StudyResult",
            "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
            "current_limit_study"]
 
@@ -83,10 +84,12 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
                 t_final: float | None = None, t_mu: float = 5.0, machine: str = "two-axis",
                 configs: dict[str, dict[str, Any]] | None = None,
                 plant_options: dict[str, Any] | None = None,
-                progress: bool = False, engine: str = "python-control") -> StudyResult:
+                progress: bool = False, engine: str = "fast") -> StudyResult:
     """Run one of the method's 9-bus studies for the given controls.
 
-    ``engine`` is passed to :func:`etadesign.simulate.simulate`.  Returns the
+    ``engine`` is passed to :func:`etadesign.simulate.simulate` (default the compiled
+    engine; ``"python-control"`` for the reference, which agrees within the solver
+    tolerances and is 30-100x slower here).  Returns the
     responses and summaries; ``summary.ratios`` normalise mu to the Standard
     control (when it ran).
     """
@@ -99,12 +102,8 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
     for c in it:
         if c not in STUDY_CONTROLS:
             raise ValueError(f"wscc9_study: control {c!r} is not one of {list(STUDY_CONTROLS)}")
-        original = c == "original"
-        plant = wscc9_plant(original=original,
-                            control_source="voltage" if c == "regfm_a1" else "current",
-                            machine=machine, **(plant_options or {}))
-        cl = build_closed_loop(plant, IBRConfig(control="none" if original else c,
-                                                **(configs or {}).get(c, {})))
+        cl = study_closed_loop(c, machine=machine, config=(configs or {}).get(c, {}),
+                               plant_options=plant_options)
         resp = simulate(cl, scenario, engine=engine)
         responses[c] = resp
         summaries.append(_summary(c, resp, min(t_mu, scenario.t_final), scenario.events[0].t))
@@ -114,6 +113,41 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
             s.ratios = {k: getattr(s, k) / getattr(ref, k)
                         for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}
     return StudyResult(study, scenario, responses, summaries)
+
+
+#: Closed loops of the studies by their definition: a run resets the plant and restores
+#: changed parameters, so a loop (and its compiled form) serves every study that asks for
+#: it again.
+_LOOPS: dict[str, Any] = {}
+_LOOPS_MAX = 24
+
+
+def study_closed_loop(control: str, *, machine: str = "two-axis",
+                      config: dict[str, Any] | None = None,
+                      plant_options: dict[str, Any] | None = None) -> Any:
+    """The 9-bus closed loop of a study control (cached by its definition).
+
+    ``control`` is one of :data:`STUDY_CONTROLS` ("original": the all-machine system);
+    ``config`` the :class:`~etadesign.ibr.IBRConfig` options, ``plant_options`` those of
+    :func:`~etadesign.plants.wscc9_plant`.
+    """
+    if control not in STUDY_CONTROLS:
+        raise ValueError(f"study_closed_loop: control {control!r} is not one of "
+                         f"{list(STUDY_CONTROLS)}")
+    key = repr((control, machine, sorted((config or {}).items()),
+                sorted((plant_options or {}).items())))
+    cl = _LOOPS.get(key)
+    if cl is None:
+        original = control == "original"
+        plant = wscc9_plant(original=original,
+                            control_source="voltage" if control == "regfm_a1" else "current",
+                            machine=machine, **(plant_options or {}))
+        cl = build_closed_loop(plant, IBRConfig(control="none" if original else control,
+                                                **(config or {})))
+        if len(_LOOPS) >= _LOOPS_MAX:
+            _LOOPS.pop(next(iter(_LOOPS)))
+        _LOOPS[key] = cl
+    return cl
 
 
 def _summary(control: str, resp, t_mu: float, t_event: float) -> ControlSummary:
@@ -184,7 +218,7 @@ def fault_current_response(resp: ct.TimeResponseData, t_on: float = 1.0,
 
 
 def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
-                      t_final: float = 5.0, engine: str = "python-control"
+                      t_final: float = 5.0, engine: str = "fast"
                       ) -> list[dict[str, float]]:
     """mu@5s of REGFM_A1 on the load step as its droop m_p varies (T_omega kept).
 
@@ -219,7 +253,7 @@ def reserve_of_limit(i_max: float, p0: float = 1.63, v0: float = 1.025) -> dict[
 
 def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3, 2.4), *,
                         K_wu: float = 100.0, t_final: float = 30.0,
-                        progress: bool = False, engine: str = "python-control"
+                        progress: bool = False, engine: str = "fast"
                         ) -> dict[str, Any]:
     """eta-control through the load step for a range of current limits (back-calculation K_wu).
 
