@@ -88,6 +88,15 @@ Constant power at the power-flow stage, then ``load_model``:
 The inputs ``dG_load``, ``dB_load`` add an admittance :math:`\Delta G + \jmath\Delta B` at
 ``load_input_bus`` (the first load bus unless given), as in the Thevenin plant.
 
+Fused form
+----------
+:meth:`NetworkPlant.algebraic_trace` writes the same plant as a semi-explicit DAE over the
+device traces (port voltages as algebraic unknowns, the event-dependent matrices as
+parameters; :mod:`etadesign.plants.network_trace`), which
+:func:`etadesign.fast.compile_system` compiles with the rest of the closed loop.  The two
+evaluations are independent and tested equal (relative 1e-10) at random states, inputs and
+after every kind of event.
+
 Events
 ------
 Methods for the simulation driver, called between integration segments; each rebuilds and
