@@ -31,7 +31,13 @@ from typing import Any
 import numpy as np
 
 from etadesign.cases import wscc9
-from etadesign.network import check_x_over_r, is_transformer, solve_power_flow, with_line_rx
+from etadesign.network import (
+    PowerFlowError,
+    check_x_over_r,
+    is_transformer,
+    solve_power_flow,
+    with_line_rx,
+)
 from etadesign.studies import STUDY_CONTROLS, StudyResult, wscc9_study
 
 __all__ = ["RX_RATIOS", "SETTLE_S", "RXStudyResult", "rx_study", "rx_section", "rx_label",
@@ -83,7 +89,13 @@ def power_flow_summary(x_over_r: float | str = "base") -> dict[str, float]:
     PowerFlowError
         If the power flow does not converge.
     """
-    pf = solve_power_flow(with_line_rx(wscc9(), x_over_r))
+    case = with_line_rx(wscc9(), x_over_r)
+    try:
+        pf = solve_power_flow(case)
+    except PowerFlowError as err:
+        raise PowerFlowError(f"power_flow_summary: the power flow of case {case.name!r} "
+                             f"(x_over_r = {x_over_r!r}) did not converge: {err}",
+                             err.iterations, err.mismatch) from err
     i = int(np.argmin(pf.vm))
     return {"losses_pu": float(np.sum(pf.s_bus.real)), "slack_p_pu": float(pf.slack_p),
             "slack_q_pu": float(pf.slack_q), "ibr_q_pu": float(pf.gen_q["IBR"]),
@@ -146,9 +158,9 @@ def _deviations(resp, t_event: float) -> tuple[float, float]:
             float(np.max(np.abs(f[after] - f[i0]))))
 
 
-def _reusable(base: StudyResult | None, controls: Sequence[str], t_final: float,
+def _reusable(base: StudyResult, controls: Sequence[str], t_final: float,
               t_mu: float, engine: str) -> bool:
-    if base is None or base.study != "load_step":
+    if base.study != "load_step":
         return False
     if not math.isclose(base.scenario.t_final, t_final) or \
             not set(controls) <= set(base.responses):
@@ -192,22 +204,23 @@ def rx_study(ratios: Sequence[float | str] = RX_RATIOS,
     ------
     ValueError
         A ratio that is not ``"base"`` or a finite real number > 0, an unknown control, an
-        empty ``ratios``.
+        empty ``ratios`` or a repeated ratio.
     PowerFlowError
-        If the power flow of a modified case does not converge (the message names the case,
-        hence the ratio).
+        If the power flow of a modified case does not converge (the message names the case
+        and the ratio).
     """
     checked = tuple(check_x_over_r(r, "rx_study") for r in ratios)
-    if not checked:
-        raise ValueError("rx_study: parameter 'ratios' = (); accepted: at least one ratio")
+    if not checked or len({_key(r) for r in checked}) != len(checked):
+        raise ValueError(f"rx_study: parameter 'ratios' = {tuple(ratios)!r}; accepted: at "
+                         "least one ratio, none repeated")
     controls = tuple(controls)
     results: dict[float | str, StudyResult] = {}
     rows: list[dict[str, Any]] = []
     pf: dict[str, dict[str, float]] = {}
     for ratio in checked:
         pf[_key(ratio)] = power_flow_summary(ratio)
-        if ratio == "base" and _reusable(base, controls, t_final, t_mu, engine):
-            assert base is not None
+        if ratio == "base" and base is not None and _reusable(base, controls, t_final, t_mu,
+                                                              engine):
             res = base
         else:
             res = wscc9_study("load_step", controls, t_final=t_final, t_mu=t_mu,
@@ -215,7 +228,7 @@ def rx_study(ratios: Sequence[float | str] = RX_RATIOS,
                               engine=engine)
         results[ratio] = res
         by = {s.control: s for s in res.summaries}
-        ref = by.get("standard")
+        ref = by.get("standard") if "standard" in controls else None
         t_event = res.scenario.events[0].t
         for c in controls:
             s = by[c]

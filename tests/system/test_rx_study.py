@@ -97,6 +97,23 @@ def test_power_flow_failure_names_the_ratio(monkeypatch):
         wscc9_plant(x_over_r=1.0)
 
 
+def test_power_flow_summary_failure_names_the_ratio(monkeypatch):
+    import etadesign.study_rx as mod
+
+    def fail(case):
+        raise PowerFlowError("no convergence", 30, 1.0)
+
+    monkeypatch.setattr(mod, "solve_power_flow", fail)
+    with pytest.raises(PowerFlowError, match=r"X/R = 0\.5.*x_over_r = 0\.5.*no convergence"):
+        power_flow_summary(0.5)
+
+
+@pytest.mark.parametrize("ratios", [(), ("base", "base"), (1.0, 1)])
+def test_empty_or_repeated_ratios_rejected(ratios):
+    with pytest.raises(ValueError, match="rx_study: parameter 'ratios'"):
+        rx_study(ratios)
+
+
 def test_labels():
     assert [rx_label(r) for r in ("base", 2.0, 1.0, 0.5)] == \
         ["X ≫ R (base)", "X = 2R", "X = R", "X/R = 0.5"]
