@@ -34,8 +34,8 @@ any output (scaled by max(1, its peak): per unit for the per-unit signals, relat
 those in rad/s) from the reference row of the case (python-control's fastest method) on
 the common grid; ``max_abs_err_ref`` the largest difference from a tight run (fast engine,
 Radau, rtol = 1e-10, atol = 1e-12).  An ``agreement`` row per network case runs both
-engines at rtol = 1e-9, atol = 1e-11 over 2 s: the difference left is the engines', not
-the tolerances'.
+engines at rtol = 1e-8, atol = 1e-10 over the first 1.5 s (the event at 1 s included):
+the difference left is the engines', not the tolerances'.
 
 Usage::
 
@@ -72,7 +72,8 @@ CASES = ("thevenin_eta_load_step", "wscc9_eta_load_step", "wscc9_eta_fault",
          "wscc9_eta_stochastic_100s")
 RTOL, ATOL = 1e-6, 1e-8
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
-AGREE = {"rtol": 1e-9, "atol": 1e-11}
+AGREE = {"rtol": 1e-8, "atol": 1e-10}
+T_AGREE = 1.5
 DT_EM = 1e-3
 NOISE = NoiseSpec(input_sigma={"dG_load": 0.02, "dB_load": 0.01}, input_tau=0.5)
 
@@ -287,12 +288,12 @@ def bench_case(case: str, quick: bool, repeats: int | None, pc_methods: list[str
                      "speedup_vs_reference": ref[4]["wall_s_median"] / r["wall_s_median"],
                      **common})
     if network:
-        sc2 = scenario(case, 2.0, cl)
+        sc2 = scenario(case, T_AGREE, cl)
         a = run_simulate(cl, sc2, "python-control", ref[1], AGREE)
         b = run_simulate(cl, sc2, "fast", "Radau", AGREE)
         for engine, m, r in (("python-control", ref[1], a), ("fast", "Radau", b)):
             rows.append({"case": case, "engine": engine, "method": m, **AGREE,
-                         "t_end": 2.0, "wall_s_median": r["wall_s"], "wall_s_all":
+                         "t_end": T_AGREE, "wall_s_median": r["wall_s"], "wall_s_all":
                          [r["wall_s"]], "rhs_evals": r["rhs_evals"],
                          "jac_evals": r["jac_evals"], "max_abs_diff": _diff(r, a),
                          "agreement": True, "reference": False, **common})
@@ -304,7 +305,8 @@ def bench_case(case: str, quick: bool, repeats: int | None, pc_methods: list[str
           f"{best['speedup_vs_reference']:.0f}x (compile {t_compile:.1f} s not included)")
     if network:
         agree = [r for r in rows if r.get("agreement")][-1]["max_abs_diff"]
-        print(f"agreement at rtol 1e-9 over 2 s: max |y_fast - y_pc| = {agree:.2e}")
+        print(f"agreement at rtol {AGREE['rtol']:g} over {T_AGREE:g} s: max |y_fast - y_pc| "
+              f"= {agree:.2e}")
     return rows
 
 
