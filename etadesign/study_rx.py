@@ -262,7 +262,7 @@ def _clip(fig, fns, responses, t_event: float) -> None:
             keep = (r.time < t_event) | (r.time >= t_event + SETTLE_S)
             vals.append(fn(r)[keep])
         lo, hi = float(min(v.min() for v in vals)), float(max(v.max() for v in vals))
-        pad = max(0.08 * (hi - lo), 1e-4 * max(abs(hi), 1e-12))
+        pad = max(0.08 * (hi - lo), 1e-6 * max(abs(hi), 1e-12))
         ax.set_ylim(lo - pad, hi + pad)
         ax.ticklabel_format(axis="y", useOffset=False)
 
