@@ -62,7 +62,7 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -297,7 +297,6 @@ class _Bounds:
     v_range: tuple[float, float]
     v_idx: list[tuple[int, int]]
     solvable_idx: int | None
-    extra: list[tuple[int, float]] = field(default_factory=list)
 
     def check(self, y: np.ndarray) -> str:
         if self.solvable_idx is not None and y[self.solvable_idx] < 0.5:
@@ -307,9 +306,6 @@ class _Bounds:
             v = math.hypot(y[jd], y[jq])
             if not lo <= v <= hi:
                 return f"a bus voltage left [{lo:g}, {hi:g}] pu (|v| = {v:.3g} pu)"
-        for j, b in self.extra:
-            if abs(y[j]) > b:
-                return f"|output {j}| > {b:g}"
         return ""
 
 
@@ -685,7 +681,23 @@ def envelope_growth_rate(t: np.ndarray, s: np.ndarray, *, window: float, t_from:
     before the envelope first comes within ``band`` decades of its largest
     value and that lie more than ``band`` decades above the smallest of
     them (the linear phase of a run that grows from rounding errors into
-    saturation).  NaN with fewer than three windows.
+    saturation).
+
+    Parameters
+    ----------
+    t, s : ndarray
+        Samples of the signal.
+    window : float
+        Window length (s), see :func:`oscillation_envelope`.
+    t_from, t_to : float
+        Span of the fit (s).
+    band : float, optional
+        Decades that bound the linear phase (see above); None: every window.
+
+    Returns
+    -------
+    float
+        Growth rate (1/s); NaN with fewer than three windows.
     """
     tc, env = oscillation_envelope(t, s, window=window, t_from=t_from, t_to=t_to)
     ok = env > 0
@@ -759,6 +771,28 @@ def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
       or to the first activation of the current limiter (``sigma`` < 1),
       whichever is first: saturation ends the linear regime.  Unstable above
       ``tol``, stable below ``-tol``, marginal in between.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A run of :func:`simulate_delayed` (or of :func:`etadesign.simulate.simulate`).
+    t_event : float
+        Time of the load step (s).
+    signal : str
+        Output whose oscillation envelope is fitted.
+    window, fast_window : float
+        Envelope windows (s) of a completed and of a diverged run.
+    tol : float
+        Growth rate (1/s) below which in magnitude the verdict is "marginal".
+
+    Returns
+    -------
+    dict
+        ``verdict`` ("stable", "unstable", "marginal" or "undetermined"),
+        ``growth_rate_1_s``, ``fit_window_s``, ``diverged``, ``t_stop_s``,
+        ``stop_reason``, ``divergence_after_event_s``,
+        ``limiter_active_from_s`` (first time sigma < 1, or None),
+        ``growth_signal``.
     """
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
     t = resp.time
@@ -948,6 +982,10 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
         ``(placement, tau, K) -> TimeResponseData``.
     title : str
         Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     from etadesign.report_wscc9 import _sig, plot_panels
 
@@ -958,11 +996,11 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
     fig = plot_panels(by_label, (_sig(f"omega_meas_{bus}", 1 / (2 * np.pi)),
                                  f"Frequency at bus {bus} (Hz, 10 ms meter)"),
                       (_sig("i_mag"), "IBR current |i| (pu)"), title)
-    calm = [r for r in by_label.values() if not r.diverged]
+    calm = [r for r in by_label.values() if not getattr(r, "diverged", False)]
     for ax, name, scale in zip(fig.axes[:2], (f"omega_meas_{bus}", "i_mag"),
                                (1 / (2 * np.pi), 1.0), strict=True):
         for line, r in zip(ax.get_lines(), by_label.values(), strict=False):
-            if r.diverged:
+            if getattr(r, "diverged", False):
                 y = r.outputs[r.output_labels.index(name)] * scale
                 ax.plot(r.time[-1], y[-1], "x", color=line.get_color(), ms=8)
         if calm:
@@ -974,7 +1012,7 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
 
 
 def delay_table(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """Markdown table of :func:`delay_study` rows."""
+    """Markdown table of :func:`delay_study` rows (one line per point), as a list of lines."""
     lines = ["| placement | τ (ms) | K_η | map: rightmost root (1/s) | map | K*(τ) | "
              "time domain | growth rate (1/s) | diverged at (s) | agrees |",
              "|---|---|---|---|---|---|---|---|---|---|"]
