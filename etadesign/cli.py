@@ -61,7 +61,8 @@ def _simulate(args: argparse.Namespace) -> int:
                         frame=args.frame)
     cl = build_closed_loop(plant, IBRConfig(control=control))
     events = [ev for spec in (args.event or []) for ev in parse_event(spec)]
-    resp = simulate(cl, Scenario(events=events, t_final=args.tf, name="cli"))
+    resp = simulate(cl, Scenario(events=events, t_final=args.tf, name="cli"),
+                    engine=args.engine)
     out = write_result_csv(resp, f"{args.out}/result.csv")
     meta = {"case": "wscc9", "original": args.original, "control": control,
             "machine": args.machine, "exciters": not args.no_exciters,
@@ -118,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
                           "fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2 | trip:branch=5-7,t=1 | "
                           "trip:gen=G3,t=1")
     sim.add_argument("--tf", type=float, default=30.0, help="final time (s)")
+    sim.add_argument("--engine", default="fast", choices=["fast", "python-control"],
+                     help="compiled engine (default) or python-control's reference")
     sim.add_argument("--out", required=True, help="output folder (result.csv, run.json)")
     sim.set_defaults(func=_simulate)
     sub.add_parser("verify", help="symbolic verification of the derivations "
