@@ -172,7 +172,7 @@ def _reusable(base: StudyResult, controls: Sequence[str], t_final: float,
 
 def rx_study(ratios: Sequence[float | str] = RX_RATIOS,
              controls: Sequence[str] = STUDY_CONTROLS, *, t_final: float = 30.0,
-             t_mu: float = 5.0, engine: str = "python-control", progress: bool = False,
+             t_mu: float = 5.0, engine: str = "fast", progress: bool = False,
              base: StudyResult | None = None) -> RXStudyResult:
     """The load step on the 9-bus system for several X/R ratios of its lines.
 
@@ -366,7 +366,7 @@ def _label(control: str) -> str:
 
 def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
                ratios: Sequence[float | str] = RX_RATIOS,
-               controls: Sequence[str] = STUDY_CONTROLS, engine: str = "python-control",
+               controls: Sequence[str] = STUDY_CONTROLS, engine: str = "fast",
                progress: bool = True, base: StudyResult | None = None
                ) -> tuple[dict[str, Any], list[str], list[str]]:
     """Run the R/X study and write its figures for the 9-bus report.
