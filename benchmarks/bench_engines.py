@@ -183,20 +183,22 @@ class PythonControlModel:
                                 for k in range(X.shape[1])])
 
 
-def run_stochastic(cl: ClosedLoop, engine: str, t_end: float) -> dict[str, Any]:
+def run_stochastic(cl: ClosedLoop, engine: str, t_end: float, jac_every: int = 10
+                   ) -> dict[str, Any]:
     """The stochastic case: semi-implicit Euler-Maruyama, dt = 1 ms, seed 1."""
     model = cl.fused() if engine == "fast" else PythonControlModel(cl)
     spec = NoiseSpec(u_mean=cl.u0, input_sigma=NOISE.input_sigma, input_tau=NOISE.input_tau)
     n = int(round(t_end / DT_EM))
     r0, j0 = model.n_rhs, model.n_jac
     start = time.perf_counter()
-    tr = euler_maruyama(model, cl.x0, spec, DT_EM, n, seed=1, save_every=10)
+    tr = euler_maruyama(model, cl.x0, spec, DT_EM, n, seed=1, save_every=10,
+                        jac_every=jac_every)
     wall = time.perf_counter() - start
     if not tr.stats.success:
         raise RuntimeError(f"{engine} stochastic run failed: {tr.stats.message}")
     rhs = model.n_rhs - r0                        # python-control: FD Jacobian calls included
     return {"wall_s": wall, "y": tr.y, "t": tr.t, "rhs_evals": rhs,
-            "jac_evals": model.n_jac - j0, "method": tr.stats.method}
+            "jac_evals": model.n_jac - j0, "method": f"{tr.stats.method}, J every {jac_every}"}
 
 
 def median_run(fn: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]:
@@ -248,21 +250,26 @@ def bench_case(case: str, quick: bool, repeats: int | None, pc_methods: list[str
         t_pc = min(pc_stochastic_s, t_end)
         euler_maruyama(fs, cl.x0, NoiseSpec(u_mean=cl.u0), DT_EM, 10)   # compile the loop
         fast = median_run(lambda: run_stochastic(cl, "fast", t_end), rep_fast)
+        lazy = median_run(lambda: run_stochastic(cl, "fast", t_end, jac_every=50), rep_fast)
         pc = median_run(lambda: run_stochastic(cl, "python-control", t_pc), 1)
-        for engine, r, t in (("python-control", pc, t_pc), ("fast", fast, t_end)):
+        for engine, r, t in (("python-control", pc, t_pc), ("fast", fast, t_end),
+                             ("fast", lazy, t_end)):
             rows.append({"case": case, "engine": engine, "method": r["method"],
                          "dt": DT_EM, "t_end": t, "wall_s_median": r["wall_s_median"],
                          "wall_s_all": r["wall_s_all"], "wall_s_per_simulated_s":
                          r["wall_s_median"] / t, "rhs_evals": r["rhs_evals"],
                          "jac_evals": r["jac_evals"], "max_abs_diff": _diff(r, pc),
+                         "max_abs_diff_vs_fast_j10": _diff(r, fast),
                          "reference": engine == "python-control", **common})
-        ratio = rows[0]["wall_s_per_simulated_s"] / rows[1]["wall_s_per_simulated_s"]
         for r in rows:
-            r["speedup_vs_reference"] = ratio if r["engine"] == "fast" else 1.0
+            r["speedup_vs_reference"] = (rows[0]["wall_s_per_simulated_s"]
+                                         / r["wall_s_per_simulated_s"])
+        ratio = rows[1]["speedup_vs_reference"]
         _print(rows)
-        print(f"fast: {t_end:g} s simulated in {fast['wall_s_median']:.2f} s wall "
-              f"({'meets' if fast['wall_s_median'] < 2.0 or quick else 'misses'} the 2 s "
-              f"target); {ratio:.0f}x python-control per simulated second")
+        print(f"fast: {t_end:g} s simulated in {fast['wall_s_median']:.2f} s wall with J every "
+              f"10 steps, {lazy['wall_s_median']:.2f} s with J every 50 (max difference "
+              f"{rows[2]['max_abs_diff_vs_fast_j10']:.1e}); target 2 s for 100 s; "
+              f"{ratio:.0f}x python-control per simulated second")
         return rows
 
     t_end = 5.0 if quick else 30.0

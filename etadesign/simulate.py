@@ -113,7 +113,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     method = method or ("odeint" if engine == "fast" else "BDF")
     x, u = cl.x0.copy(), cl.u0.copy()
     bounds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
-    T, X, U, Y = [], [], [], []
+    T, X, U, Y, DY = [], [], [], [], []
     ev_iter = iter(scenario.events)
     cl.undo = []
     try:
@@ -135,6 +135,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                 xk, yk = _segment_python_control(sys, tk, Uk, x, method, rtol, atol)
             else:
                 xk, yk = _segment_fast(fused, tk, u, x, method, rtol, atol)
+            if derived:             # with this segment's network: the derivative of y
+                DY.append(_output_rate(cl, xk, Uk, fused))
             T.append(tk)
             X.append(xk)
             U.append(Uk)
@@ -157,7 +159,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         bad = t[ys[labels.index("solvable")] < 0.5][0]
         raise SimulationError(f"simulate: the network has no solution from t = {bad:.4f} s "
                               "(voltage collapse at the IBR bus)")
-    extra, extra_labels = _derived(cl, t, xs, us, ys, labels, fused) if derived \
+    extra, extra_labels = _derived(cl, t, ys, np.hstack(DY), labels) if derived \
         else (np.zeros((0, t.size)), [])
     resp = ct.TimeResponseData(
         t, np.vstack([ys, extra]), xs, us,
@@ -195,11 +197,12 @@ def _segment_fast(fused, tk, u, x, method, rtol, atol):
     return tr.x, tr.y
 
 
-def _derived(cl: ClosedLoop, t, xs, us, ys, labels, fused=None):
-    """Exact CF and mu of every bus, and the measured mu."""
+def _output_rate(cl: ClosedLoop, xs: np.ndarray, us: np.ndarray, fused=None) -> np.ndarray:
+    """dy/dt along a segment: the directional derivative of the output map along f.
+
+    Evaluated with the network of the segment (before the next event changes it).
+    """
     sys = cl.sys
-    omega_o = float(cl.plant.values["omega_o"])
-    n = t.size
     if fused is not None:
         rhs_fn, out_fn = fused.rhs, fused.out
     else:
@@ -208,12 +211,20 @@ def _derived(cl: ClosedLoop, t, xs, us, ys, labels, fused=None):
 
         def out_fn(x, u):
             return sys._out(0.0, x, u)
-    dy = np.empty_like(ys)
+    n = xs.shape[1]
+    cols = []
     for i in range(n):
         f = rhs_fn(xs[:, i], us[:, i])
         h = 1e-6 / max(1.0, float(np.max(np.abs(f))))
-        dy[:, i] = (out_fn(xs[:, i] + h * f, us[:, i])
-                    - out_fn(xs[:, i] - h * f, us[:, i])) / (2 * h)
+        cols.append((out_fn(xs[:, i] + h * f, us[:, i])
+                     - out_fn(xs[:, i] - h * f, us[:, i])) / (2 * h))
+    return np.column_stack(cols) if cols else np.zeros((sys.noutputs, 0))
+
+
+def _derived(cl: ClosedLoop, t, ys, dy, labels):
+    """Exact CF and mu of every bus, and the measured mu."""
+    omega_o = float(cl.plant.values["omega_o"])
+    n = t.size
     out, names = [], []
     mu_tot = np.zeros(n)
     mu_meas_tot = np.zeros(n)

@@ -379,7 +379,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         If the plant cannot be compiled.
     """
     from etadesign.fast.integrate import IntegrationStats, _hermite
-    from etadesign.simulate import _derived
+    from etadesign.simulate import _derived, _output_rate
 
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.01):
         raise ValueError(f"simulate_delayed: parameter 'dt' = {dt!r} is outside the accepted "
@@ -488,7 +488,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             U_out.append(Ue)
             Y_out.append(Ye)
             if derived:
-                D_out.append(_derived(cl, te, Xe, Ue, Ye, labels_all, fused))
+                D_out.append(_output_rate(cl, Xe, Ue, fused))
             x = Xs[-1].copy()
             if stop.stopped:
                 break
@@ -506,7 +506,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     t = np.concatenate(T_out)
     xs, us = np.hstack(X_out), np.hstack(U_out)
     ys_all = np.hstack(Y_out)               # the closed loop's outputs, then the sources z
-    extra, extra_labels = (_stitch_derived(cl, D_out, Y_out, labels_cl) if derived
+    extra, extra_labels = (_derived(cl, t, ys_all, np.hstack(D_out), labels_all) if derived
                            else (np.zeros((0, t.size)), []))
     ys = np.vstack([ys_all[:opened.ny_cl], us[opened.nu_cl:]])
     labels = labels_cl + [lk.name for lk in links]
@@ -528,40 +528,6 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     resp.stats = stats
     resp.wall_time = _time.perf_counter() - t_start
     return resp
-
-
-def _stitch_derived(cl: ClosedLoop, parts: list[tuple[np.ndarray, list[str]]],
-                    outputs: list[np.ndarray], labels: list[str]) -> tuple[np.ndarray, list[str]]:
-    r"""Join the derived signals computed segment by segment.
-
-    The CF is instantaneous; each cumulative mu continues from the previous
-    segment's end, plus (exact variant) the chord :math:`|\Delta \ln \bar v|`
-    of the jump between the segment's first sample and the previous last one.
-    """
-    from etadesign.metrics import log_voltage
-
-    names = parts[0][1]
-    blocks = [np.array(p[0], copy=True) for p in parts]
-    for i, name in enumerate(names):
-        if not name.startswith("mu_") or name == "mu_meas":
-            continue
-        bus = name[len("mu_meas_"):] if name.startswith("mu_meas_") else name[len("mu_"):]
-        exact = not name.startswith("mu_meas_")
-        jd, jq = labels.index(f"v_{bus}_d"), labels.index(f"v_{bus}_q")
-        for k in range(1, len(blocks)):
-            jump = 0.0
-            if exact:
-                a, b = outputs[k - 1][:, -1], outputs[k][:, 0]
-                lv = log_voltage(np.array([a[jd], b[jd]]), np.array([a[jq], b[jq]]))
-                jump = float(np.abs(lv[1] - lv[0]))
-            blocks[k][i] += blocks[k - 1][i, -1] + jump
-    out = np.hstack(blocks)
-    for total, prefix in (("mu", "mu_"), ("mu_meas", "mu_meas_")):
-        if total in names:
-            rows = [j for j, n in enumerate(names) if n.startswith(prefix) and n != "mu_meas"
-                    and (prefix == "mu_meas_" or not n.startswith("mu_meas_"))]
-            out[names.index(total)] = out[rows].sum(axis=0)
-    return out, names
 
 
 def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.ndarray,

@@ -1260,6 +1260,8 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
     n_h = [pats[k].nnz for k in ("hx", "hu")]
     rx, cx = _csc_coords(pat_x)
     ru, cu = _csc_coords(pat_u)
+    flat = [np.asarray(c, dtype=np.int64) for k in ("fx", "fu", "fz", "hx", "hu")
+            for c in coords[k]]
 
     def dense(k: str, vals: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
         M = np.zeros(shape)
@@ -1274,14 +1276,20 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
         hj_k(x, w, hv)
         hz = np.empty(nz * nz)
         hz_k(x, w, hz)
-        a, b = n_f[0], n_f[0] + n_f[1]
-        Fx, Fu = dense("fx", fv[:a], (nx, nx)), dense("fu", fv[a:b], (nx, nu))
-        Fz = dense("fz", fv[b:], (nx, nz))
-        Hxu = np.hstack([dense("hx", hv[:n_h[0]], (nz, nx)),
-                         dense("hu", hv[n_h[0]:], (nz, nu))])
-        S = np.linalg.solve(hz.reshape(nz, nz), Hxu)
-        A = Fx - Fz @ S[:, :nx]
-        B = Fu - Fz @ S[:, nx:]
+        if alg._k is not None:
+            A, B = np.empty((nx, nx)), np.empty((nx, nu))
+            if not alg._k["jac_total"](fv, hv, hz, *flat, nx, nu, nz, A, B, alg.HLU,
+                                       alg.hpiv, alg.chord):
+                raise np.linalg.LinAlgError("algebraic Jacobian dh/dz is singular")
+        else:
+            a, b = n_f[0], n_f[0] + n_f[1]
+            Fx, Fu = dense("fx", fv[:a], (nx, nx)), dense("fu", fv[a:b], (nx, nu))
+            Fz = dense("fz", fv[b:], (nx, nz))
+            Hxu = np.hstack([dense("hx", hv[:n_h[0]], (nz, nx)),
+                             dense("hu", hv[n_h[0]:], (nz, nu))])
+            S = np.linalg.solve(hz.reshape(nz, nz), Hxu)
+            A = Fx - Fz @ S[:, :nx]
+            B = Fu - Fz @ S[:, nx:]
         vals[:rx.size] = A[rx, cx]
         vals[rx.size:] = B[ru, cu]
 

@@ -45,66 +45,20 @@ def _kernel() -> Any:
         return _KERNELS["em"]
     import numba
 
-    from etadesign.fast.algebraic import _numba_newton
+    from etadesign.fast.algebraic import _numba_kernels
     from etadesign.fast.compile import _tape_vm
 
     vm = _tape_vm()
-    newton = _numba_newton()
-    opts = dict(cache=False, error_model="numpy", boundscheck=False)
-
-    @numba.njit(**opts)
-    def lu_factor(M, piv):  # pragma: no cover - compiled
-        """In-place LU with partial pivoting; False if singular."""
-        n = M.shape[0]
-        for k in range(n):
-            p = k
-            big = abs(M[k, k])
-            for i in range(k + 1, n):
-                if abs(M[i, k]) > big:
-                    big = abs(M[i, k])
-                    p = i
-            piv[k] = p
-            if big == 0.0 or not np.isfinite(big):
-                return False
-            if p != k:
-                for j in range(n):
-                    tmp = M[k, j]
-                    M[k, j] = M[p, j]
-                    M[p, j] = tmp
-            for i in range(k + 1, n):
-                M[i, k] /= M[k, k]
-                m = M[i, k]
-                if m != 0.0:
-                    for j in range(k + 1, n):
-                        M[i, j] -= m * M[k, j]
-        return True
-
-    @numba.njit(**opts)
-    def lu_solve(LU, piv, b):  # pragma: no cover - compiled
-        """Solve in place with the factors of lu_factor."""
-        n = LU.shape[0]
-        for k in range(n):
-            p = piv[k]
-            if p != k:
-                tmp = b[k]
-                b[k] = b[p]
-                b[p] = tmp
-        for i in range(n):
-            s = b[i]
-            for j in range(i):
-                s -= LU[i, j] * b[j]
-            b[i] = s
-        for i in range(n - 1, -1, -1):
-            s = b[i]
-            for j in range(i + 1, n):
-                s -= LU[i, j] * b[j]
-            b[i] = s / LU[i, i]
+    k = _numba_kernels()
+    lu_factor, lu_solve, solve_z, jac_total = (k["lu_factor"], k["lu_solve"], k["solve_z"],
+                                               k["jac_total"])
 
     @numba.njit(cache=False, error_model="numpy", boundscheck=False)
     def em(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, hz_code, hz_c, hj_code,
            hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c,
            hx_r, hx_c, hu_r, hu_c, x0, w, nu, umean, in_idx, a_ou, b_ou, st_idx, st_sig,
-           noise, dt, n_steps, theta, jac_every, keep, Xs, Us):  # pragma: no cover
+           noise, dt, n_steps, theta, jac_every, keep, Xs, Us, HLU, hpiv,
+           chord):  # pragma: no cover - compiled
         nx = x0.shape[0]
         n_in = in_idx.shape[0]
         n_st = st_idx.shape[0]
@@ -112,18 +66,13 @@ def _kernel() -> Any:
         eta = np.zeros(n_in)
         u = umean.copy()
         f = np.empty(nx)
-        nf = fx_r.shape[0] + fu_r.shape[0] + fz_r.shape[0]
-        fv = np.empty(nf)
-        nh = hx_r.shape[0] + hu_r.shape[0]
-        hv = np.empty(max(nh, 1))
+        fv = np.empty(fx_r.shape[0] + fu_r.shape[0] + fz_r.shape[0])
+        hv = np.empty(max(hx_r.shape[0] + hu_r.shape[0], 1))
         hz = np.empty(max(nz * nz, 1))
+        A = np.zeros((nx, nx))
+        B = np.zeros((nx, nu))
         LU = np.eye(nx)
         piv = np.zeros(nx, dtype=np.int64)
-        HLU = np.eye(max(nz, 1))
-        hpiv = np.zeros(max(nz, 1), dtype=np.int64)
-        have_hzinv = False
-        col = np.empty(max(nz, 1))
-        hres = np.empty(max(nz, 1))
         dW = np.zeros(nx)
         dx = np.empty(nx)
         slot = 0
@@ -143,72 +92,26 @@ def _kernel() -> Any:
             eta_new = a_ou * eta
             for j in range(n_in):
                 eta_new[j] += b_ou[j] * noise[k, n_st + j]
-            # the extended input at (x, u): z solved first
             for i in range(nu):
                 w[i] = u[i]
             if has_alg:
-                # chord iterations on the last factorised H_z (refreshed with J), then
-                # full Newton if they stall
-                err = np.inf
-                if have_hzinv:
-                    vm(h_code, h_c, x, w, hres)
-                    err = np.max(np.abs(hres))
-                    for _ in range(8):
-                        if err <= tol:
-                            break
-                        lu_solve(HLU, hpiv, hres)
-                        for i in range(nz):
-                            w[z_off + i] -= hres[i]
-                        vm(h_code, h_c, x, w, hres)
-                        errn = np.max(np.abs(hres))
-                        stalled = errn > 0.5 * err
-                        err = errn
-                        if stalled:
-                            break
-                if not err <= tol:
-                    it, err = newton(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, tol, maxit)
-                if not err <= tol:
-                    for i in range(nz):
-                        w[z_off + i] = z_start[i]
-                    it, err = newton(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, tol, maxit)
-                w[ok_idx] = 1.0 if err <= tol else 0.0
+                it, err = solve_z(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, ok_idx,
+                                  z_start, tol, maxit, HLU, hpiv, chord)
                 if not err <= tol:
                     n_fail += 1
             vm(rhs_code, rhs_c, x, w, f)
             if k % jac_every == 0:
                 vm(jac_code, jac_c, x, w, fv)
-                A = np.zeros((nx, nx))
-                m = 0
-                for e in range(fx_r.shape[0]):
-                    A[fx_r[e], fx_c[e]] = fv[m]
-                    m += 1
                 if has_alg:
-                    m += fu_r.shape[0]
-                    Fz = np.zeros((nx, nz))
-                    for e in range(fz_r.shape[0]):
-                        Fz[fz_r[e], fz_c[e]] = fv[m]
-                        m += 1
                     vm(hj_code, hj_c, x, w, hv)
                     vm(hz_code, hz_c, x, w, hz)
-                    Hx = np.zeros((nz, nx))
-                    for e in range(hx_r.shape[0]):
-                        Hx[hx_r[e], hx_c[e]] = hv[e]
-                    for i in range(nz):
-                        for j in range(nz):
-                            HLU[i, j] = hz[i * nz + j]
-                    have_hzinv = lu_factor(HLU, hpiv)
-                    if not have_hzinv:
+                    if not jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r,
+                                     hx_c, hu_r, hu_c, nx, nu, nz, A, B, HLU, hpiv, chord):
                         return k + 1, n_jac, n_fail + 1
-                    # A -= F_z H_z^-1 H_x, one column of H_x at a time
-                    for j in range(nx):
-                        for i in range(nz):
-                            col[i] = Hx[i, j]
-                        lu_solve(HLU, hpiv, col)
-                        for i in range(nx):
-                            acc = 0.0
-                            for m2 in range(nz):
-                                acc += Fz[i, m2] * col[m2]
-                            A[i, j] -= acc
+                else:
+                    A[:, :] = 0.0
+                    for e in range(fx_r.shape[0]):
+                        A[fx_r[e], fx_c[e]] = fv[e]
                 for i in range(nx):
                     for j in range(nx):
                         LU[i, j] = -theta * dt * A[i, j]
@@ -256,6 +159,7 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         hj_code, hj_c = fused.tapes["alg_jac"]
         w = alg.w.copy()
         nz, z_off, ok_idx, z_start = alg.nz, alg.z_off, alg.ok_idx, alg.z_start
+        HLU, hpiv, chord = alg.HLU.copy(), alg.hpiv.copy(), alg.chord.copy()
         from etadesign.fast.algebraic import NEWTON_MAXIT, NEWTON_TOL
         tol, maxit = NEWTON_TOL, NEWTON_MAXIT
     else:
@@ -268,6 +172,7 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         nz = z_off = ok_idx = 0
         z_start = np.zeros(0)
         tol, maxit = 0.0, 0
+        HLU, hpiv, chord = np.eye(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_)
     nkeep = int(np.sum(keep))
     Xs = np.empty((nkeep, fused.nx))
     Us = np.empty((nkeep, fused.nu))
@@ -278,7 +183,8 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         fused.nu, np.ascontiguousarray(umean, dtype=float), in_idx.astype(np.int64),
         a_ou.astype(float), b_ou.astype(float), st_idx.astype(np.int64),
         st_sig.astype(float), np.ascontiguousarray(noise, dtype=float), float(dt),
-        int(n_steps), float(theta), int(jac_every), keep.astype(np.bool_), Xs, Us)
+        int(n_steps), float(theta), int(jac_every), keep.astype(np.bool_), Xs, Us, HLU, hpiv,
+        chord)
     if alg is not None:
         alg.w[alg.z_off:alg.z_off + alg.nz] = w[alg.z_off:alg.z_off + alg.nz]
     return Xs, Us, int(failed), int(n_jac), int(n_fail)

@@ -158,10 +158,14 @@ def _agree(name: str, sc: Scenario, tol: float) -> None:
     ref = simulate(cl, sc, engine="python-control", **kw)
     assert fast.engine == "fast"
     lab = list(ref.output_labels)
-    for sig in ("v_2_d", "v_2_q", "P", "Q", "omega_coi", "omega_meas_2", "i_mag"):
+    # per unit: absolute; rad/s (omega_meas, ~377): relative -- scaled by max(1, peak)
+    for sig in ("v_2_d", "v_2_q", "P", "Q", "omega_coi", "omega_meas_2", "i_mag", "rho_2",
+                "mu_2", "mu_meas_2"):
         i = lab.index(sig)
-        assert np.max(np.abs(fast.outputs[i] - ref.outputs[i])) < tol, (name, sig)
-    assert np.max(np.abs(fast.states - ref.states)) < 10 * tol
+        scale = max(1.0, float(np.max(np.abs(ref.outputs[i]))))
+        assert np.max(np.abs(fast.outputs[i] - ref.outputs[i])) < tol * scale, (name, sig)
+    scale = np.maximum(1.0, np.max(np.abs(ref.states), axis=1))
+    assert np.max(np.abs(fast.states - ref.states).T / scale) < 10 * tol
 
 
 @pytest.mark.parametrize("study", list(SCENARIOS))

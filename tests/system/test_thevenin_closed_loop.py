@@ -35,7 +35,7 @@ def test_every_closed_loop_starts_at_an_exact_equilibrium(control, frame, estima
 
 def test_no_event_run_stays_at_equilibrium():
     cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
-    r = simulate(cl, Scenario(events=(), t_final=2.0), rtol=1e-9, atol=1e-11)
+    r = simulate(cl, Scenario(events=(), t_final=2.0), engine="fast", rtol=1e-9, atol=1e-11)
     drift = np.max(np.abs(r.states - cl.x0[:, None]))
     assert drift < 1e-8
     y = dict(zip(r.output_labels, r.outputs, strict=True))
