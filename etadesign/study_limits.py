@@ -104,7 +104,7 @@ def limits_table(rows: list[dict[str, Any]], t_mu: float = 5.0) -> list[str]:
     return lines
 
 
-def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "python-control",
+def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",
                    progress: bool = True,
                    i_max_values: tuple[float, ...] = (1.9, 2.0, 2.1, 2.2, 2.3, 2.4),
                    K_wu: float = 100.0) -> tuple[dict[str, Any], list[str], list[str]]:
