@@ -12,6 +12,7 @@ import numpy as np
 from etadesign.comparison import CONTROL_LABELS
 from etadesign.plotting import PAPER_STYLE
 from etadesign.studies import (
+    eta_estimator_sensitivity,
     fault_current_response,
     ibr_currents,
     paper_comparison,
@@ -108,12 +109,14 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
     currents = {c: fault_current_response(r) for c, r in fault.responses.items()
                 if c != "original"}
     sens = regfm_sensitivity()
+    est = eta_estimator_sensitivity()
     data = {
         "wscc9": {
             "load_step": [s.as_dict() for s in load.summaries],
             "fault": [s.as_dict() for s in fault.summaries],
             "fault_current_change": currents,
             "regfm_a1_m_p_sensitivity": sens,
+            "eta_estimator_sensitivity": est,
         },
         "paper_comparison": rows,
     }
@@ -139,7 +142,11 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
            "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
                f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
                f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" for s in sens)
-           + ".", ""]
+           + ".", "",
+           "η-control sensitivity to the controls' CF estimator (load step, 5 s, measured "
+           "μ@5s / Standard with the same estimator): " + "; ".join(
+               f"{s['estimator']}: μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}"
+               for s in est) + ".", ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
     from etadesign.study_rx import rx_section  # the R/X study (reuses the base load step)
     data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,

@@ -23,7 +23,7 @@ from etadesign.scenario import Fault, LoadStep, Scenario
 from etadesign.simulate import simulate
 
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
-           "paper_comparison", "StudyResult",
+           "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
            "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
            "current_limit_study"]
 
@@ -47,7 +47,8 @@ LIKELY_CAUSES = {
                 "(filters and limits unstated).",
     "eta": "governor, AGC, load model and the CF estimators of the published runs are "
            "unstated; the toolkit uses TGOV1, an integral AGC, constant-impedance loads and "
-           "an ideal 1 ms CF estimator.",
+           "an ideal 1 ms CF estimator (the estimator sensitivity run shows how the eta "
+           "ratios move with an SRF-PLL estimator).",
 }
 JUMP_CAUSE = ("exact variant: the algebraic voltage jumps at fault inception and clearing "
               "(the same for every current-source control, whose current is a state) dominate "
@@ -234,6 +235,28 @@ def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
         rows.append({"m_p": mp, "inertia_M_s": 20.0 / mp, "damping_D_pu": 1 / mp,
                      "mu_2_ratio_meas": s.mu_meas_h / std.mu_meas_h,
                      "mu_ratio_meas": s.mu_meas / std.mu_meas})
+    return rows
+
+
+def eta_estimator_sensitivity(estimators: Sequence[str] = ("filter", "pll"), *,
+                              t_final: float = 5.0, engine: str = "fast"
+                              ) -> list[dict[str, Any]]:
+    """mu@5s of eta-control on the load step for each CF estimator of the controls.
+
+    Standard and eta run with the same estimator (the derivative filter, or the
+    SRF-PLL-based estimator, :class:`~etadesign.ibr.IBRConfig` ``estimator``), and
+    eta's mu is normalised to that Standard run.  The published runs do not state
+    their estimator; this shows how much the eta ratios depend on it.
+    """
+    rows = []
+    for est in estimators:
+        cfg = {"estimator": est}
+        res = wscc9_study("load_step", ("standard", "eta"), t_final=t_final, engine=engine,
+                          configs={"standard": cfg, "eta": cfg})
+        std, eta = res.summaries
+        rows.append({"estimator": est, "mu_2_ratio_meas": eta.mu_meas_h / std.mu_meas_h,
+                     "mu_ratio_meas": eta.mu_meas / std.mu_meas,
+                     "mu_2_ratio_exact": eta.mu_h / std.mu_h, "mu_ratio_exact": eta.mu / std.mu})
     return rows
 
 

@@ -77,3 +77,16 @@ def test_current_limit_holds_and_eta_integrator_does_not_wind_up():
     assert row["time_limited_s"] > 0.1              # the limit is reached
     assert row["max_current_pu"] <= 1.9 + 1e-6
     assert row["max_i_eta_pu"] < 2.0                # bounded (it is ~0.6 pu unlimited)
+
+
+def test_eta_estimator_sensitivity(load_step):
+    """The filter row is the base study; a slower (SRF-PLL) estimator tracks eta less
+    exactly, so eta's measured mu at its own bus rises against Standard's."""
+    from etadesign.studies import eta_estimator_sensitivity
+
+    rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
+    base = {x.control: x for x in load_step.summaries}["eta"].ratios
+    assert rows["filter"]["mu_2_ratio_meas"] == pytest.approx(base["mu_meas_h"], rel=1e-6)
+    assert rows["filter"]["mu_ratio_meas"] == pytest.approx(base["mu_meas"], rel=1e-6)
+    assert rows["pll"]["mu_2_ratio_meas"] > 2 * rows["filter"]["mu_2_ratio_meas"]
+    assert all(0 < r[k] < 1 for r in rows.values() for k in r if k != "estimator")
