@@ -655,18 +655,11 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
             stats.success = False
             stats.message = (f"the algebraic equations had no solution at {n_fail} steps "
                              "(network collapse)")
-        Xs, Us, ts = Xs[:slot], Us[:slot], ts[:slot]
-        stats.n_steps = int(round((ts[-1] - t0) / dt)) if ts.size else 0
         stats.n_rhs, stats.n_jac = min(n_steps, failed if failed >= 0 else n_steps), n_jac
         stats.n_lu = n_jac
         fused.n_rhs += stats.n_rhs
         fused.n_jac += n_jac
-        n0 = fused.n_out
-        y = fused.out_many(Xs.T, Us.T)
-        stats.n_out = fused.n_out - n0
-        stats.wall_s = time.perf_counter() - start
-        return Trajectory(ts, Xs.T.copy(), y, Us.T.copy(), stats, list(fused.state_labels),
-                          list(fused.input_labels), list(fused.output_labels))
+        return _em_trajectory(fused, ts[:slot], Xs[:slot], Us[:slot], t0, dt, stats, start)
 
     eye = np.eye(fused.nx)
     lu = None
@@ -713,9 +706,14 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
                              f"dt = {dt:g} s)")
             break
         eta, u = eta_new, u_new
-    Xs, Us, ts = Xs[:slot], Us[:slot], ts[:slot]
-    stats.n_steps = int(round((ts[-1] - t0) / dt)) if ts.size else 0
     stats.n_rhs, stats.n_jac = fused.n_rhs - n_rhs0, fused.n_jac - n_jac0
+    return _em_trajectory(fused, ts[:slot], Xs[:slot], Us[:slot], t0, dt, stats, start)
+
+
+def _em_trajectory(fused: FusedSystem, ts: np.ndarray, Xs: np.ndarray, Us: np.ndarray,
+                   t0: float, dt: float, stats: IntegrationStats, start: float) -> Trajectory:
+    """The stored samples of a stochastic run, with their outputs, as a Trajectory."""
+    stats.n_steps = int(round((ts[-1] - t0) / dt)) if ts.size else 0
     n0 = fused.n_out
     y = fused.out_many(Xs.T, Us.T)
     stats.n_out = fused.n_out - n0
