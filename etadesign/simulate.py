@@ -143,15 +143,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             Y.append(yk)
             x = xk[:, -1].copy()
     finally:
-        if hasattr(cl.plant, "reset"):
-            cl.plant.reset()
-            if getattr(cl, "_fused", None) is not None:
-                cl._fused.refresh_parameters(reseed=True)
-        for blk, previous in reversed(cl.undo):
-            blk.set_parameters(**previous)
-        if cl.undo:
-            cl._fused = None
-        cl.undo = []
+        restore(cl)
     t = np.concatenate(T)
     xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
     labels = list(sys.output_labels)
@@ -173,6 +165,25 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     resp.frame = getattr(cl.plant, "frame", None)
     resp.omega_o = float(cl.plant.values["omega_o"])
     return resp
+
+
+def restore(cl: ClosedLoop, *fused) -> None:
+    """Undo what a run's events changed: the plant's network, changed block parameters.
+
+    A network plant gets its pre-event topology back and every compiled form of the
+    loop (``cl``'s own and the ``fused`` given) re-reads its parameters; parameters
+    changed by set-point events are restored (and ``cl``'s compiled form dropped).
+    """
+    if hasattr(cl.plant, "reset"):
+        cl.plant.reset()
+        forms = {id(f): f for f in (*fused, getattr(cl, "_fused", None)) if f is not None}
+        for f in forms.values():
+            f.refresh_parameters(reseed=True)
+    for blk, previous in reversed(cl.undo):
+        blk.set_parameters(**previous)
+    if cl.undo:
+        cl._fused = None
+    cl.undo = []
 
 
 def _segment_python_control(sys, tk, Uk, x, method, rtol, atol):

@@ -379,7 +379,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         If the plant cannot be compiled.
     """
     from etadesign.fast.integrate import IntegrationStats, _hermite
-    from etadesign.simulate import _derived, _output_rate
+    from etadesign.simulate import _derived, _output_rate, restore
 
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.01):
         raise ValueError(f"simulate_delayed: parameter 'dt' = {dt!r} is outside the accepted "
@@ -493,16 +493,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             if stop.stopped:
                 break
     finally:
-        if hasattr(cl.plant, "reset"):
-            cl.plant.reset()
-            for fz in {id(f): f for f in (fused, getattr(cl, "_fused", None))
-                       if f is not None}.values():
-                fz.refresh_parameters(reseed=True)
-        for blk, previous in reversed(cl.undo):
-            blk.set_parameters(**previous)
-        if cl.undo:
-            cl._fused = None
-        cl.undo = []
+        restore(cl, fused)
     t = np.concatenate(T_out)
     xs, us = np.hstack(X_out), np.hstack(U_out)
     ys_all = np.hstack(Y_out)               # the closed loop's outputs, then the sources z
@@ -535,13 +526,11 @@ def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.nda
              stats, stop: _Stop, rtol: float, atol: float, newton_tol: float,
              max_newton: int) -> tuple[np.ndarray, ...]:
     """Fixed steps over [t0, t1]; returns the step times, states, inputs and slopes."""
-    from etadesign.fast.integrate import _Newton
+    from etadesign.fast.integrate import _fixed_grid, _Newton
 
     nw = len(opened.links)
-    n = max(1, math.ceil((t1 - t0) / h_max - 1e-9))
-    h = (t1 - t0) / n
-    T = t0 + h * np.arange(n + 1)
-    T[-1] = t1
+    T, h = _fixed_grid(t0, t1, h_max)
+    n = T.size - 1
     Xs = np.empty((n + 1, fused.nx))
     Fs = np.empty((n + 1, fused.nx))
     Us = np.empty((n + 1, fused.nu))

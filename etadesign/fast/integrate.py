@@ -399,10 +399,8 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
                          "jacobian=True")
     stats = IntegrationStats(method=method)
     n_rhs0, n_jac0 = fused.n_rhs, fused.n_jac
-    n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
-    h = (t1 - t0) / n
-    T = t0 + h * np.arange(n + 1)
-    T[-1] = t1
+    T, h = _fixed_grid(t0, t1, dt)
+    n = T.size - 1
     Xs = np.empty((n + 1, fused.nx))
     Fs = np.empty((n + 1, fused.nx))
     newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats)
@@ -439,6 +437,15 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
         t_out = np.asarray(t_eval, dtype=float)
         X = _hermite(T, Xs, Fs, t_out).T
     return _trajectory(fused, t_out, X, ufun, stats, start)
+
+
+def _fixed_grid(t0: float, t1: float, h_max: float) -> tuple[np.ndarray, float]:
+    """The fewest equal steps of at most ``h_max`` over [t0, t1]: times and step."""
+    n = max(1, math.ceil((t1 - t0) / h_max - 1e-9))
+    h = (t1 - t0) / n
+    T = t0 + h * np.arange(n + 1)
+    T[-1] = t1
+    return T, h
 
 
 def _hermite(T: np.ndarray, X: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ import numpy as np
 import sympy as sp
 
 from blocks.ops import EPS2
+from etadesign.plants.network import V_BREAK
 
 __all__ = ["AlgebraicTrace", "network_trace"]
 
@@ -144,7 +145,7 @@ def network_trace(plant) -> AlgebraicTrace:
     kh = port_of[index[plant.h]] if plant.has_ibr else -1
     kl = port_of[index[plant.load_input_bus]]
     f_z, f_i, f_p = plant.zip_fractions
-    v_break = _v_break()
+    v_break = V_BREAK
 
     def rot(v: tuple) -> tuple:
         r = sp.sqrt(v[0] ** 2 + v[1] ** 2 + EPS2)
@@ -295,7 +296,3 @@ def network_trace(plant) -> AlgebraicTrace:
     return AlgebraicTrace(x=X, u=U, z=Z, p=P.symbols, ok=ok, f=f, g=y, h=h,
                           p_values=plant._fast_parameters, z_values=z_values)
 
-
-def _v_break() -> float:
-    from etadesign.plants.network import V_BREAK
-    return V_BREAK

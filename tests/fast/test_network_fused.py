@@ -117,18 +117,21 @@ def test_equal_after_every_kind_of_event():
 
 
 def test_unsolvable_network_is_flagged():
-    """A bolted fault at the IBR bus: no voltage-aligned solution; 'solvable' drops."""
+    """A bolted fault at the IBR bus (1e-8 pu) collapses its voltage below 1e-6 pu:
+    'solvable' drops in both evaluations."""
     cl, fs = _loop("eta")
     plant = cl.plant
     try:
-        plant.apply_fault(2, 0.0, 1e-6)
+        plant.apply_fault(2, 0.0, 1e-8)
         fs.refresh_parameters()
         y = dict(zip(fs.output_labels, fs.out(cl.x0, cl.u0), strict=True))
         y_ref = dict(zip(cl.sys.output_labels, cl.sys._out(0.0, cl.x0, cl.u0), strict=True))
-        assert y["solvable"] == y_ref["solvable"]
+        assert y["solvable"] == y_ref["solvable"] == 0.0
+        assert y["v_h_mag"] == pytest.approx(y_ref["v_h_mag"], rel=1e-6)
     finally:
         plant.reset()
         fs.refresh_parameters(reseed=True)
+    assert fs.out(cl.x0, cl.u0)[fs.index("solvable", "output")] == 1.0
 
 
 def test_compiled_euler_maruyama_on_the_network():
