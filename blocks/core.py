@@ -33,7 +33,8 @@ import control as ct
 import numpy as np
 import sympy as sp
 
-__all__ = ["Param", "BlockSpec", "Block", "Cx", "factory", "check_choice", "check_positive_int"]
+__all__ = ["Param", "BlockSpec", "Block", "Cx", "factory", "check_choice", "check_ordered",
+           "check_positive_int"]
 
 
 # --------------------------------------------------------------------------- parameters
@@ -124,6 +125,14 @@ def check_choice(owner: str, name: str, value: Any, choices: Sequence[Any]) -> A
     if value not in choices:
         raise ValueError(f"{owner}: option {name!r} = {value!r} is not one of {list(choices)}")
     return value
+
+
+def check_ordered(values: Mapping[str, Any], owner: str, low: str, high: str) -> None:
+    """Cross-parameter rule ``values[low] <= values[high]`` (limits, bounds)."""
+    lo, hi = values[low], values[high]
+    if lo > hi:
+        raise ValueError(f"{owner}: parameter {low!r} = {lo!r} exceeds {high!r} = {hi!r}; "
+                         f"accepted: {low} <= {high}")
 
 
 def check_positive_int(owner: str, name: str, value: Any, low: int = 1) -> int:
@@ -244,6 +253,9 @@ class BlockSpec:
     init: Callable[..., Mapping[str, Any]] | None = None
     description: str = ""
     constants: Mapping[str, Any] = field(default_factory=dict)
+    #: Cross-parameter rules the per-parameter ranges cannot express:
+    #: ``check(values, owner)`` raises ``ValueError`` naming the parameters.
+    check: Callable[[Mapping[str, Any], str], None] | None = None
 
     def __post_init__(self) -> None:
         names = list(self.states) + list(self.inputs)
@@ -267,6 +279,8 @@ class BlockSpec:
         out = {}
         for p in self.params:
             out[p.name] = p.validate(values.get(p.name, p.default), owner)
+        if self.check is not None:
+            self.check(out, owner)
         return out
 
     # -- tracing ------------------------------------------------------------

@@ -23,9 +23,10 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from blocks.core import BlockSpec, Param, factory
+from blocks.core import BlockSpec, Param, check_ordered, factory
 
-__all__ = ["ieee_t1_exciter", "exciter_values", "ieee_t1_setpoint"]
+__all__ = ["ieee_t1_exciter", "exciter_values", "ieee_t1_setpoint", "field_slope",
+           "k_e_lower_bound"]
 
 _POS = dict(low=0.0, low_open=True)
 
@@ -34,17 +35,71 @@ def _saturation(p: Any, e_fd: Any, exp: Any) -> Any:
     return p.A_sat * exp(p.B_sat * e_fd)
 
 
+def field_slope(values: Any, e_fd: float) -> float:
+    r"""Slope of the exciter's steady-state field characteristic at ``e_fd``.
+
+    :math:`g(E_{fd}) = (K_E + S_E(E_{fd}))E_{fd}` is the regulator output that holds
+    :math:`E_{fd}` at rest; its slope
+    :math:`g'(E_{fd}) = K_E + S_E(E_{fd})(1 + B E_{fd})` is the gain of the field's own
+    (open-regulator) equation :math:`T_E\dot E_{fd} = -g(E_{fd}) + V_R`.  ``values`` is a
+    mapping or an attribute namespace with ``K_E``, ``A_sat``, ``B_sat``.
+    """
+    get = values.__getitem__ if isinstance(values, Mapping) else values.__getattr__
+    if not math.isfinite(get("B_sat") * e_fd) or get("B_sat") * e_fd > 700.0:
+        return math.inf
+    return get("K_E") + get("A_sat") * math.exp(get("B_sat") * e_fd) * (1.0 + get("B_sat") * e_fd)
+
+
+def k_e_lower_bound(values: Mapping[str, float], e_fd: float) -> float:
+    r"""The smallest accepted :math:`K_E` for the operating field voltage ``e_fd``.
+
+    The steady state :math:`(K_E + S_E(E_{fd}))E_{fd} = V_R` is a regular, locally unique
+    root, and the field equation is stable at it, when :math:`g'(E_{fd}) > 0`
+    (:func:`field_slope`), i.e. :math:`K_E > -S_E(E_{fd})(1 + B E_{fd})`.  Below the bound the
+    initialisation has no such root (a self-excited field whose own loop is unstable at the
+    operating point): :func:`ieee_t1_setpoint` refuses it.
+    """
+    return -values["A_sat"] * math.exp(values["B_sat"] * e_fd) * (1.0 + values["B_sat"] * e_fd)
+
+
 def _solve_e_fd(p: Any, v_r: float) -> float:
-    """E_fd with (K_E + S_E(E_fd)) E_fd = V_R (Newton, monotone for K_E + S_E > 0)."""
-    e = v_r / max(p.K_E + p.A_sat, 1e-6)
-    for _ in range(100):
-        s = p.A_sat * math.exp(p.B_sat * e)
+    """E_fd with (K_E + S_E(E_fd)) E_fd = V_R (damped Newton).
+
+    The start is v_r/(K_E + A_sat) when that slope is not small; each step is limited to
+    1/B_sat (the exponential grows by at most e per step), so a small K_E + A_sat cannot
+    throw the iterate to where exp overflows.  A root that is not reached, or where the
+    slope of the characteristic is not positive, raises ``ValueError`` naming K_E.
+    """
+    slope0 = p.K_E + p.A_sat
+    cap = 1.0 / p.B_sat if p.B_sat > 0 else math.inf
+    e = v_r / slope0 if slope0 > 1e-3 else 0.0
+    if slope0 <= 1e-3 and p.B_sat > 0:
+        # a (nearly) self-excited field: start right of the root on the rising, convex branch
+        # of g(E) = (K_E + S_E(E)) E, from where Newton descends monotonically onto the root
+        e = cap
+
+        def g(z: float) -> float:
+            return (p.K_E + p.A_sat * math.exp(p.B_sat * z)) * z
+
+        while e * p.B_sat < 700.0 and not (g(e) >= v_r and field_slope(p, e) > 0):
+            e *= 2.0
+    f = math.inf
+    for _ in range(200):
+        s = p.A_sat * math.exp(min(p.B_sat * e, 700.0))
         f = (p.K_E + s) * e - v_r
         df = p.K_E + s + s * p.B_sat * e
-        step = f / df
+        step = f / df if df != 0 else math.copysign(cap, f)
+        step = max(-cap, min(cap, step))
         e -= step
         if abs(step) < 1e-15 * max(1.0, abs(e)):
             break
+    s = p.A_sat * math.exp(min(p.B_sat * e, 700.0))
+    f = (p.K_E + s) * e - v_r
+    if not (abs(f) <= 1e-10 * max(1.0, abs(v_r)) and field_slope(p, e) > 0):
+        raise ValueError(f"ieee_t1_exciter: parameter 'K_E' = {p.K_E!r} gives no steady state "
+                         f"with (K_E + S_E(E_fd)) E_fd = V_R = {v_r:.6g} on the rising branch "
+                         "of the field characteristic; accepted: K_E > -S_E(E_fd)(1 + B_sat "
+                         "E_fd) at the operating E_fd")
     return e
 
 
@@ -85,6 +140,7 @@ def _ieee_t1_spec() -> BlockSpec:
             Param("V_R_min", -1e9, "pu", "lower limit of V_R (example 7.1 gives none)"),
         ),
         dynamics=dynamics, output=output, init=init,
+        check=lambda values, owner: check_ordered(values, owner, "V_R_min", "V_R_max"),
     )
 
 
@@ -124,6 +180,14 @@ def ieee_t1_setpoint(e_fd: float, v_t: float, values: Mapping[str, float]) -> fl
     r"""Voltage set point that holds the field voltage ``e_fd`` at terminal voltage ``v_t``.
 
     :math:`V_{ref} = V_t + (K_E + S_E(E_{fd}))E_{fd}/K_A`.
+
+    Raises ``ValueError`` naming ``K_E`` when it is not above :func:`k_e_lower_bound` at
+    ``e_fd`` (no regular steady state to initialise to).
     """
+    if not field_slope(values, e_fd) > 0:
+        raise ValueError(f"ieee_t1_exciter: parameter 'K_E' = {values['K_E']!r} is outside the "
+                         f"accepted range ({k_e_lower_bound(values, e_fd):.6g}, inf) at the "
+                         f"operating field voltage E_fd = {e_fd:.6g} pu (K_E > -S_E(E_fd)(1 + "
+                         "B_sat E_fd): the field characteristic must rise at the steady state)")
     s_e = values["A_sat"] * math.exp(values["B_sat"] * e_fd)
     return v_t + (values["K_E"] + s_e) * e_fd / values["K_A"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from blocks.core import BlockSpec, Param, factory
+from blocks.core import BlockSpec, Param, check_ordered, factory
 
 __all__ = ["lag", "washout", "pi_controller"]
 
@@ -76,6 +76,7 @@ def _pi_spec() -> BlockSpec:
                 Param("y_max", 1e9, "-", "upper output limit")),
         dynamics=dynamics, output=output,
         init=lambda u, p: {"xi": 0.0},
+        check=lambda values, owner: check_ordered(values, owner, "y_min", "y_max"),
     )
 
 

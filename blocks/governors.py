@@ -45,7 +45,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from blocks.core import BlockSpec, Param, check_positive_int, factory
+from blocks.core import BlockSpec, Param, check_ordered, check_positive_int, factory
 
 __all__ = ["tgov1", "agc", "tgov1_values", "TGOV1_TYPICAL", "AGC_T_I"]
 
@@ -86,6 +86,7 @@ def _tgov1_spec() -> BlockSpec:
             Param("D_t", 0.0, "pu/pu", "turbine damping, pu power per pu speed", low=0.0),
         ),
         dynamics=dynamics, output=output, init=init,
+        check=lambda values, owner: check_ordered(values, owner, "V_min", "V_max"),
     )
 
 
@@ -161,8 +162,23 @@ def _agc_spec(n_units: int = 2) -> BlockSpec:
         name="agc", states=("z",), inputs=("omega_coi",),
         outputs=tuple(f"dP_ref_{j}" for j in range(1, n + 1)) + ("z", "ace"),
         params=tuple(params), dynamics=dynamics, output=output,
-        init=lambda u, p: {"z": 0.0},
+        init=lambda u, p: {"z": 0.0}, check=_check_participation,
     )
+
+
+#: Tolerance on the sum of the AGC participation factors (they must sum to one).
+AGC_PARTICIPATION_TOL = 1e-9
+
+
+def _check_participation(values: Mapping[str, Any], owner: str) -> None:
+    """The participation factors share the whole correction: sum_j alpha_j = 1."""
+    alphas = {k: v for k, v in values.items() if k.startswith("alpha_")}
+    total = sum(alphas.values())
+    if abs(total - 1.0) > AGC_PARTICIPATION_TOL:
+        raise ValueError(f"{owner}: parameters {sorted(alphas)} = "
+                         f"{[alphas[k] for k in sorted(alphas)]} sum to {total!r}; accepted: "
+                         f"participation factors >= 0 summing to 1 (within "
+                         f"{AGC_PARTICIPATION_TOL:g})")
 
 
 @factory(_agc_spec, options={"n_units": 2})
@@ -181,6 +197,8 @@ def agc():
     (:math:`\Delta\omega \approx -(\Delta P_L - z)/B`), :math:`z` closes on a load change
     :math:`\Delta P_L` as :math:`1/(1 + sT_I)`: ``T_I`` is the secondary-control time
     constant.  The start value is :math:`z = 0` (the set points carry the operating point).
+    The participation factors must sum to one (each unit takes its share of the whole
+    correction, so the frequency returns to ``omega_ref``; checked on construction).
     Option ``n_units``: number of governed units.  Values: module docstring.
 
     ::

@@ -130,6 +130,7 @@ def _two_axis_spec() -> BlockSpec:
             _RS, _WS,
         ),
         dynamics=dynamics, output=output,
+        check=lambda values, owner: check_machine_values(values, owner),  # defined below
     )
 
 
@@ -207,6 +208,7 @@ def _classical_spec() -> BlockSpec:
                 Param("E", 1.0, "pu", "internal EMF magnitude |E'| (constant)", **_POS),
                 _RS, _WS),
         dynamics=dynamics, output=output,
+        check=lambda values, owner: check_machine_values(values, owner),  # defined below
     )
 
 
@@ -253,15 +255,19 @@ def machine_values(data: Any, model: str = "two-axis") -> dict[str, float]:
 def check_machine_values(values: Mapping[str, float], owner: str) -> None:
     """Cross-parameter checks the per-parameter ranges cannot express.
 
-    Requires :math:`x_d \\ge x'_d` and :math:`x_q \\ge x'_q` (a transient reactance above
-    the synchronous one would make the field and q-axis time constants negative
-    resistances).
+    Requires :math:`x_d \\ge x'_d \\ge x''_d` and :math:`x_q \\ge x'_q \\ge x''_q` for the
+    reactances present (``x_d``, ``x_d_prime``, ``x_d_double_prime`` and the q-axis ones): a
+    transient reactance above the synchronous one makes the field (or q-axis) winding a
+    negative resistance, :math:`(x_d - x'_d) I_d` driving :math:`E'_q` the wrong way.  The
+    machine blocks run this check whenever their parameters are resolved.
     """
     for ax in ("d", "q"):
-        full, tr = values.get(f"x_{ax}"), values.get(f"x_{ax}_prime")
-        if full is not None and tr is not None and tr > full:
-            raise ValueError(f"{owner}: parameter 'x_{ax}_prime' = {tr!r} exceeds 'x_{ax}' = "
-                             f"{full!r}; accepted: x_{ax}_prime <= x_{ax}")
+        chain = [n for n in (f"x_{ax}", f"x_{ax}_prime", f"x_{ax}_double_prime")
+                 if values.get(n) is not None]
+        for big, small in zip(chain, chain[1:], strict=False):
+            if values[small] > values[big]:
+                raise ValueError(f"{owner}: parameter {small!r} = {values[small]!r} exceeds "
+                                 f"{big!r} = {values[big]!r}; accepted: {small} <= {big}")
 
 
 def two_axis_initial_conditions(values: Mapping[str, float], v: complex,

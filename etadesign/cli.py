@@ -1,40 +1,152 @@
-"""The ``etadesign`` command."""
+"""The ``etadesign`` command.
+
+Commands: ``report`` (the design report), ``simulate`` (a network case through events),
+``powerflow`` (Newton-Raphson power flow) and ``verify`` (the symbolic checks).
+
+A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
+generator the case does not have, an output folder that cannot be written) is reported on
+one line, ``etadesign <command>: error: ...``, with exit code 2, before any model is built;
+a run that fails (the network loses its solution) exits with code 1 and one line.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import tempfile
+from pathlib import Path
+from typing import Any, NoReturn
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 
-def _report(args: argparse.Namespace) -> int:
-    from etadesign.report import write_report
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        one_line = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {one_line} (see {self.prog} --help)\n")
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after every option's help (not for a required option or a default of
+    None, which the help text explains); descriptions kept as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.required or action.default is None:
+            return action.help or ""
+        return super()._get_help_string(action)
+
+
+# --------------------------------------------------------------------------- argument types
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf) s")
+    return v
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range [0, inf) s")
+    return v
+
+
+def _delays_ms(text: str) -> tuple[float, ...]:
+    """``--taus``: comma-separated delays in ms, each finite and >= 0 (returned in s)."""
+    items = [item.strip() for item in text.split(",")]
+    if not items or any(not item for item in items):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected delays in ms separated by commas, "
+                                         "e.g. 0,5,10")
+    out = []
+    for item in items:
+        try:
+            v = float(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{item!r} in {text!r} is not a number (ms)") \
+                from None
+        if not (math.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"{item!r} in {text!r} is outside the accepted "
+                                             "range [0, inf) ms")
+        out.append(v * 1e-3)
+    return tuple(out)
+
+
+def _prepare_out(parser: argparse.ArgumentParser, out: str, files: str) -> Path:
+    """Create the output folder and prove it writable, before any work."""
+    if not isinstance(out, str) or not out.strip():
+        parser.error(f"argument --out: {out!r} is not a folder name; accepted: a writable "
+                     f"folder (it receives {files})")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        parser.error(f"argument --out: {out!r} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        parser.error(f"argument --out: cannot write to {out!r} ({err.strerror or err})")
+    return path
+
+
+def _user_error(parser: argparse.ArgumentParser, err: Exception, where: str = "") -> NoReturn:
+    parser.error(f"{where}{err}")
+
+
+# --------------------------------------------------------------------------- commands
+def _report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from etadesign.scenario import load_step_scenario
+
+    try:        # the report's load step (both cases) must lie inside the horizon
+        load_step_scenario(t_final=args.tf)
+    except ValueError as err:
+        parser.error(f"argument --tf: {args.tf:g} s is too short for the report's load step "
+                     f"({err})")
+    if args.t_mu > args.tf:
+        parser.error(f"argument --t-mu: {args.t_mu:g} s is beyond the horizon --tf = "
+                     f"{args.tf:g} s; accepted: 0 <= t_mu <= tf")
+    out = _prepare_out(parser, args.out, "report.md, report.html, report.json, figures")
+
+    from etadesign.report import _markdown, write_report
 
     kw = {}
-    if args.taus:
-        kw["taus"] = tuple(float(t) * 1e-3 for t in args.taus.split(","))
-    data = write_report(args.out, case=args.case, t_final=args.tf, t_mu=args.t_mu,
+    if args.taus is not None:
+        kw["taus"] = args.taus
+    data = write_report(out, case=args.case, t_final=args.tf, t_mu=args.t_mu,
                         analysis=not args.no_analysis, progress=not args.quiet, **kw)
-    from etadesign.report import _markdown
     print(_markdown(data["comparison"], args.t_mu))
     print(f"\nreport written to {args.out}/ (report.md, report.html, report.json, "
           f"{', '.join(data['figures'])}, comparison.csv)")
     return 0
 
 
-def _powerflow(args: argparse.Namespace) -> int:
+#: Newton-Raphson tolerance of ``etadesign powerflow`` (pu mismatch).
+POWERFLOW_TOL = 1e-10
+
+
+def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     import json
 
     from etadesign.cases import wscc9
     from etadesign.network import power_flow_to_dict, solve_power_flow
 
-    if args.case != "wscc9":
-        raise SystemExit(f"etadesign powerflow: unknown case {args.case!r}; accepted: wscc9")
-    res = power_flow_to_dict(solve_power_flow(wscc9(original=args.original)))
+    result = solve_power_flow(wscc9(original=args.original), tol=POWERFLOW_TOL)
+    res = power_flow_to_dict(result)
+    res["method"] = "newton-raphson"
+    res["tolerance_pu"] = POWERFLOW_TOL
     if args.json:
         print(json.dumps(res, indent=2))
     else:
+        print(f"{res['case']}: Newton-Raphson converged in {res['iterations']} iteration(s), "
+              f"max mismatch {res['max_mismatch_pu']:.3g} pu (tolerance {POWERFLOW_TOL:g} pu)")
         for b in res["buses"]:
             print(f"bus {b['bus']}: |V| = {b['vm_pu']:.4f} pu, angle = {b['va_deg']:8.3f} deg")
         for g in res["generators"]:
@@ -42,95 +154,195 @@ def _powerflow(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate(args: argparse.Namespace) -> int:
+def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     import json
 
-    from etadesign.export import write_result_csv
+    from etadesign.cases import wscc9
+    from etadesign.scenario import (
+        Scenario,
+        SetpointChange,
+        check_events_against_case,
+        parse_event,
+    )
+
+    # ---- everything the user gave, checked before any model is built
+    control = "none" if args.original else args.control
+    specs = args.event or []
+    events = []
+    for spec in specs:
+        try:
+            events += parse_event(spec)
+        except (ValueError, TypeError) as err:
+            _user_error(parser, err, f"argument --event {spec!r}: ")
+    case = wscc9(original=args.original)
+    try:
+        check_events_against_case(events, case)
+    except ValueError as err:
+        _user_error(parser, err, "argument --event: ")
+    if control == "none" and any(isinstance(ev, SetpointChange) for ev in events):
+        parser.error("argument --event: setpoint events act on the IBR's blocks; the "
+                     "--original system has no IBR")
+    try:
+        scenario = Scenario(events=events, t_final=args.tf, name="cli")
+    except (ValueError, TypeError) as err:
+        _user_error(parser, err, "argument --event/--tf: ")
+    out = _prepare_out(parser, args.out, "result.csv, run.json")
+
+    from etadesign.export import column_units, result_columns, write_columns_csv
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.plants import wscc9_plant
-    from etadesign.scenario import Scenario, parse_event
-    from etadesign.simulate import simulate
+    from etadesign.simulate import SimulationError, simulate
 
-    if args.case != "wscc9":
-        raise SystemExit(f"etadesign simulate: unknown case {args.case!r}; accepted: wscc9")
-    control = "none" if args.original else args.control
-    plant = wscc9_plant(original=args.original,
-                        control_source="voltage" if control == "regfm_a1" else "current",
-                        machine=args.machine, exciters=False if args.no_exciters else None,
-                        governors=not args.no_governors, agc=False if args.no_agc else None,
-                        frame=args.frame)
-    cl = build_closed_loop(plant, IBRConfig(control=control))
-    events = [ev for spec in (args.event or []) for ev in parse_event(spec)]
-    resp = simulate(cl, Scenario(events=events, t_final=args.tf, name="cli"),
-                    engine=args.engine)
-    out = write_result_csv(resp, f"{args.out}/result.csv")
-    meta = {"case": "wscc9", "original": args.original, "control": control,
-            "machine": args.machine, "exciters": not args.no_exciters,
-            "governors": not args.no_governors, "agc": not args.no_agc,
-            "frame": args.frame, "events": resp.events, "t_final_s": args.tf,
-            "engine": resp.engine, "solver": resp.method, "wall_time_s": resp.wall_time,
-            "equilibrium_residual": cl.residual}
-    (out.parent / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+    try:
+        plant = wscc9_plant(original=args.original,
+                            control_source="voltage" if control == "regfm_a1" else "current",
+                            machine=args.machine, exciters=False if args.no_exciters else None,
+                            governors=not args.no_governors,
+                            agc=False if args.no_agc else None, frame=args.frame)
+        cl = build_closed_loop(plant, IBRConfig(control=control))
+        blocks = {s.name: s for s in cl.sys.syslist if hasattr(s, "set_parameters")}
+        for ev in events:        # set-point events: block and values checked before the run
+            if isinstance(ev, SetpointChange):
+                if ev.block not in blocks:
+                    raise ValueError(f"setpoint: no block {ev.block!r} with parameters; "
+                                     f"accepted: {sorted(blocks)}")
+                blk = blocks[ev.block]
+                blk.spec.resolve({**blk.values, **dict(ev.values)}, owner=blk.name)
+    except (ValueError, TypeError) as err:
+        _user_error(parser, err)
+    try:
+        resp = simulate(cl, scenario, engine=args.engine)
+    except SimulationError as err:
+        print(f"{parser.prog}: the run failed: {' '.join(str(err).split())}", file=sys.stderr)
+        return 1
+    cols = result_columns(resp)
+    csv_path = write_columns_csv(cols, out / "result.csv")
+    t_end = float(resp.time[-1])
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
-    print(f"{control} on wscc9 ({args.machine}), {len(events)} event(s), {args.tf:g} s: "
-          f"mu = {y['mu'][-1]:.4g} (exact), {y.get('mu_meas', [float('nan')])[-1]:.4g} "
-          f"(measured); {resp.wall_time:.1f} s wall; written {out}")
+    mu_exact = float(y["mu"][-1])
+    mu_meas = float(y["mu_meas"][-1]) if "mu_meas" in y else None
+    meta: dict[str, Any] = {
+        "case": "wscc9", "original": args.original, "control": control,
+        "machine": args.machine, "exciters": not args.no_exciters,
+        "governors": not args.no_governors, "agc": not args.no_agc,
+        "frame": args.frame, "events": resp.events, "t_final_s": args.tf,
+        "engine": resp.engine, "solver": resp.method, "wall_time_s": resp.wall_time,
+        "equilibrium_residual": cl.residual,
+        "columns": column_units(cols),
+        "mu_time_s": t_end, "mu_exact": mu_exact, "mu_measured": mu_meas,
+    }
+    figure = None
+    if args.plot:
+        from etadesign.export import save_result_figure
+
+        figure = save_result_figure(cols, out / "result.png",
+                                    title=f"{control} on wscc9 ({args.machine})")
+        meta["figure"] = figure.name
+    (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
+    measured = f", {mu_meas:.4g} (measured)" if mu_meas is not None else ""
+    print(f"{control} on wscc9 ({args.machine}), {len(events)} event(s), {t_end:g} s: "
+          f"mu = {mu_exact:.4g} (exact){measured}; {resp.wall_time:.1f} s wall; written "
+          f"{csv_path}" + (f", {figure}" if figure else ""))
     return 0
 
 
+# --------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``etadesign`` command (``verify`` is dispatched first)."""
+    from etadesign import __version__
+
+    parser = _Parser(prog="etadesign", description=__doc__, formatter_class=_Formatter)
+    parser.add_argument("--version", action="version", version=f"etadesign {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="{report,simulate,powerflow,verify}")
+    fmt = {"formatter_class": _Formatter}
+
+    rep = sub.add_parser("report", help="run the design study and write the report", **fmt,
+                         description="Run the design study and write the report files.")
+    rep.add_argument("--case", default="thevenin", choices=["thevenin", "wscc9"],
+                     help="plant: the Thevenin equivalent or the full WSCC 9-bus network")
+    rep.add_argument("--out", default="report", help="output folder (created)")
+    rep.add_argument("--tf", type=_positive_float, default=30.0,
+                     help="simulation horizon (s), after the load step at 1 s")
+    rep.add_argument("--t-mu", type=_nonnegative_float, default=5.0,
+                     help="time at which mu is read (s), at most --tf")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    rep.add_argument("--no-analysis", action="store_true",
+                     help="only the time-domain comparison (no modes, margins, delay-gain map)")
+    rep.add_argument("--taus", type=_delays_ms, default=None, metavar="MS,MS,...",
+                     help="delays of the delay-gain map in ms, comma-separated, each >= 0 "
+                          "(default: 0,5,10,20,50,100)")
+    rep.set_defaults(func=_report, command_parser=rep)
+
+    pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case", **fmt,
+                        description="Newton-Raphson power flow: bus voltages, generator "
+                                    "outputs, the iterations and the final mismatch.")
+    pf.add_argument("--case", default="wscc9", choices=["wscc9"], help="network case")
+    pf.add_argument("--original", action="store_true",
+                    help="the all-machine original system (G2 instead of the IBR)")
+    pf.add_argument("--json", action="store_true",
+                    help="print JSON (buses, generators, branches, iterations, "
+                         "max_mismatch_pu, tolerance_pu)")
+    pf.set_defaults(func=_powerflow, command_parser=pf)
+
+    sim = sub.add_parser("simulate", help="simulate a network case through events", **fmt,
+                         description="Simulate a network case through events; writes "
+                                     "DIR/result.csv, DIR/run.json (and DIR/result.png with "
+                                     "--plot).")
+    sim.add_argument("--case", default="wscc9", choices=["wscc9"], help="network case")
+    sim.add_argument("--original", action="store_true",
+                     help="the all-machine original system (no IBR)")
+    sim.add_argument("--machine", default="two-axis", choices=["classical", "two-axis"],
+                     help="synchronous-machine model")
+    sim.add_argument("--no-exciters", action="store_true", help="no IEEE Type-1 exciters")
+    sim.add_argument("--no-governors", action="store_true", help="no TGOV1 governors")
+    sim.add_argument("--no-agc", action="store_true", help="no AGC")
+    sim.add_argument("--control", default="eta", choices=["standard", "regfm_a1", "eta"],
+                     help="IBR control (ignored with --original)")
+    sim.add_argument("--frame", default="voltage", choices=["voltage", "fixed"],
+                     help="IBR synchronisation frame (ideal PLL, or fixed at the initial angle)")
+    sim.add_argument("--event", action="append", metavar="SPEC", nargs="+",
+                     help="events (repeatable): load:bus=5,scale=1.2,t=1 | "
+                          "load:bus=5,dp=0.504,dq=0,t=1 | fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2 "
+                          "(r, x >= 0 pu) | trip:branch=5-7,t=1 | trip:gen=G3,t=1 (gen=IBR: the "
+                          "IBR) | setpoint:block=vpi,v_ref=1.03,t=1 (any parameter of a block of "
+                          "the IBR's closed loop: droop, vpi, eta, limiter, inner, ...); times in "
+                          "s, before --tf (default: no event)")
+    sim.add_argument("--tf", type=_positive_float, default=30.0, help="final time (s)")
+    sim.add_argument("--engine", default="fast", choices=["fast", "python-control"],
+                     help="compiled engine or python-control's reference")
+    sim.add_argument("--plot", action="store_true",
+                     help="also write DIR/result.png (bus voltages, machine speeds, IBR and "
+                          "machine powers, mu)")
+    sim.add_argument("--out", required=True, metavar="DIR",
+                     help="output folder (result.csv, run.json)")
+    sim.set_defaults(func=_simulate, command_parser=sim)
+
+    sub.add_parser("verify", help="symbolic verification of the derivations "
+                   "(etadesign verify [--json FILE])", **fmt)
+    return parser
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``etadesign`` console command."""
+    """Entry point of the ``etadesign`` console command.
+
+    Returns the exit code (0 success, 1 a run that failed); a user mistake exits with code 2
+    and one line on stderr (``SystemExit``).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["verify"]:
         from etadesign.symbolic import verify_main
 
         return verify_main(argv[1:])
-    parser = argparse.ArgumentParser(prog="etadesign", description=__doc__)
-    sub = parser.add_subparsers(dest="command")
-    rep = sub.add_parser("report", help="run the design study and write the report")
-    rep.add_argument("--case", default="thevenin", choices=["thevenin", "wscc9"])
-    rep.add_argument("--out", default="report", help="output folder (default: report)")
-    rep.add_argument("--tf", type=float, default=30.0, help="simulation horizon (s)")
-    rep.add_argument("--t-mu", type=float, default=5.0, help="time at which mu is read (s)")
-    rep.add_argument("--quiet", action="store_true", help="no progress bar")
-    rep.add_argument("--no-analysis", action="store_true",
-                     help="only the time-domain comparison (no modes, margins, delay-gain map)")
-    rep.add_argument("--taus", default=None,
-                     help="delays of the delay-gain map in ms, comma-separated "
-                          "(default 0,5,10,20,50,100)")
-    rep.set_defaults(func=_report)
-    pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case")
-    pf.add_argument("--case", default="wscc9")
-    pf.add_argument("--original", action="store_true", help="the all-machine original system")
-    pf.add_argument("--json", action="store_true", help="print JSON")
-    pf.set_defaults(func=_powerflow)
-    sim = sub.add_parser("simulate", help="simulate a network case through events")
-    sim.add_argument("--case", default="wscc9")
-    sim.add_argument("--original", action="store_true", help="the all-machine original system")
-    sim.add_argument("--machine", default="two-axis", choices=["classical", "two-axis"])
-    sim.add_argument("--no-exciters", action="store_true")
-    sim.add_argument("--no-governors", action="store_true")
-    sim.add_argument("--no-agc", action="store_true")
-    sim.add_argument("--control", default="eta", choices=["standard", "regfm_a1", "eta"])
-    sim.add_argument("--frame", default="voltage", choices=["voltage", "fixed"],
-                     help="IBR synchronisation frame (ideal PLL, or fixed at the initial angle)")
-    sim.add_argument("--event", action="append", metavar="SPEC", nargs="+",
-                     help="load:bus=5,scale=1.2,t=1 | load:bus=5,dp=0.504,t=1 | "
-                          "fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2 | trip:branch=5-7,t=1 | "
-                          "trip:gen=G3,t=1")
-    sim.add_argument("--tf", type=float, default=30.0, help="final time (s)")
-    sim.add_argument("--engine", default="fast", choices=["fast", "python-control"],
-                     help="compiled engine (default) or python-control's reference")
-    sim.add_argument("--out", required=True, help="output folder (result.csv, run.json)")
-    sim.set_defaults(func=_simulate)
-    sub.add_parser("verify", help="symbolic verification of the derivations "
-                   "(etadesign verify [--json FILE])")
+    parser = build_parser()
+    if not argv:
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
+    if args.command is None:
+        parser.error("give a command: report, simulate, powerflow or verify")
     if getattr(args, "event", None):
         args.event = [spec for group in args.event for spec in group]
-    if args.command is None:
-        args = parser.parse_args(["report", *argv])
-    return args.func(args)
+    return args.func(args, args.command_parser)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ current-source assemblies (network frame ``_net``, control frame ``_c``)::
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,7 @@ import control as ct
 import numpy as np
 
 from blocks.converter import inner_current_loop
-from blocks.core import check_choice
+from blocks.core import check_choice, check_positive_int
 from blocks.estimators import cf_filter, cf_meter_bank, cf_pll
 from blocks.eta import eta_control
 from blocks.limiter import circle_limiter
@@ -89,10 +90,26 @@ class IBRConfig:
         check_choice("IBRConfig", "control", self.control, CONTROLS)
         check_choice("IBRConfig", "estimator", self.estimator, ESTIMATORS)
         check_choice("IBRConfig", "backcalc", self.backcalc, ("eta", "reference"))
-        if not (isinstance(self.delay, (int, float)) and np.isfinite(self.delay)
-                and self.delay >= 0):
-            raise ValueError(f"IBRConfig: parameter 'delay' = {self.delay!r} is outside the "
+        d = self.delay
+        if isinstance(d, (bool, np.bool_)) or not isinstance(d, numbers.Real):
+            raise TypeError(f"IBRConfig: parameter 'delay' = {d!r} has type {type(d).__name__}; "
+                            "expected a real number in the accepted range [0, inf) s")
+        if not (np.isfinite(d) and d >= 0):
+            raise ValueError(f"IBRConfig: parameter 'delay' = {d!r} is outside the "
                              "accepted range [0, inf) s")
+        self.delay = float(d)
+        self.delay_order = check_positive_int("IBRConfig", "delay_order", self.delay_order)
+        for name in ("droop", "vpi", "eta", "eta_options", "limiter", "inner",
+                     "estimator_params", "regfm"):
+            v = getattr(self, name)
+            if not isinstance(v, Mapping):
+                raise TypeError(f"IBRConfig: parameter {name!r} = {v!r} has type "
+                                f"{type(v).__name__}; expected a mapping of parameter names to "
+                                "values (e.g. {'R': 0.05})")
+            bad = [k for k in v if not isinstance(k, str)]
+            if bad:
+                raise TypeError(f"IBRConfig: parameter {name!r} has key(s) {bad}; expected "
+                                "parameter names (str)")
 
 
 @dataclass
@@ -221,6 +238,13 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     if plant.source != want:
         raise ValueError(f"build_closed_loop: control {cfg.control!r} needs a plant with "
                          f"source={want!r}, got {plant.source!r}")
+    if cfg.control in ("standard", "eta"):
+        # the limiter must pass the operating-point current, or no equilibrium exists
+        lim_values = circle_limiter.spec(backcalc=cfg.backcalc).resolve(cfg.limiter,
+                                                                        owner="limiter")
+        _check_current_limit("limiter", "i_max", lim_values["i_max"], op.i)
+    elif cfg.control == "regfm_a1" and "I_max" in getattr(plant, "values", {}):
+        _check_current_limit("plant", "I_max", plant.values["I_max"], op.i)
     systems = [plant]
     conn: list[list[str]] = []
     labels = list(plant.output_labels)
@@ -361,6 +385,16 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
         seed = {"inner_i_d": op.i.real, "inner_i_q": op.i.imag}
     initialise(cl, seed)
     return cl
+
+
+def _check_current_limit(owner: str, name: str, limit: float, i_op: complex) -> None:
+    """Refuse a current limit below the operating-point current |i| of the power flow."""
+    i_mag = abs(complex(i_op))
+    if limit < i_mag:
+        raise ValueError(f"build_closed_loop: {owner} parameter {name!r} = {limit!r} pu is "
+                         f"below the operating-point current |i| = {i_mag:.6g} pu; accepted: "
+                         f"{name} >= {i_mag:.6g} pu (no equilibrium exists with the current "
+                         "limited at the operating point)")
 
 
 def _zero_source():

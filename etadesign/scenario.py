@@ -12,6 +12,7 @@ solver.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -19,7 +20,8 @@ from typing import Any, Protocol
 import numpy as np
 
 __all__ = ["Event", "LoadStep", "LoadChange", "Fault", "FaultClear", "BranchTrip",
-           "GeneratorTrip", "SetpointChange", "Scenario", "load_step_scenario", "parse_event"]
+           "GeneratorTrip", "SetpointChange", "Scenario", "load_step_scenario", "parse_event",
+           "EVENT_KEYS", "check_events_against_case"]
 
 
 class Event(Protocol):
@@ -32,11 +34,30 @@ class Event(Protocol):
     def describe(self) -> str: ...
 
 
+def _is_real(v: Any) -> bool:
+    """A real number (Python or numpy), not a bool."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 def _check_time(owner: str, t: float) -> float:
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+    if not _is_real(t):
+        raise TypeError(f"{owner}: parameter 't' = {t!r} has type {type(t).__name__}; "
+                        "expected a real number in [0, inf) s")
+    if not math.isfinite(t) or t < 0:
         raise ValueError(f"{owner}: parameter 't' = {t!r} is outside the accepted range "
                          "[0, inf) s")
     return float(t)
+
+
+def _check_bus(owner: str, name: str, bus: Any) -> int:
+    """A bus number: a positive integer (Python or numpy), not a bool or a float."""
+    if isinstance(bus, (bool, np.bool_)) or not isinstance(bus, numbers.Integral):
+        raise TypeError(f"{owner}: parameter {name!r} = {bus!r} has type "
+                        f"{type(bus).__name__}; expected a bus number (an integer >= 1)")
+    if bus < 1:
+        raise ValueError(f"{owner}: parameter {name!r} = {bus!r} is outside the accepted range "
+                         "[1, inf) (a bus number)")
+    return int(bus)
 
 
 @dataclass(frozen=True)
@@ -60,10 +81,7 @@ class LoadStep:
     def __post_init__(self) -> None:
         _check_time("LoadStep", self.t)
         for name in ("dP", "dQ"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"LoadStep: parameter {name!r} = {v!r} must be a finite number "
-                                 "(pu)")
+            _finite("LoadStep", name, getattr(self, name))
 
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         op = cl.plant.operating_point
@@ -131,9 +149,11 @@ def _need(cl: Any, method: str, what: str) -> Any:
 
 
 def _finite(owner: str, name: str, v: Any, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-            or (positive and v <= 0):
-        rng = "(0, inf)" if positive else "a finite number"
+    rng = "(0, inf)" if positive else "a finite number"
+    if not _is_real(v):
+        raise TypeError(f"{owner}: parameter {name!r} = {v!r} has type {type(v).__name__}; "
+                        f"expected a real number ({rng})")
+    if not math.isfinite(v) or (positive and v <= 0):
         raise ValueError(f"{owner}: parameter {name!r} = {v!r}; accepted: {rng}")
     return float(v)
 
@@ -155,6 +175,7 @@ class LoadChange:
 
     def __post_init__(self) -> None:
         _check_time("LoadChange", self.t)
+        _check_bus("LoadChange", "bus", self.bus)
         if self.scale is None and self.dp is None and self.dq is None:
             raise ValueError("LoadChange: give 'scale' or 'dp'/'dq'")
         if self.scale is not None:
@@ -186,6 +207,10 @@ class FaultClear:
     t: float
     bus: int
 
+    def __post_init__(self) -> None:
+        _check_time("FaultClear", self.t)
+        _check_bus("FaultClear", "bus", self.bus)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         _need(cl, "clear_fault", "FaultClear")(self.bus)
         return u
@@ -196,7 +221,13 @@ class FaultClear:
 
 @dataclass(frozen=True)
 class Fault:
-    """Three-phase fault at a bus through an impedance r + jx, cleared at ``clear``."""
+    """Three-phase fault at a bus through an impedance r + jx, cleared at ``clear``.
+
+    The fault impedance is a resistance and an inductive reactance, r >= 0 and x >= 0 pu,
+    not both zero (a bolted fault takes a small value).  A capacitive "fault" (x < 0) is a
+    series-resonant shunt that can raise the bus voltage above its pre-fault value; it is
+    refused.
+    """
 
     t: float
     bus: int
@@ -206,11 +237,17 @@ class Fault:
 
     def __post_init__(self) -> None:
         _check_time("Fault", self.t)
+        _check_bus("Fault", "bus", self.bus)
         _finite("Fault", "r", self.r)
         _finite("Fault", "x", self.x)
-        if self.r < 0 or (self.r == 0 and self.x == 0):
+        for name in ("r", "x"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"Fault: parameter {name!r} = {getattr(self, name)!r} is "
+                                 "outside the accepted range [0, inf) pu (a resistive-inductive "
+                                 "fault impedance)")
+        if self.r == 0 and self.x == 0:
             raise ValueError(f"Fault: impedance r + jx = {self.r} + j{self.x} pu; accepted: "
-                             "r >= 0 and a nonzero impedance")
+                             "r >= 0, x >= 0 and a nonzero impedance")
         if self.clear is not None and not (_finite("Fault", "clear", self.clear) > self.t):
             raise ValueError(f"Fault: parameter 'clear' = {self.clear!r} must be after "
                              f"t = {self.t}")
@@ -236,6 +273,11 @@ class BranchTrip:
 
     def __post_init__(self) -> None:
         _check_time("BranchTrip", self.t)
+        _check_bus("BranchTrip", "from_bus", self.from_bus)
+        _check_bus("BranchTrip", "to_bus", self.to_bus)
+        if self.from_bus == self.to_bus:
+            raise ValueError(f"BranchTrip: parameter 'to_bus' = {self.to_bus!r} equals "
+                             f"'from_bus'; accepted: a bus other than {self.from_bus!r}")
 
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         _need(cl, "trip_branch", "BranchTrip")(self.from_bus, self.to_bus)
@@ -254,6 +296,10 @@ class GeneratorTrip:
 
     def __post_init__(self) -> None:
         _check_time("GeneratorTrip", self.t)
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise (TypeError if not isinstance(self.name, str) else ValueError)(
+                f"GeneratorTrip: parameter 'name' = {self.name!r}; accepted: a non-empty "
+                "generator name (str)")
 
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         _need(cl, "trip_generator", "GeneratorTrip")(self.name)
@@ -280,9 +326,20 @@ class SetpointChange:
 
     def __post_init__(self) -> None:
         _check_time("SetpointChange", self.t)
+        if not isinstance(self.block, str) or not self.block:
+            raise TypeError(f"SetpointChange: parameter 'block' = {self.block!r}; accepted: a "
+                            "block name (non-empty str)")
         if not self.values:
             raise ValueError("SetpointChange: give at least one parameter=value")
-        object.__setattr__(self, "values", tuple((str(k), v) for k, v in dict(self.values).items()))
+        values = tuple((str(k), v) for k, v in dict(self.values).items())
+        for k, v in values:
+            if isinstance(v, numbers.Complex) and not _is_real(v) \
+                    and not isinstance(v, (bool, np.bool_)):
+                if not (math.isfinite(complex(v).real) and math.isfinite(complex(v).imag)):
+                    raise ValueError(f"SetpointChange: parameter {k!r} = {v!r} is not finite")
+            else:
+                _finite("SetpointChange", k, v)
+        object.__setattr__(self, "values", values)
 
     def _target(self, cl: Any) -> Any:
         blocks = {s.name: s for s in cl.sys.syslist}
@@ -302,20 +359,73 @@ class SetpointChange:
         return f"set point change of {self.block}: {vals} at t = {self.t:g} s"
 
 
-def parse_event(spec: str) -> list:
-    """Events from a command-line spec.
+#: Keys of each event kind of :func:`parse_event` (``setpoint`` also takes the block's
+#: parameter names).
+EVENT_KEYS: dict[str, tuple[str, ...]] = {
+    "load": ("bus", "scale", "dp", "dq", "t"),
+    "fault": ("bus", "r", "x", "t", "clear"),
+    "trip": ("branch", "gen", "t"),
+    "setpoint": ("block", "t"),
+}
 
-    ``load:bus=5,scale=1.2,t=1``, ``load:bus=5,dp=0.504,t=1``,
+_FORMS = ("load:bus=5,scale=1.2,t=1 | load:bus=5,dp=0.504,dq=0,t=1 | "
+          "fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2 | trip:branch=5-7,t=1 | trip:gen=G3,t=1 | "
+          "setpoint:block=vpi,v_ref=1.03,t=1")
+
+
+def parse_event(spec: str) -> list:
+    """Events from a command-line spec ``kind:key=value,key=value,...``.
+
+    ==========  ===============================================  ==========================
+    kind        keys (``t`` is always required, in s)             event
+    ==========  ===============================================  ==========================
+    load        ``bus``, ``scale`` and/or ``dp``, ``dq`` (pu)     :class:`LoadChange`
+    fault       ``bus``, ``r``, ``x`` (pu, >= 0), ``clear`` (s)    :class:`Fault`
+    trip        ``branch=A-B`` or ``gen=NAME`` (``IBR``: the IBR)  :class:`BranchTrip`,
+                                                                   :class:`GeneratorTrip`
+    setpoint    ``block=NAME`` and ``PARAM=value`` pairs           :class:`SetpointChange`
+    ==========  ===============================================  ==========================
+
+    Examples: ``load:bus=5,scale=1.2,t=1``, ``load:bus=5,dp=0.504,t=1``,
     ``fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2``, ``trip:branch=5-7,t=1``,
-    ``trip:gen=G3,t=1`` (``trip:gen=IBR,t=1`` trips the IBR),
-    ``setpoint:block=vpi,v_ref=1.03,t=1``.
+    ``trip:gen=G3,t=1``, ``setpoint:block=vpi,v_ref=1.03,t=1`` (the parameter ``v_ref`` of
+    the closed loop's block ``vpi`` set to 1.03 at 1 s; any block with parameters, any of its
+    parameters, validated by the block when the event is applied and restored after the run).
+
+    Spaces around ``:``, ``=`` and ``,`` are ignored.  Bus numbers are integers; numbers are
+    finite.  Every key may appear once.
+
+    Raises
+    ------
+    ValueError
+        Naming the key, its value and what is accepted: a malformed spec, an unknown kind or
+        key (the kind's keys are listed), a repeated key, a missing ``t`` or bus, a value
+        that is not a number (an integer for a bus), or a value the event refuses.
     """
-    kind, _, rest = spec.partition(":")
-    try:
-        kv = dict(item.split("=", 1) for item in rest.split(",") if item)
-    except ValueError:
-        raise ValueError(f"parse_event: cannot read {spec!r}; expected kind:key=value,...") \
-            from None
+    if not isinstance(spec, str):
+        raise TypeError(f"parse_event: spec = {spec!r} has type {type(spec).__name__}; "
+                        f"expected a str of the form {_FORMS}")
+    kind, sep, rest = (part.strip() for part in spec.partition(":"))
+    if not sep or kind not in EVENT_KEYS:
+        raise ValueError(f"parse_event: unknown event kind {kind!r} in {spec!r}; kinds: "
+                         f"{', '.join(EVENT_KEYS)} ({_FORMS})")
+    kv: dict[str, str] = {}
+    for item in rest.split(","):
+        if not item.strip():
+            continue
+        key, eq, raw = (part.strip() for part in item.partition("="))
+        if not eq or not key:
+            raise ValueError(f"parse_event: cannot read {item.strip()!r} in {spec!r}; expected "
+                             "key=value")
+        if key in kv:
+            raise ValueError(f"parse_event: key {key!r} given twice in {spec!r}")
+        kv[key] = raw
+    accepted = EVENT_KEYS[kind]
+    if kind != "setpoint":
+        unknown = [k for k in kv if k not in accepted]
+        if unknown:
+            raise ValueError(f"parse_event: unknown key(s) {unknown} in {spec!r}; accepted "
+                             f"keys of {kind!r}: {list(accepted)}")
 
     def num(key: str, required: bool = False) -> float | None:
         if key not in kv:
@@ -324,28 +434,117 @@ def parse_event(spec: str) -> list:
             return None
         raw = kv.pop(key)
         try:
-            return float(raw)
+            v = float(raw)
         except ValueError:
             raise ValueError(f"parse_event: {key}={raw!r} in {spec!r} is not a number") \
                 from None
+        if not math.isfinite(v):
+            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r}; accepted: a finite "
+                             "number")
+        return v
+
+    def bus_number(key: str, raw: str | None = None) -> int:
+        if raw is None:
+            if key not in kv:
+                raise ValueError(f"parse_event: {spec!r} needs {key}=")
+            raw = kv.pop(key)
+        try:
+            b = int(raw)
+        except ValueError:
+            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r} is not a bus number "
+                             "(an integer >= 1)") from None
+        if b < 1:
+            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r}; accepted: a bus "
+                             "number >= 1")
+        return b
 
     t = num("t", required=True)
     if kind == "load":
-        ev = LoadChange(t, int(num("bus", True)), scale=num("scale"), dp=num("dp"),
-                        dq=num("dq"))
+        ev = LoadChange(t, bus_number("bus"), scale=num("scale"), dp=num("dp"), dq=num("dq"))
     elif kind == "fault":
-        ev = Fault(t, int(num("bus", True)), num("r") or 0.0, num("x") or 0.0, num("clear"))
-    elif kind == "trip" and "branch" in kv:
-        a, _, b = kv.pop("branch").partition("-")
-        ev = BranchTrip(t, int(a), int(b))
-    elif kind == "trip" and "gen" in kv:
-        ev = GeneratorTrip(t, kv.pop("gen"))
-    elif kind == "setpoint" and "block" in kv:
+        bus = bus_number("bus")
+        r, x = num("r"), num("x")
+        ev = Fault(t, bus, 0.0 if r is None else r, 0.0 if x is None else x, num("clear"))
+    elif kind == "trip":
+        if ("branch" in kv) == ("gen" in kv):
+            raise ValueError(f"parse_event: {spec!r} needs exactly one of branch=A-B, gen=NAME")
+        if "branch" in kv:
+            raw = kv.pop("branch")
+            a, dash, b = (part.strip() for part in raw.partition("-"))
+            if not dash:
+                raise ValueError(f"parse_event: branch={raw!r} in {spec!r}; accepted: "
+                                 "branch=A-B with two bus numbers")
+            ev = BranchTrip(t, bus_number("branch", a), bus_number("branch", b))
+        else:
+            name = kv.pop("gen")
+            if not name:
+                raise ValueError(f"parse_event: gen={name!r} in {spec!r}; accepted: a "
+                                 "generator name (gen=G3, gen=IBR)")
+            ev = GeneratorTrip(t, name)
+    else:
+        if not kv.get("block"):
+            raise ValueError(f"parse_event: {spec!r} needs block=NAME and PARAM=value pairs")
         block = kv.pop("block")
         ev = SetpointChange(t, block, tuple((k, num(k)) for k in list(kv)))
-    else:
-        raise ValueError(f"parse_event: unknown event {spec!r}; kinds: load, fault, trip, "
-                         "setpoint")
-    if kv:
-        raise ValueError(f"parse_event: unknown key(s) {sorted(kv)} in {spec!r}")
     return [ev]
+
+
+def check_events_against_case(events: Sequence[Any], case: Any,
+                              devices: Sequence[str] | None = None) -> None:
+    """Check network events against a case before any model is built.
+
+    Every bus an event names must be a bus of ``case``; a ``scale`` load change must be at a
+    bus with a load; a tripped branch must exist and its opening must leave the network
+    connected; a tripped generator must be one of ``devices`` (default: the case's generator
+    names), tripped once, and one synchronous machine (a device other than ``"IBR"``) must
+    stay in service.
+
+    Raises
+    ------
+    ValueError
+        Naming the event, the offending value and the accepted values.
+    """
+    import dataclasses
+
+    buses = set(case.bus_numbers)
+    loads = {ld.bus for ld in case.loads}
+    names = list(devices) if devices is not None else [g.name for g in case.generators]
+    out: set[int] = set()
+    tripped: set[str] = set()
+    machines = [n for n in names if n != "IBR"]
+    for ev in sorted(events, key=lambda e: e.t):
+        what = ev.describe() if hasattr(ev, "describe") else repr(ev)
+        for attr in ("bus", "from_bus", "to_bus"):
+            b = getattr(ev, attr, None)
+            if b is not None and b not in buses:
+                raise ValueError(f"event {what!r}: {attr} = {b!r} is not a bus of case "
+                                 f"{case.name!r}; accepted: {sorted(buses)}")
+        if isinstance(ev, LoadChange) and ev.scale is not None and ev.bus not in loads:
+            raise ValueError(f"event {what!r}: bus {ev.bus} has no load to scale; accepted: "
+                             f"buses {sorted(loads)} (or dp=/dq= to add a load)")
+        if isinstance(ev, BranchTrip):
+            pair = {ev.from_bus, ev.to_bus}
+            hits = [j for j, br in enumerate(case.branches)
+                    if {br.from_bus, br.to_bus} == pair and j not in out]
+            if not hits:
+                have = sorted(f"{br.from_bus}-{br.to_bus}" for br in case.branches)
+                raise ValueError(f"event {what!r}: branch = {ev.from_bus}-{ev.to_bus} is not "
+                                 f"an in-service branch of case {case.name!r}; accepted: {have}")
+            out.add(hits[0])
+            kept = [br for j, br in enumerate(case.branches) if j not in out]
+            try:
+                dataclasses.replace(case, branches=kept)
+            except ValueError as err:
+                raise ValueError(f"event {what!r}: opening branch {ev.from_bus}-{ev.to_bus} "
+                                 f"splits the network ({err})") from None
+        if isinstance(ev, GeneratorTrip):
+            if ev.name not in names:
+                raise ValueError(f"event {what!r}: gen = {ev.name!r} is not a generator of "
+                                 f"case {case.name!r}; accepted: {names}")
+            if ev.name in tripped:
+                raise ValueError(f"event {what!r}: gen = {ev.name!r} is already tripped")
+            tripped.add(ev.name)
+            if machines and set(machines) <= tripped:
+                raise ValueError(f"event {what!r}: gen = {ev.name!r} is the last synchronous "
+                                 f"machine in service; accepted: one of "
+                                 f"{sorted(set(names) - tripped)}")

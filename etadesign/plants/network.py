@@ -715,10 +715,10 @@ class NetworkPlant(ct.NonlinearIOSystem):
         """Apply a shunt fault of impedance ``r + jx`` (pu) at ``bus`` (replaces one there)."""
         self._check_bus(bus, "apply_fault")
         z = complex(r, x)
-        if not (math.isfinite(r) and math.isfinite(x) and r >= 0 and abs(z) > 0):
+        if not (math.isfinite(r) and math.isfinite(x) and r >= 0 and x >= 0 and abs(z) > 0):
             raise ValueError(f"apply_fault: fault impedance r = {r!r}, x = {x!r}; accepted: "
-                             "finite, r >= 0, |r + jx| > 0 (use a small value for a bolted "
-                             "fault)")
+                             "finite, r >= 0, |r + jx| > 0 and x >= 0 (no capacitive "
+                             "fault; use a small value for a bolted fault)")
         self._faults[bus] = 1 / z
         self.events.append(("fault", bus, r, x))
         self._rebuild()
