@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import control as ct
-import matplotlib
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+# No backend is chosen here: the user's (or the notebook's) stays in force, and without a
+# display matplotlib falls back to Agg by itself.
+import matplotlib.pyplot as plt
+import numpy as np
 
 __all__ = ["plot_comparison", "PAPER_STYLE"]
 
