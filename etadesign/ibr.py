@@ -135,6 +135,17 @@ class ClosedLoop:
         The recipe of the interconnection (subsystems, ``[destination,
         source]`` pairs, ``(subsystem input, name)`` and ``(subsystem output,
         name)``), so that it can be rebuilt with loops opened.
+
+    Notes
+    -----
+    A closed loop answers the attributes of its python-control system:
+    any public attribute it does not define itself is read from ``sys``
+    (``cl.input_labels``, ``cl.output_labels``, ``cl.state_labels``,
+    ``cl.nstates``, ``cl.ninputs``, ``cl.noutputs``, ``cl.name``, ...), so
+    ``cl.nstates == cl.sys.nstates``.  Its own attributes and methods come
+    first: ``cl.outputs(x)`` is the named outputs at a state, not the
+    system's ``outputs``; the python-control functions take ``cl.sys``
+    (``control.linearize(cl.sys, cl.x0, cl.u0)``).
     """
 
     sys: ct.InterconnectedSystem
@@ -150,6 +161,31 @@ class ClosedLoop:
     ext_inputs: list = field(default_factory=list)
     ext_outputs: list = field(default_factory=list)
     undo: list = field(default_factory=list)
+
+    def __getattr__(self, name: str) -> Any:
+        # called only for attributes the closed loop lacks: read them from its system
+        sys = self.__dict__.get("sys")
+        if name.startswith("_") or sys is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        try:
+            return getattr(sys, name)
+        except AttributeError:
+            raise AttributeError(f"{type(self).__name__!r} object and its system have no "
+                                 f"attribute {name!r}") from None
+
+    def __dir__(self) -> list[str]:
+        sys = self.__dict__.get("sys")
+        extra = [] if sys is None else [n for n in dir(sys) if not n.startswith("_")]
+        return sorted(set(super().__dir__()) | set(extra))
+
+    def __repr__(self) -> str:
+        sys = self.__dict__.get("sys")
+        if sys is None:
+            return f"{type(self).__name__}(control={self.config.control!r}, not built)"
+        return (f"{type(self).__name__}(control={self.config.control!r}, "
+                f"plant={type(self.plant).__name__}, buses={list(self.buses)}, "
+                f"{sys.nstates} states, inputs={list(sys.input_labels)}, "
+                f"{sys.noutputs} outputs, residual={self.residual:.1e})")
 
     def interconnect(self, *, extra_inputs: list[tuple[list[str], str]] = (),
                      extra_outputs: list[tuple[str, str]] = (),
