@@ -80,6 +80,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from blocks.core import Block
+from etadesign.fast import cache as disk
 
 __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
            "numba_available"]
@@ -122,7 +123,16 @@ class CompileStats:
         Backend used (``"numba"``, ``"numba-source"`` or ``"numpy"``).
     t_substitute, t_cse, t_jacobian, t_codegen, t_backend, t_total : float
         Wall time of each phase (s).  ``t_backend`` includes the one-time
-        compilation of the tape interpreter when this call triggered it.
+        compilation of the numba kernels (or their load from numba's cache) when
+        this call triggered it.  On a cache hit the symbolic phases are 0.
+    cache : str
+        ``"off"`` (not looked up: cache disabled or not the numba backend),
+        ``"miss"`` (compiled and stored), ``"hit"`` (loaded), ``"unwritable"``
+        (compiled, could not be stored).
+    key : str
+        The model's cache key (:mod:`etadesign.fast.cache`; empty when off).
+    t_key, t_load : float
+        Wall time of computing the key and of loading the entry (s).
     n_assign_rhs, n_assign_out, n_assign_jac : int
         Assignments of the straight-line programs (after cse and pruning).
     n_ops_rhs, n_ops_out, n_ops_jac : int
@@ -146,16 +156,22 @@ class CompileStats:
     n_ops_jac: int = 0
     nnz_jac_x: int = 0
     nnz_jac_u: int = 0
+    cache: str = "off"
+    key: str = ""
+    t_key: float = 0.0
+    t_load: float = 0.0
 
     def summary(self) -> str:
         """One-line human-readable summary."""
         ops = (f"; tape ops rhs={self.n_ops_rhs} out={self.n_ops_out} jac={self.n_ops_jac}"
                if self.n_ops_rhs else "")
+        cached = (f"; cache {self.cache} (key {self.t_key:.3f} s, load {self.t_load:.3f} s)"
+                  if self.cache != "off" else "; cache off")
         return (f"backend={self.backend} total={self.t_total:.2f}s (substitute "
                 f"{self.t_substitute:.2f}, cse {self.t_cse:.2f}, jacobian {self.t_jacobian:.2f}, "
                 f"codegen {self.t_codegen:.2f}, backend {self.t_backend:.2f}); assignments rhs="
                 f"{self.n_assign_rhs} out={self.n_assign_out} jac={self.n_assign_jac}{ops}; "
-                f"nnz(df/dx)={self.nnz_jac_x} nnz(df/du)={self.nnz_jac_u}")
+                f"nnz(df/dx)={self.nnz_jac_x} nnz(df/du)={self.nnz_jac_u}{cached}")
 
 
 # --------------------------------------------------------------------------- the product
@@ -180,6 +196,8 @@ class FusedSystem:
     f_expr, y_expr : list of sympy.Expr
         The closed system's right-hand side and outputs (in the states, the
         inputs and, with algebraic subsystems, ``z_symbols`` and ``p_symbols``).
+        A system loaded from the cache builds them on first access (the
+        substitution step only, well under a second for the 9-bus loop).
     z_symbols, p_symbols, h_expr : list
         Algebraic unknowns, event parameters and residuals ``h = 0`` of the
         subsystems written as DAEs (empty for blocks only).
@@ -202,8 +220,6 @@ class FusedSystem:
     output_labels: list[str]
     x_symbols: list[sp.Symbol]
     u_symbols: list[sp.Symbol]
-    f_expr: list[sp.Expr]
-    y_expr: list[sp.Expr]
     backend: str
     stats: CompileStats
     _rhs: Kernel = field(repr=False)
@@ -215,11 +231,12 @@ class FusedSystem:
     tapes: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
     z_symbols: list[sp.Symbol] = field(default_factory=list)
     p_symbols: list[sp.Symbol] = field(default_factory=list)
-    h_expr: list[sp.Expr] = field(default_factory=list)
     algebraic: Any = field(repr=False, default=None)
     n_rhs: int = 0
     n_out: int = 0
     n_jac: int = 0
+    _exprs: tuple[list, list, list] | None = field(repr=False, default=None)
+    _symbolic: Callable[[], tuple[list, list, list]] | None = field(repr=False, default=None)
 
     def __post_init__(self) -> None:
         self.nx, self.nu, self.ny = (len(self.state_labels), len(self.input_labels),
@@ -317,9 +334,30 @@ class FusedSystem:
         return A, B
 
     # -- structure -----------------------------------------------------------
+    def _expressions(self) -> tuple[list, list, list]:
+        if self._exprs is None:
+            self._exprs = self._symbolic()
+        return self._exprs
+
+    @property
+    def f_expr(self) -> list[sp.Expr]:
+        """The closed system's right-hand side (sympy, in the global symbols)."""
+        return self._expressions()[0]
+
+    @property
+    def y_expr(self) -> list[sp.Expr]:
+        """The closed system's outputs (sympy, in the global symbols)."""
+        return self._expressions()[1]
+
+    @property
+    def h_expr(self) -> list[sp.Expr]:
+        """Residuals ``h = 0`` of the algebraic subsystems (empty for blocks only)."""
+        return self._expressions()[2]
+
     @property
     def sources(self) -> dict[str, str]:
-        """Generated scalar Python of ``"rhs"``, ``"out"`` and ``"jac"`` (printed on demand)."""
+        """Generated scalar Python of ``"rhs"``, ``"out"`` and ``"jac"`` (printed on demand;
+        for a system loaded from the cache, from a fresh compilation of the same model)."""
         if self._source_cache is None:
             self._source_cache = self._sources() if self._sources else {}
         return self._source_cache
@@ -653,11 +691,16 @@ def _pattern(rows: Sequence[dict[int, sp.Expr]], ncols: int
 
 
 # --------------------------------------------------------------------------- tape backend
-# opcodes of the interpreter (ordered roughly by frequency; see _vm_source)
-_OPS = ("mul", "add", "fma", "sub", "div", "neg", "sqrt", "select", "sin", "cos", "le", "lt",
-        "pow", "exp", "log", "atan2", "abs", "tan", "eq", "ne", "and", "or", "not", "sign",
-        "asin", "acos", "atan", "sinh", "cosh", "tanh", "floor", "ceil", "min", "max")
-_OP = {name: k for k, name in enumerate(_OPS)}
+#: Opcodes of the tape interpreter (:func:`etadesign.fast.kernels.tape_vm`), in their numeric
+#: order (roughly by frequency: the interpreter dispatches on a balanced if-tree).
+OPS = ("mul", "add", "fma", "sub", "div", "neg", "sqrt", "select", "sin", "cos", "le", "lt",
+       "pow", "exp", "log", "atan2", "abs", "tan", "eq", "ne", "and", "or", "not", "sign",
+       "asin", "acos", "atan", "sinh", "cosh", "tanh", "floor", "ceil", "min", "max")
+#: A tape: HEADER words (registers, outputs, instructions), the output registers, nx and
+#: nu, then the instructions, WIDTH words each (op, d, a, b, c).
+HEADER = 3
+WIDTH = 5
+_OP = {name: k for k, name in enumerate(OPS)}
 _UNARY = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.exp: "exp", sp.log: "log",
           sp.Abs: "abs", sp.sign: "sign", sp.asin: "asin", sp.acos: "acos", sp.atan: "atan",
           sp.sinh: "sinh", sp.cosh: "cosh", sp.tanh: "tanh", sp.floor: "floor",
@@ -665,99 +708,6 @@ _UNARY = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.exp: "exp", sp.log: "l
 _REL = {sp.StrictLessThan: ("lt", False), sp.LessThan: ("le", False),
         sp.StrictGreaterThan: ("lt", True), sp.GreaterThan: ("le", True),
         sp.Equality: ("eq", False), sp.Unequality: ("ne", False)}
-
-# one line per opcode: the statement that computes register d
-_VM_OPS = {
-    "mul": "r[a] * r[b]", "add": "r[a] + r[b]", "fma": "r[a] * r[b] + r[c]",
-    "sub": "r[a] - r[b]", "div": "r[a] / r[b]", "neg": "-r[a]", "sqrt": "math.sqrt(r[a])",
-    "select": "r[b] if r[a] != 0.0 else r[c]", "sin": "math.sin(r[a])",
-    "cos": "math.cos(r[a])", "le": "1.0 if r[a] <= r[b] else 0.0",
-    "lt": "1.0 if r[a] < r[b] else 0.0", "pow": "r[a] ** r[b]", "exp": "math.exp(r[a])",
-    "log": "math.log(r[a])", "atan2": "math.atan2(r[a], r[b])", "abs": "abs(r[a])",
-    "tan": "math.tan(r[a])", "eq": "1.0 if r[a] == r[b] else 0.0",
-    "ne": "1.0 if r[a] != r[b] else 0.0",
-    "and": "1.0 if (r[a] != 0.0 and r[b] != 0.0) else 0.0",
-    "or": "1.0 if (r[a] != 0.0 or r[b] != 0.0) else 0.0", "not": "1.0 if r[a] == 0.0 else 0.0",
-    "sign": "0.0 if r[a] == 0.0 else math.copysign(1.0, r[a])",
-    "asin": "math.asin(r[a])", "acos": "math.acos(r[a])", "atan": "math.atan(r[a])",
-    "sinh": "math.sinh(r[a])", "cosh": "math.cosh(r[a])", "tanh": "math.tanh(r[a])",
-    "floor": "math.floor(r[a])", "ceil": "math.ceil(r[a])",
-    "min": "r[a] if r[a] <= r[b] else r[b]", "max": "r[a] if r[a] >= r[b] else r[b]",
-}
-_HEADER = 3          # code[0] = registers, code[1] = outputs, code[2] = instructions
-_WIDTH = 5           # op, d, a, b, c
-
-
-def _vm_source() -> str:
-    """Source of the tape interpreter (a balanced if-tree over the opcodes)."""
-
-    def tree(lo: int, hi: int, indent: str) -> list[str]:
-        if hi - lo <= 4:
-            lines = []
-            for k in range(lo, hi):
-                if k == lo:
-                    lines.append(f"{indent}if op == {k}:")
-                elif k == hi - 1:
-                    lines.append(f"{indent}else:")
-                else:
-                    lines.append(f"{indent}elif op == {k}:")
-                lines.append(f"{indent}    r[d] = {_VM_OPS[_OPS[k]]}")
-            return lines
-        mid = (lo + hi) // 2
-        return ([f"{indent}if op < {mid}:"] + tree(lo, mid, indent + "    ")
-                + [f"{indent}else:"] + tree(mid, hi, indent + "    "))
-
-    body = "\n".join(tree(0, len(_OPS), " " * 12))
-    return f'''
-def fused_vm(code, consts, x, u, out):
-    nreg = code[0]
-    nout = code[1]
-    ninstr = code[2]
-    nx = code[3 + nout]
-    nu = code[4 + nout]
-    nc = consts.shape[0]
-    nrow = 1
-    if nx > 0:
-        nrow = x.shape[0] // nx
-    elif nu > 0:
-        nrow = u.shape[0] // nu
-    r = np.empty(nreg)
-    for i in range(nc):
-        r[nx + nu + i] = consts[i]
-    base = 5 + nout
-    for row in range(nrow):
-        for i in range(nx):
-            r[i] = x[row * nx + i]
-        for i in range(nu):
-            r[nx + i] = u[row * nu + i]
-        p = base
-        for _k in range(ninstr):
-            op = code[p]
-            d = code[p + 1]
-            a = code[p + 2]
-            b = code[p + 3]
-            c = code[p + 4]
-{body}
-            p += {_WIDTH}
-        for i in range(nout):
-            out[row * nout + i] = r[code[3 + i]]
-'''
-
-
-_VM: dict[str, Any] = {}
-
-
-def _tape_vm() -> Callable[..., None]:
-    """The numba-compiled tape interpreter (compiled on first use, once per process)."""
-    if "vm" not in _VM:
-        numba = _import_numba()
-        ns: dict[str, Any] = {"math": math, "np": np}
-        exec(compile(_vm_source(), "<fused tape interpreter>", "exec"), ns)  # noqa: S102
-        sig = "void(int32[::1], float64[::1], float64[::1], float64[::1], float64[::1])"
-        _VM["vm"] = numba.njit(sig, cache=False, error_model="numpy", boundscheck=False)(
-            ns["fused_vm"])
-    return _VM["vm"]
-
 
 class _TapeBuilder:
     """Encode expressions over the program's assignments as an instruction tape.
@@ -959,10 +909,10 @@ def _number(e: sp.Basic) -> float:
 
 
 def _tape_kernel(code: np.ndarray, consts: np.ndarray) -> Kernel:
-    vm = _tape_vm()
+    from etadesign.fast.kernels import tape_vm
 
     def run(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
-        vm(code, consts, x, u, out)
+        tape_vm(code, consts, x, u, out)
 
     return run
 
@@ -1061,7 +1011,7 @@ def _resolve_backend(backend: str) -> str:
 
 # --------------------------------------------------------------------------- entry point
 def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
-                   jacobian: bool = True) -> FusedSystem:
+                   jacobian: bool = True, cache: bool | None = None) -> FusedSystem:
     """Fuse an interconnection of blocks into one compiled right-hand side.
 
     Parameters
@@ -1075,6 +1025,12 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
         importable, else ``"numpy"``.
     jacobian : bool
         Also generate df/dx and df/du.
+    cache : bool or None
+        Look the model up in the on-disk cache, and store it there after
+        compiling (:mod:`etadesign.fast.cache`; the ``"numba"`` backend only:
+        the other backends' programs are code, not data).  None (default):
+        on unless ``ETADESIGN_CACHE=0``.  A loaded model evaluates exactly as
+        the compilation that stored it.
 
     Returns
     -------
@@ -1084,7 +1040,7 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     ------
     TypeError
         If ``sys`` is not an interconnection or a subsystem is not a Block
-        (the message names it).
+        (the message names it), or ``cache`` is not a bool or None.
     AlgebraicLoopError
         If a loop of direct feedthrough connects the subsystems (the
         message lists its signals).
@@ -1092,37 +1048,123 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
         If a numba backend is requested and numba is not installed.
     """
     t_start = time.perf_counter()
+    if cache is not None and not isinstance(cache, bool):
+        raise TypeError(f"compile_system: parameter 'cache' = {cache!r}; accepted: True, False "
+                        "or None (on unless ETADESIGN_CACHE=0)")
     backend = _resolve_backend(backend)
     stats = CompileStats(backend=backend)
     lay = _layout(sys)
-    nx, nu, ny = sys.nstates, sys.ninputs, sys.noutputs
-    X = [sp.Symbol(f"x_{i}", real=True) for i in range(nx)]
-    U = [sp.Symbol(f"u_{k}", real=True) for k in range(nu)]
-    # algebraic unknowns, event parameters and the convergence flag of DAE subsystems
-    Z: list[sp.Symbol] = []
-    P: list[sp.Symbol] = []
-    OK = sp.Symbol("alg_ok", real=True)
-    extra_maps: list[dict[sp.Basic, sp.Basic]] = []
-    p_sources, z_seed = [], []
-    for b, tr in enumerate(lay.traces):
-        m: dict[sp.Basic, sp.Basic] = {}
-        if b in lay.algebraic:
-            zs = [sp.Symbol(f"z_{len(Z) + i}", real=True) for i in range(len(tr.z))]
-            ps = [sp.Symbol(f"p_{len(P) + i}", real=True) for i in range(len(tr.p))]
-            m = dict(zip(tr.z, zs, strict=True)) | dict(zip(tr.p, ps, strict=True))
-            m[tr.ok] = OK
-            Z, P = Z + zs, P + ps
-            p_sources.append(tr.p_values)
-            sub = lay.blocks[b]
-            z_seed.append(tr.z_values(sub.x0, sub.u0) if hasattr(sub, "x0")
-                          else np.zeros(len(zs)))
-        extra_maps.append(m)
-    nz = len(Z)
-    W = U + Z + P + [OK] if nz else U          # the programs' (extended) input vector
+    sym = _Symbols(sys, lay)
+    use_cache = backend == "numba" and (disk.cache_enabled() if cache is None else cache)
+    parts: _Parts | None = None
+    if use_cache:
+        t0 = time.perf_counter()
+        stats.key = _model_key(sys, lay, backend, jacobian)
+        stats.t_key = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        parts = _load_parts(stats.key, sym, jacobian, stats)
+        stats.t_load = time.perf_counter() - t0
+        stats.cache = "hit" if parts is not None else "miss"
+    if parts is None:
+        parts = _compile_parts(sys, lay, sym, backend, jacobian, stats)
+        if use_cache and not _store_parts(stats.key, parts, sym, jacobian, stats):
+            stats.cache = "unwritable"
 
-    # 1. substitution, in feedthrough order
+    def symbolic() -> tuple[list, list, list]:
+        return _substitute(sys, lay, sym)
+
+    def sources() -> dict[str, str]:
+        if parts.programs is None:           # loaded: print a fresh compilation's programs
+            return compile_system(sys, backend=backend, jacobian=jacobian,
+                                  cache=False).sources
+        return {k: _source(f"fused_{k}", a, o, sym.X, sym.W)
+                for k, (a, o) in parts.programs.items()}
+
+    # 4. backend
     t0 = time.perf_counter()
-    res = _Resolver(sys, lay, X, U, extra_maps)
+    if backend == "numba":
+        kernels = {k: _tape_kernel(*t) for k, t in parts.tapes.items()}
+    else:
+        src = sources()
+        make = _python_kernel if backend == "numpy" else _numba_source_kernel
+        kernels = {k: make(s, f"fused_{k}") for k, s in src.items()}
+    algebraic = None
+    nx, nu, nz = sys.nstates, sys.ninputs, len(sym.Z)
+    if nz:
+        from etadesign.fast.algebraic import AlgebraicPart
+
+        tapes = parts.tapes
+        algebraic = AlgebraicPart(
+            nu, nz, sym.p_sources, kernels["alg"], kernels["alg_z"],
+            tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
+        algebraic.seed(sym.z_seed())
+        algebraic.patterns = parts.alg_pats
+        kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, parts.alg_pats,
+                                     parts.pat_x, parts.pat_u)
+    if backend == "numba":
+        _warm(parts.tapes, algebraic, nx)
+    stats.t_backend = time.perf_counter() - t0
+    stats.t_total = time.perf_counter() - t_start
+    return FusedSystem(
+        state_labels=list(sys.state_labels), input_labels=list(sys.input_labels),
+        output_labels=list(sys.output_labels), x_symbols=sym.X, u_symbols=sym.U,
+        backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
+        _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=parts.pat_x,
+        jac_pattern_u=parts.pat_u, tapes=parts.tapes, z_symbols=sym.Z, p_symbols=sym.P,
+        algebraic=algebraic, _exprs=parts.exprs, _symbolic=symbolic,
+    )
+
+
+class _Symbols:
+    """Global symbols of an interconnection and the run-time data of its DAE subsystems."""
+
+    def __init__(self, sys: ct.InterconnectedSystem, lay: _Layout) -> None:
+        self.X = [sp.Symbol(f"x_{i}", real=True) for i in range(sys.nstates)]
+        self.U = [sp.Symbol(f"u_{k}", real=True) for k in range(sys.ninputs)]
+        self.ny = sys.noutputs
+        # algebraic unknowns, event parameters and the convergence flag of DAE subsystems
+        self.Z: list[sp.Symbol] = []
+        self.P: list[sp.Symbol] = []
+        self.OK = sp.Symbol("alg_ok", real=True)
+        self.extra_maps: list[dict[sp.Basic, sp.Basic]] = []
+        self.p_sources: list[Callable[[], np.ndarray]] = []
+        self._seeds: list[tuple[Any, Any, int]] = []
+        for b, tr in enumerate(lay.traces):
+            m: dict[sp.Basic, sp.Basic] = {}
+            if b in lay.algebraic:
+                zs = [sp.Symbol(f"z_{len(self.Z) + i}", real=True) for i in range(len(tr.z))]
+                ps = [sp.Symbol(f"p_{len(self.P) + i}", real=True) for i in range(len(tr.p))]
+                m = dict(zip(tr.z, zs, strict=True)) | dict(zip(tr.p, ps, strict=True))
+                m[tr.ok] = self.OK
+                self.Z, self.P = self.Z + zs, self.P + ps
+                self.p_sources.append(tr.p_values)
+                self._seeds.append((tr, lay.blocks[b], len(zs)))
+            self.extra_maps.append(m)
+        # the programs' (extended) input vector
+        self.W = self.U + self.Z + self.P + [self.OK] if self.Z else self.U
+
+    def z_seed(self) -> np.ndarray:
+        """The algebraic subsystems' own solution at their operating point."""
+        return np.concatenate([tr.z_values(sub.x0, sub.u0) if hasattr(sub, "x0")
+                               else np.zeros(n) for tr, sub, n in self._seeds])
+
+
+@dataclass
+class _Parts:
+    """What compilation produces and the cache stores (plus, when compiled here, sympy)."""
+
+    tapes: dict[str, tuple[np.ndarray, np.ndarray]]
+    pat_x: sps.csc_matrix | None
+    pat_u: sps.csc_matrix | None
+    alg_pats: dict[str, sps.csc_matrix]
+    programs: dict[str, tuple[list, list]] | None = None
+    exprs: tuple[list, list, list] | None = None
+
+
+def _substitute(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
+                ) -> tuple[list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
+    """Step 1: ``(f, y, h)`` of the closed system in the global symbols."""
+    res = _Resolver(sys, lay, sym.X, sym.U, sym.extra_maps)
     f_expr: list[sp.Expr] = []
     for b, blk in enumerate(lay.blocks):
         if blk.nstates:
@@ -1130,13 +1172,25 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     h_expr: list[sp.Expr] = []
     for b in lay.algebraic:
         h_expr += res.dynamics(b, "h")
-    y_expr = [res.system_output(r) for r in range(ny)]
+    y_expr = [res.system_output(r) for r in range(sys.noutputs)]
     for i in range(len(lay.in_names)):          # every input, so that any loop is reported
         res.input(i)
-    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(X) - set(W)
+    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(sym.X) - set(sym.W)
     if stray:
         raise ValueError(f"compile_system: free symbols {sorted(map(str, stray))} left after "
                          "substitution (a block traced with symbolic parameters?)")
+    return f_expr, y_expr, h_expr
+
+
+def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, backend: str,
+                   jacobian: bool, stats: CompileStats) -> _Parts:
+    """Steps 1-3 and the tapes (module docstring)."""
+    X, U, Z, W = sym.X, sym.U, sym.Z, sym.W
+    nx, nu, ny, nz = sys.nstates, sys.ninputs, sys.noutputs, len(Z)
+
+    # 1. substitution, in feedthrough order
+    t0 = time.perf_counter()
+    f_expr, y_expr, h_expr = _substitute(sys, lay, sym)
     stats.t_substitute = time.perf_counter() - t0
 
     # 2. common subexpressions
@@ -1195,47 +1249,210 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     stats.n_assign_rhs, stats.n_assign_out = len(rhs_assign), len(out_assign)
     stats.n_assign_jac = len(jac_assign)
 
-    def sources() -> dict[str, str]:
-        return {k: _source(f"fused_{k}", a, o, X, W) for k, (a, o) in programs.items()}
-
-    # 4. code and backend
+    # tapes
     t0 = time.perf_counter()
     tapes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    kernels: dict[str, Kernel] = {}
     if backend == "numba":
         for k, (a, o) in programs.items():
             tapes[k] = _TapeBuilder(X, W, dict(a)).tape(o)
         ninstr = {k: int(code[2]) for k, (code, _) in tapes.items()}
         stats.n_ops_rhs, stats.n_ops_out = ninstr["rhs"], ninstr["out"]
         stats.n_ops_jac = ninstr.get("jac", 0)
-        stats.t_codegen = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        kernels = {k: _tape_kernel(*t) for k, t in tapes.items()}
-    else:
-        src = sources()
-        stats.t_codegen = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        make = _python_kernel if backend == "numpy" else _numba_source_kernel
-        kernels = {k: make(s, f"fused_{k}") for k, s in src.items()}
-    algebraic = None
-    if nz:
-        from etadesign.fast.algebraic import AlgebraicPart
+    stats.t_codegen = time.perf_counter() - t0
+    return _Parts(tapes=tapes, pat_x=pat_x, pat_u=pat_u, alg_pats=alg_pats, programs=programs,
+                  exprs=(f_expr, y_expr, h_expr))
 
-        algebraic = AlgebraicPart(
-            nu, nz, p_sources, kernels["alg"], kernels["alg_z"],
-            tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
-        algebraic.seed(np.concatenate(z_seed))
-        algebraic.patterns = alg_pats
-        kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, alg_pats, pat_x, pat_u)
-    stats.t_backend = time.perf_counter() - t0
-    stats.t_total = time.perf_counter() - t_start
-    return FusedSystem(
-        state_labels=list(sys.state_labels), input_labels=list(sys.input_labels),
-        output_labels=list(sys.output_labels), x_symbols=X, u_symbols=U, f_expr=f_expr,
-        y_expr=y_expr, backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
-        _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=pat_x, jac_pattern_u=pat_u,
-        tapes=tapes, z_symbols=Z, p_symbols=P, h_expr=h_expr, algebraic=algebraic,
-    )
+
+def _warm(tapes: dict[str, tuple[np.ndarray, np.ndarray]], alg: Any, nx: int) -> None:
+    """Compile (or load from numba's cache) the kernels a run calls, on scratch arrays.
+
+    Every call has the argument types of the real ones, so no compilation is left for the
+    first solver step; nothing of the model's state is touched.
+    """
+    from etadesign.fast import kernels as kn
+
+    for code, consts in tapes.values():
+        kn.tape_vm(code, consts, np.zeros(nx), np.zeros(int(code[4 + code[1]])),
+                   np.zeros(int(code[1])))
+    if alg is None:
+        return
+    hc, hk, jc, jk = alg.tapes
+    w = alg.w.copy()
+    HLU, hpiv, chord = alg.HLU.copy(), alg.hpiv.copy(), alg.chord.copy()
+    x = np.zeros(nx)
+    kn.solve_z(hc, hk, jc, jk, x, w, alg.z_off, alg.nz, alg.ok_idx, alg.z_start.copy(), 0.0, 0,
+               HLU, hpiv, chord)
+    kn.rows(hc, hk, jc, jk, hc, hk, np.zeros(0), np.zeros(0), w, alg.nu, alg.z_off, alg.nz,
+            alg.ok_idx, alg.z_start.copy(), 0.0, 0, nx, alg.nz, np.zeros(0), HLU, hpiv, chord)
+    if "jac" in tapes:
+        pats = alg.patterns
+        nu, nz = alg.nu, alg.nz
+        flat = [np.asarray(c, dtype=np.int64) for k in ("fx", "fu", "fz", "hx", "hu")
+                for c in _csc_coords(pats[k])]
+        kn.jac_total(np.zeros(sum(pats[k].nnz for k in ("fx", "fu", "fz"))),
+                     np.zeros(pats["hx"].nnz + pats["hu"].nnz), np.zeros(nz * nz), *flat,
+                     nx, nu, nz, np.empty((nx, nx)), np.empty((nx, nu)), HLU, hpiv, chord)
+
+
+# --------------------------------------------------------------------------- disk cache
+#: Statistics kept with an entry (sizes of the compilation that produced it).
+_STORED_STATS = ("n_assign_rhs", "n_assign_out", "n_assign_jac", "n_ops_rhs", "n_ops_out",
+                 "n_ops_jac", "nnz_jac_x", "nnz_jac_u", "t_substitute", "t_cse", "t_jacobian",
+                 "t_codegen")
+_ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu")
+
+
+def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
+               jacobian: bool) -> str:
+    """Digest of everything the compiled programs depend on (:mod:`etadesign.fast.cache`)."""
+    h = disk.ExprHasher()
+    h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
+           sys.noutputs, len(lay.blocks))
+    for b, tr in enumerate(lay.traces):
+        sub = lay.blocks[b]
+        dae = b in lay.algebraic
+        h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
+        h.exprs(tr.x)
+        h.exprs(tr.u)
+        h.exprs(tr.f)
+        h.exprs(tr.g)
+        if dae:
+            h.exprs(tr.z)
+            h.exprs(tr.p)
+            h.exprs([tr.ok])
+            h.exprs(tr.h)
+    for m in (sys.connect_map, sys.input_map, sys.output_map):
+        h.array(np.asarray(m, dtype=np.float64))
+    return h.hexdigest()
+
+
+def _pattern_arrays(name: str, p: sps.csc_matrix) -> dict[str, np.ndarray]:
+    return {f"{name}.indices": np.asarray(p.indices, dtype=np.int32),
+            f"{name}.indptr": np.asarray(p.indptr, dtype=np.int32),
+            f"{name}.shape": np.asarray(p.shape, dtype=np.int64)}
+
+
+def _store_parts(key: str, parts: _Parts, sym: _Symbols, jacobian: bool,
+                 stats: CompileStats) -> bool:
+    arrays: dict[str, np.ndarray] = {}
+    for k, (code, consts) in parts.tapes.items():
+        arrays[f"{k}.code"], arrays[f"{k}.consts"] = code, consts
+    pats = {"pat_x": parts.pat_x, "pat_u": parts.pat_u} if jacobian else {}
+    pats.update({f"alg_{k}": parts.alg_pats[k] for k in _ALG_PATTERNS if k in parts.alg_pats})
+    for name, p in pats.items():
+        arrays.update(_pattern_arrays(name, p))
+    meta = {"programs": sorted(parts.tapes), "patterns": sorted(pats),
+            "sizes": {"nx": len(sym.X), "nu": len(sym.U), "ny": sym.ny, "nz": len(sym.Z),
+                      "np": len(sym.P), "nw": len(sym.W)},
+            "jacobian": bool(jacobian),
+            "stats": {k: getattr(stats, k) for k in _STORED_STATS}}
+    return disk.store_entry(key, meta, arrays)
+
+
+def _load_parts(key: str, sym: _Symbols, jacobian: bool, stats: CompileStats) -> _Parts | None:
+    """The stored parts of ``key`` if the entry exists and makes a valid model, else None.
+
+    A damaged or inconsistent entry is removed (and then compiled and stored again).
+    """
+    entry = disk.load_entry(key)
+    if entry is None:
+        return None
+    meta, arrays = entry
+    try:
+        parts = _parts_from_arrays(meta, arrays, sym, jacobian)
+    except (KeyError, TypeError, ValueError, IndexError):
+        disk.remove_entry(key)
+        return None
+    for k, v in meta["stats"].items():
+        if k in _STORED_STATS and k.startswith(("n_", "nnz_")):
+            setattr(stats, k, int(v))
+    return parts
+
+
+def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym: _Symbols,
+                       jacobian: bool) -> _Parts:
+    """Rebuild and check the parts (raises ValueError on anything inconsistent)."""
+    nx, nu, nz, nw = len(sym.X), len(sym.U), len(sym.Z), len(sym.W)
+    expect = {"nx": nx, "nu": nu, "ny": sym.ny, "nz": nz, "np": len(sym.P), "nw": nw}
+    if meta["sizes"] != expect or meta["jacobian"] != bool(jacobian):
+        raise ValueError("sizes differ")
+    pats = {}
+    for name in meta["patterns"]:
+        shape = tuple(int(v) for v in arrays[f"{name}.shape"])
+        indices, indptr = arrays[f"{name}.indices"], arrays[f"{name}.indptr"]
+        if len(shape) != 2 or indices.dtype != np.int32 or indptr.dtype != np.int32 \
+                or indices.ndim != 1 or indptr.shape != (shape[1] + 1,) or indptr[0] != 0 \
+                or np.any(np.diff(indptr) < 0) or indptr[-1] != indices.size \
+                or (indices.size and (indices.min() < 0 or indices.max() >= shape[0])):
+            raise ValueError(f"pattern {name} is inconsistent")
+        p = sps.csc_matrix((np.ones(indices.size), indices, indptr), shape=shape)
+        pats[name] = p
+    pat_x, pat_u = pats.get("pat_x"), pats.get("pat_u")
+    if jacobian and (pat_x is None or pat_x.shape != (nx, nx) or pat_u.shape != (nx, nu)):
+        raise ValueError("Jacobian patterns missing")
+    alg_pats = {k: pats[f"alg_{k}"] for k in _ALG_PATTERNS if f"alg_{k}" in pats}
+    names = {"rhs", "out"} | ({"alg", "alg_z"} if nz else set()) \
+        | ({"jac"} | ({"alg_jac"} if nz else set()) if jacobian else set())
+    if set(meta["programs"]) != names:
+        raise ValueError("programs differ")
+    nout = {"rhs": nx, "out": sym.ny, "alg": nz, "alg_z": nz * nz}
+    if jacobian:
+        if nz:
+            nout["jac"] = sum(alg_pats[k].nnz for k in ("fx", "fu", "fz"))
+            nout["alg_jac"] = alg_pats["hx"].nnz + alg_pats["hu"].nnz
+        else:
+            nout["jac"] = pat_x.nnz + pat_u.nnz
+    tapes = {}
+    for k in names:
+        code, consts = arrays[f"{k}.code"], arrays[f"{k}.consts"]
+        check_tape(code, consts, nx, nw, nout[k])
+        tapes[k] = (code, consts)
+    return _Parts(tapes=tapes, pat_x=pat_x, pat_u=pat_u, alg_pats=alg_pats)
+
+
+def check_tape(code: np.ndarray, consts: np.ndarray, nx: int, nu: int,
+               nout: int | None = None) -> None:
+    """Check that a tape is well formed for ``nx`` states and ``nu`` inputs.
+
+    The interpreter runs without bounds checks, so a tape read from disk is checked
+    before use: dtypes and lengths, the header (``nx``, ``nu``, the number of outputs
+    when given), every opcode known, every operand and output a register of the tape and
+    every destination a temporary.
+
+    Raises
+    ------
+    ValueError
+        Naming what is wrong.
+    """
+    if not (isinstance(code, np.ndarray) and code.dtype == np.int32 and code.ndim == 1
+            and code.flags.c_contiguous and isinstance(consts, np.ndarray)
+            and consts.dtype == np.float64 and consts.ndim == 1):
+        raise ValueError("tape: code must be a 1-d int32 array and consts a 1-d float64 one")
+    if code.size < HEADER + 2:
+        raise ValueError(f"tape: {code.size} words, shorter than its header")
+    nreg, n_out, ninstr = (int(v) for v in code[:HEADER])
+    if n_out < 0 or ninstr < 0 or code.size != HEADER + n_out + 2 + WIDTH * ninstr:
+        raise ValueError(f"tape: {code.size} words for {n_out} outputs and {ninstr} "
+                         "instructions")
+    if nout is not None and n_out != nout:
+        raise ValueError(f"tape: {n_out} outputs, expected {nout}")
+    tx, tu = int(code[HEADER + n_out]), int(code[HEADER + n_out + 1])
+    if (tx, tu) != (nx, nu):
+        raise ValueError(f"tape: compiled for nx={tx}, nu={tu}, expected nx={nx}, nu={nu}")
+    first_temp = nx + nu + consts.size
+    if nreg < first_temp:
+        raise ValueError(f"tape: {nreg} registers, fewer than its inputs and constants")
+    outs = code[HEADER:HEADER + n_out]
+    body = code[HEADER + n_out + 2:].reshape(ninstr, WIDTH)
+    if outs.size and (outs.min() < 0 or outs.max() >= nreg):
+        raise ValueError("tape: an output register is out of range")
+    if ninstr:
+        if body[:, 0].min() < 0 or body[:, 0].max() >= len(OPS):
+            raise ValueError("tape: unknown opcode")
+        if body[:, 1].min() < first_temp or body[:, 1].max() >= nreg:
+            raise ValueError("tape: a destination is not a temporary register")
+        if body[:, 2:].min() < 0 or body[:, 2:].max() >= nreg:
+            raise ValueError("tape: an operand register is out of range")
 
 
 def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, nz: int,

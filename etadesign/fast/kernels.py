@@ -1,0 +1,525 @@
+r"""The compiled kernels of the fast engine, cached on disk by numba.
+
+Every numba function of :mod:`etadesign.fast` is here, at module level, over arrays only:
+the tape interpreter :func:`tape_vm` that runs every compiled program, the dense LU and the
+Newton/chord solver of the algebraic unknowns (:mod:`etadesign.fast.algebraic`), the total
+Jacobian by the implicit function theorem, and the semi-implicit Euler-Maruyama loop
+(:mod:`etadesign.fast.compiled_em`).  None depends on a model: a model is data (the
+integer code and float constants of its tapes), so the machine code is compiled once and
+reused by every model and every process.
+
+Caching
+-------
+The functions are compiled by numba on first call (2-5 s for the interpreter, as much
+again for the solver and the loop) and the machine code is written to numba's cache
+(``cache=True``); a later process loads it instead of compiling.  The cache lives in
+``<etadesign cache>/numba`` (:func:`etadesign.fast.cache.cache_dir`, i.e.
+``$ETADESIGN_CACHE_DIR``, else ``$XDG_CACHE_HOME/etadesign`` or ``~/.cache/etadesign``) so that
+it is written where the tapes are, also when the package sits in a read-only site-packages,
+and cleared with them; ``NUMBA_CACHE_DIR``, when set, wins (numba's own setting).  The
+location is fixed when this module is first imported in a process.  With
+``ETADESIGN_CACHE=0``, or if the directory cannot be written, the kernels are compiled in
+memory as before.  numba invalidates an entry when this file changes (its index records
+the file's time stamp and size) but not when a function called from another file does:
+that is why every kernel that calls another kernel is in this one file.
+
+Without numba this module still imports: the functions are then plain Python (the
+``"numba"`` backend refuses to run without numba, so they serve only as a reference).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - depends on the environment
+    numba = None
+
+__all__ = ["tape_vm", "lu_factor", "lu_solve", "newton", "solve_z", "jac_total",
+           "rows", "euler_maruyama_loop", "numba_cache_location", "KERNELS"]
+
+_OPTS = dict(error_model="numpy", boundscheck=False)
+
+
+def _jit(fn: Callable[..., Any]) -> Any:
+    """A lazily compiled numba dispatcher (caching is switched on by :func:`_enable_cache`)."""
+    return numba.njit(**_OPTS)(fn) if numba is not None else fn
+
+
+# --------------------------------------------------------------------------- interpreter
+@_jit
+def tape_vm(code, consts, x, u, out):  # pragma: no cover - compiled
+    """Run a tape: ``out`` from the states ``x`` and the (extended) inputs ``u``.
+
+    The tape format and the opcode numbers are those of :mod:`etadesign.fast.compile`
+    (``OPS``, ``HEADER``, ``WIDTH``); the comments name each opcode.
+
+    Registers: x, u, the constants, then the temporaries.  With ``x`` holding several rows
+    of ``nx`` states (and ``u`` as many rows), the tape runs once per row.
+    """
+    nreg = code[0]
+    nout = code[1]
+    ninstr = code[2]
+    nx = code[3 + nout]
+    nu = code[4 + nout]
+    nc = consts.shape[0]
+    nrow = 1
+    if nx > 0:
+        nrow = x.shape[0] // nx
+    elif nu > 0:
+        nrow = u.shape[0] // nu
+    r = np.empty(nreg)
+    for i in range(nc):
+        r[nx + nu + i] = consts[i]
+    base = 5 + nout
+    for row in range(nrow):
+        for i in range(nx):
+            r[i] = x[row * nx + i]
+        for i in range(nu):
+            r[nx + i] = u[row * nu + i]
+        p = base
+        for _k in range(ninstr):
+            op = code[p]
+            d = code[p + 1]
+            a = code[p + 2]
+            b = code[p + 3]
+            c = code[p + 4]
+            if op < 17:
+                if op < 8:
+                    if op < 4:
+                        if op == 0:  # mul
+                            r[d] = r[a] * r[b]
+                        elif op == 1:  # add
+                            r[d] = r[a] + r[b]
+                        elif op == 2:  # fma
+                            r[d] = r[a] * r[b] + r[c]
+                        else:  # sub
+                            r[d] = r[a] - r[b]
+                    else:
+                        if op == 4:  # div
+                            r[d] = r[a] / r[b]
+                        elif op == 5:  # neg
+                            r[d] = -r[a]
+                        elif op == 6:  # sqrt
+                            r[d] = math.sqrt(r[a])
+                        else:  # select
+                            r[d] = r[b] if r[a] != 0.0 else r[c]
+                else:
+                    if op < 12:
+                        if op == 8:  # sin
+                            r[d] = math.sin(r[a])
+                        elif op == 9:  # cos
+                            r[d] = math.cos(r[a])
+                        elif op == 10:  # le
+                            r[d] = 1.0 if r[a] <= r[b] else 0.0
+                        else:  # lt
+                            r[d] = 1.0 if r[a] < r[b] else 0.0
+                    else:
+                        if op < 14:
+                            if op == 12:  # pow
+                                r[d] = r[a] ** r[b]
+                            else:  # exp
+                                r[d] = math.exp(r[a])
+                        else:
+                            if op == 14:  # log
+                                r[d] = math.log(r[a])
+                            elif op == 15:  # atan2
+                                r[d] = math.atan2(r[a], r[b])
+                            else:  # abs
+                                r[d] = abs(r[a])
+            else:
+                if op < 25:
+                    if op < 21:
+                        if op == 17:  # tan
+                            r[d] = math.tan(r[a])
+                        elif op == 18:  # eq
+                            r[d] = 1.0 if r[a] == r[b] else 0.0
+                        elif op == 19:  # ne
+                            r[d] = 1.0 if r[a] != r[b] else 0.0
+                        else:  # and
+                            r[d] = 1.0 if (r[a] != 0.0 and r[b] != 0.0) else 0.0
+                    else:
+                        if op == 21:  # or
+                            r[d] = 1.0 if (r[a] != 0.0 or r[b] != 0.0) else 0.0
+                        elif op == 22:  # not
+                            r[d] = 1.0 if r[a] == 0.0 else 0.0
+                        elif op == 23:  # sign
+                            r[d] = 0.0 if r[a] == 0.0 else math.copysign(1.0, r[a])
+                        else:  # asin
+                            r[d] = math.asin(r[a])
+                else:
+                    if op < 29:
+                        if op == 25:  # acos
+                            r[d] = math.acos(r[a])
+                        elif op == 26:  # atan
+                            r[d] = math.atan(r[a])
+                        elif op == 27:  # sinh
+                            r[d] = math.sinh(r[a])
+                        else:  # cosh
+                            r[d] = math.cosh(r[a])
+                    else:
+                        if op < 31:
+                            if op == 29:  # tanh
+                                r[d] = math.tanh(r[a])
+                            else:  # floor
+                                r[d] = math.floor(r[a])
+                        else:
+                            if op == 31:  # ceil
+                                r[d] = math.ceil(r[a])
+                            elif op == 32:  # min
+                                r[d] = r[a] if r[a] <= r[b] else r[b]
+                            else:  # max
+                                r[d] = r[a] if r[a] >= r[b] else r[b]
+            p += 5
+        for i in range(nout):
+            out[row * nout + i] = r[code[3 + i]]
+
+
+# --------------------------------------------------------------------------- dense algebra
+@_jit
+def lu_factor(M, piv):  # pragma: no cover - compiled
+    """In-place LU with partial pivoting; False if singular."""
+    n = M.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > big:
+                big = abs(M[i, k])
+                p = i
+        piv[k] = p
+        if big == 0.0 or not np.isfinite(big):
+            return False
+        if p != k:
+            for j in range(n):
+                tmp = M[k, j]
+                M[k, j] = M[p, j]
+                M[p, j] = tmp
+        for i in range(k + 1, n):
+            M[i, k] /= M[k, k]
+            m = M[i, k]
+            if m != 0.0:
+                for j in range(k + 1, n):
+                    M[i, j] -= m * M[k, j]
+    return True
+
+
+@_jit
+def lu_solve(LU, piv, b):  # pragma: no cover - compiled
+    """Solve in place with the factors of :func:`lu_factor`."""
+    n = LU.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= LU[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= LU[i, j] * b[j]
+        b[i] = s / LU[i, i]
+
+
+@_jit
+def max_abs(v):  # pragma: no cover - compiled
+    """max |v_i| (nan if any entry is nan)."""
+    m = 0.0
+    for i in range(v.shape[0]):
+        a = abs(v[i])
+        if not a <= m:
+            m = a
+    return m
+
+
+# --------------------------------------------------------------------------- algebraic solve
+@_jit
+def newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit, HLU, hpiv,
+           chord):  # pragma: no cover - compiled
+    """Newton with step halving; leaves the last factorised H_z in HLU."""
+    hv = np.empty(nz)
+    hn = np.empty(nz)
+    jz = np.empty(nz * nz)
+    z0 = np.empty(nz)
+    dz = np.empty(nz)
+    tape_vm(hcode, hconst, x, w, hv)
+    err = max_abs(hv)
+    it = 0
+    while err > tol and it < maxit:
+        tape_vm(jcode, jconst, x, w, jz)
+        for i in range(nz):
+            for j in range(nz):
+                HLU[i, j] = jz[i * nz + j]
+        chord[0] = lu_factor(HLU, hpiv)
+        if not chord[0]:
+            break
+        for i in range(nz):
+            dz[i] = -hv[i]
+        lu_solve(HLU, hpiv, dz)
+        for i in range(nz):
+            z0[i] = w[z_off + i]
+        t = 1.0
+        errn = np.inf
+        for _ in range(12):
+            for i in range(nz):
+                w[z_off + i] = z0[i] + t * dz[i]
+            tape_vm(hcode, hconst, x, w, hn)
+            errn = max_abs(hn)
+            if errn < err:
+                break
+            t *= 0.5
+        if not errn < err:
+            for i in range(nz):
+                w[z_off + i] = z0[i]
+            break
+        for i in range(nz):
+            hv[i] = hn[i]
+        err = errn
+        it += 1
+    return it, err
+
+
+@_jit
+def solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start, tol, maxit,
+            HLU, hpiv, chord):  # pragma: no cover - compiled
+    """z at x: chord steps on the last factorised H_z (one residual each) while they
+    contract, then Newton from there, then Newton from the operating-point solution."""
+    hv = np.empty(nz)
+    tape_vm(hcode, hconst, x, w, hv)
+    err = max_abs(hv)
+    it = 0
+    if chord[0]:
+        for _ in range(8):
+            if err <= tol:
+                break
+            lu_solve(HLU, hpiv, hv)
+            for i in range(nz):
+                w[z_off + i] -= hv[i]
+            tape_vm(hcode, hconst, x, w, hv)
+            errn = max_abs(hv)
+            it += 1
+            stalled = not errn <= 0.5 * err
+            err = errn
+            if stalled:
+                break
+    if not err <= tol:
+        it2, err = newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit,
+                          HLU, hpiv, chord)
+        it += it2
+    if not err <= tol:
+        for i in range(nz):
+            w[z_off + i] = z_start[i]
+        it2, err = newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit,
+                          HLU, hpiv, chord)
+        it += it2
+    w[ok_idx] = 1.0 if err <= tol else 0.0
+    return it, err
+
+
+@_jit
+def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
+              nx, nu, nz, A, B, HLU, hpiv, chord):  # pragma: no cover - compiled
+    """A = F_x - F_z H_z^-1 H_x and B = F_u - F_z H_z^-1 H_u from the sparse values."""
+    A[:, :] = 0.0
+    B[:, :] = 0.0
+    m = 0
+    for e in range(fx_r.shape[0]):
+        A[fx_r[e], fx_c[e]] = fv[m]
+        m += 1
+    for e in range(fu_r.shape[0]):
+        B[fu_r[e], fu_c[e]] = fv[m]
+        m += 1
+    Fz = np.zeros((nx, nz))
+    for e in range(fz_r.shape[0]):
+        Fz[fz_r[e], fz_c[e]] = fv[m]
+        m += 1
+    H = np.zeros((nz, nx + nu))
+    for e in range(hx_r.shape[0]):
+        H[hx_r[e], hx_c[e]] = hv[e]
+    for e in range(hu_r.shape[0]):
+        H[hu_r[e], nx + hu_c[e]] = hv[hx_r.shape[0] + e]
+    for i in range(nz):
+        for j in range(nz):
+            HLU[i, j] = hz[i * nz + j]
+    chord[0] = lu_factor(HLU, hpiv)
+    if not chord[0]:
+        return False
+    col = np.empty(nz)
+    for j in range(nx + nu):
+        nonzero = False
+        for i in range(nz):
+            col[i] = H[i, j]
+            nonzero = nonzero or col[i] != 0.0
+        if not nonzero:
+            continue
+        lu_solve(HLU, hpiv, col)
+        for i in range(nx):
+            acc = 0.0
+            for k in range(nz):
+                acc += Fz[i, k] * col[k]
+            if j < nx:
+                A[i, j] -= acc
+            else:
+                B[i, j - nx] -= acc
+    return True
+
+
+@_jit
+def rows(hcode, hconst, jcode, jconst, code, consts, X, U, w, nu, z_off, nz, ok_idx,
+         z_start, tol, maxit, nx, nout, out, HLU, hpiv, chord):  # pragma: no cover
+    """A program row by row (flattened X, U, out), the algebraic unknowns solved per row;
+    returns the number of rows whose solve failed."""
+    nrow = out.shape[0] // max(nout, 1)
+    res = np.empty(nout)
+    fails = 0
+    for row in range(nrow):
+        for i in range(nu):
+            w[i] = U[row * nu + i]
+        x = X[row * nx:(row + 1) * nx].copy()
+        it, err = solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start,
+                          tol, maxit, HLU, hpiv, chord)
+        if not err <= tol:
+            fails += 1
+        tape_vm(code, consts, x, w, res)
+        for i in range(nout):
+            out[row * nout + i] = res[i]
+    return fails
+
+
+# --------------------------------------------------------------------------- Euler-Maruyama
+@_jit
+def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, hz_code,
+                        hz_c, hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx_r,
+                        fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c, x0, w, nu,
+                        umean, in_idx, a_ou, b_ou, st_idx, st_sig, noise, dt, n_steps,
+                        theta, jac_every, keep, Xs, Us, HLU, hpiv,
+                        chord):  # pragma: no cover - compiled
+    """The semi-implicit Euler-Maruyama loop (:mod:`etadesign.fast.compiled_em`)."""
+    nx = x0.shape[0]
+    n_in = in_idx.shape[0]
+    n_st = st_idx.shape[0]
+    x = x0.copy()
+    eta = np.zeros(n_in)
+    u = umean.copy()
+    f = np.empty(nx)
+    fv = np.empty(fx_r.shape[0] + fu_r.shape[0] + fz_r.shape[0])
+    hv = np.empty(max(hx_r.shape[0] + hu_r.shape[0], 1))
+    hz = np.empty(max(nz * nz, 1))
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, nu))
+    LU = np.eye(nx)
+    piv = np.zeros(nx, dtype=np.int64)
+    dW = np.zeros(nx)
+    dx = np.empty(nx)
+    slot = 0
+    n_jac = 0
+    n_fail = 0
+    for k in range(n_steps + 1):
+        if keep[k]:
+            Xs[slot, :] = x
+            Us[slot, :] = u
+            slot += 1
+        if k == n_steps:
+            break
+        for i in range(nx):
+            dW[i] = 0.0
+        for j in range(n_st):
+            dW[st_idx[j]] = st_sig[j] * noise[k, j]
+        eta_new = a_ou * eta
+        for j in range(n_in):
+            eta_new[j] += b_ou[j] * noise[k, n_st + j]
+        for i in range(nu):
+            w[i] = u[i]
+        if has_alg:
+            it, err = solve_z(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, ok_idx,
+                              z_start, tol, maxit, HLU, hpiv, chord)
+            if not err <= tol:
+                n_fail += 1
+        tape_vm(rhs_code, rhs_c, x, w, f)
+        if k % jac_every == 0:
+            tape_vm(jac_code, jac_c, x, w, fv)
+            if has_alg:
+                tape_vm(hj_code, hj_c, x, w, hv)
+                tape_vm(hz_code, hz_c, x, w, hz)
+                if not jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r,
+                                 hx_c, hu_r, hu_c, nx, nu, nz, A, B, HLU, hpiv, chord):
+                    return k + 1, n_jac, n_fail + 1
+            else:
+                A[:, :] = 0.0
+                for e in range(fx_r.shape[0]):
+                    A[fx_r[e], fx_c[e]] = fv[e]
+            for i in range(nx):
+                for j in range(nx):
+                    LU[i, j] = -theta * dt * A[i, j]
+                LU[i, i] += 1.0
+            if not lu_factor(LU, piv):
+                return k + 1, n_jac, n_fail
+            n_jac += 1
+        for i in range(nx):
+            dx[i] = dt * f[i] + dW[i]
+        lu_solve(LU, piv, dx)
+        finite = True
+        for i in range(nx):
+            x[i] += dx[i]
+            if not np.isfinite(x[i]):
+                finite = False
+        if not finite:
+            return k + 1, n_jac, n_fail
+        eta = eta_new
+        u = umean.copy()
+        for j in range(n_in):
+            u[in_idx[j]] += eta[j]
+    return -1, n_jac, n_fail
+
+
+#: Every kernel by name.
+KERNELS = {"tape_vm": tape_vm, "lu_factor": lu_factor, "lu_solve": lu_solve,
+           "max_abs": max_abs, "newton": newton, "solve_z": solve_z, "jac_total": jac_total,
+           "rows": rows, "euler_maruyama_loop": euler_maruyama_loop}
+
+
+# --------------------------------------------------------------------------- caching
+def _enable_cache() -> str | None:
+    """Switch numba's disk cache on for every kernel; returns its directory (None: off).
+
+    numba picks a dispatcher's cache directory when caching is enabled on it (from
+    ``numba.config.CACHE_DIR`` if set, else beside the source file): the directory is set
+    for that moment only, so other numba users in the process keep their own setting.
+    """
+    if numba is None:
+        return None
+    from etadesign.fast.cache import cache_enabled, numba_cache_dir
+
+    if not cache_enabled():
+        return None
+    previous = numba.config.CACHE_DIR
+    target = previous or str(numba_cache_dir())
+    try:
+        numba.config.CACHE_DIR = target
+        for disp in KERNELS.values():
+            disp.enable_caching()
+    except (OSError, RuntimeError):     # no writable location: compile in memory
+        for disp in KERNELS.values():
+            disp._cache = numba.core.caching.NullCache()
+        return None
+    finally:
+        numba.config.CACHE_DIR = previous
+    return target
+
+
+_CACHE_LOCATION = _enable_cache()
+
+
+def numba_cache_location() -> str | None:
+    """Directory of numba's cache of these kernels in this process (None: in memory only)."""
+    return _CACHE_LOCATION
