@@ -18,6 +18,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, NoReturn
 
+from etadesign.scenario import read_number
+
 __all__ = ["main", "build_parser"]
 
 
@@ -42,7 +44,7 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 # --------------------------------------------------------------------------- argument types
 def _positive_float(text: str) -> float:
     try:
-        v = float(text)
+        v = read_number(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not (math.isfinite(v) and v > 0):
@@ -52,7 +54,7 @@ def _positive_float(text: str) -> float:
 
 def _nonnegative_float(text: str) -> float:
     try:
-        v = float(text)
+        v = read_number(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not (math.isfinite(v) and v >= 0):
@@ -69,7 +71,7 @@ def _delays_ms(text: str) -> tuple[float, ...]:
     out = []
     for item in items:
         try:
-            v = float(item)
+            v = read_number(item)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{item!r} in {text!r} is not a number (ms)") \
                 from None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -21,7 +22,7 @@ import numpy as np
 
 __all__ = ["Event", "LoadStep", "LoadChange", "Fault", "FaultClear", "BranchTrip",
            "GeneratorTrip", "SetpointChange", "Scenario", "load_step_scenario", "parse_event",
-           "EVENT_KEYS", "check_events_against_case"]
+           "EVENT_KEYS", "check_events_against_case", "read_number"]
 
 
 class Event(Protocol):
@@ -373,6 +374,28 @@ _FORMS = ("load:bus=5,scale=1.2,t=1 | load:bus=5,dp=0.504,dq=0,t=1 | "
           "setpoint:block=vpi,v_ref=1.03,t=1")
 
 
+#: Number and integer literals of an event spec (ASCII digits, no digit separators).
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+_INTEGER = re.compile(r"[+-]?\d+", re.ASCII)
+
+
+def read_number(text: str) -> float:
+    """A decimal number literal (ASCII digits, sign, point, exponent; surrounding spaces
+    ignored), or ``nan``/``inf``, as float.
+
+    Stricter than :func:`float`, which also reads ``1_0`` as 10 and non-ASCII digits.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not such a literal.
+    """
+    raw = text.strip()
+    if raw.lower().lstrip("+-") in ("nan", "inf", "infinity") or _NUMBER.fullmatch(raw):
+        return float(raw)
+    raise ValueError(f"{text!r} is not a number")
+
+
 def parse_event(spec: str) -> list:
     """Events from a command-line spec ``kind:key=value,key=value,...``.
 
@@ -433,11 +456,12 @@ def parse_event(spec: str) -> list:
                 raise ValueError(f"parse_event: {spec!r} needs {key}=")
             return None
         raw = kv.pop(key)
-        try:
-            v = float(raw)
-        except ValueError:
-            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r} is not a number") \
-                from None
+        if raw.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r}; accepted: a finite "
+                             "number")
+        if not _NUMBER.fullmatch(raw):
+            raise ValueError(f"parse_event: {key}={raw!r} in {spec!r} is not a number")
+        v = float(raw)
         if not math.isfinite(v):
             raise ValueError(f"parse_event: {key}={raw!r} in {spec!r}; accepted: a finite "
                              "number")
@@ -448,11 +472,10 @@ def parse_event(spec: str) -> list:
             if key not in kv:
                 raise ValueError(f"parse_event: {spec!r} needs {key}=")
             raw = kv.pop(key)
-        try:
-            b = int(raw)
-        except ValueError:
+        if not _INTEGER.fullmatch(raw):
             raise ValueError(f"parse_event: {key}={raw!r} in {spec!r} is not a bus number "
-                             "(an integer >= 1)") from None
+                             "(an integer >= 1)")
+        b = int(raw)
         if b < 1:
             raise ValueError(f"parse_event: {key}={raw!r} in {spec!r}; accepted: a bus "
                              "number >= 1")

@@ -1,6 +1,7 @@
 """etadesign simulate and the network events."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -20,11 +21,30 @@ def _read(path):
     return {h: data[:, i] for i, h in enumerate(head)}
 
 
-def test_simulate_original_system_writes_the_columns(tmp_path):
+def test_simulate_original_system_writes_the_columns(tmp_path, capsys):
     assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
                  "--no-governors", "--event", "load:bus=5,scale=1.2,t=0.5", "--tf", "1.5",
-                 "--out", str(tmp_path)]) == 0
+                 "--plot", "--out", str(tmp_path)]) == 0
     c = _read(tmp_path / "result.csv")
+    # run.json: the unit of every column, in the CSV's order, and the printed mu values
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert list(meta["columns"]) == list(c)
+    units = meta["columns"]
+    assert units["t"] == "s" and units["V_5"] == "pu" and units["angle_5"] == "deg"
+    assert units["omega_G1"] == "pu" and units["P_G2"] == "pu" and units["mu_meas_5"] == "-"
+    assert meta["mu_time_s"] == pytest.approx(c["t"][-1]) == pytest.approx(1.5)
+    assert meta["mu_exact"] == pytest.approx(c["mu"][-1], rel=1e-9)
+    assert meta["mu_measured"] == pytest.approx(c["mu_meas"][-1], rel=1e-9)
+    for key in ("case", "original", "control", "machine", "exciters", "governors", "agc",
+                "frame", "events", "t_final_s", "engine", "solver", "wall_time_s",
+                "equilibrium_residual"):
+        assert key in meta                                   # the earlier keys are kept
+    out = capsys.readouterr().out
+    assert f"mu = {meta['mu_exact']:.4g} (exact), {meta['mu_measured']:.4g} (measured)" in out
+    # the figure: a PNG of the four panels
+    png = (tmp_path / "result.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    assert meta["figure"] == "result.png"
     for b in range(1, 10):
         assert f"V_{b}" in c and f"angle_{b}" in c and f"mu_{b}" in c and f"mu_meas_{b}" in c
     for g in ("G1", "G2", "G3"):
