@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -319,8 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (result.csv, run.json)")
     sim.set_defaults(func=_simulate, command_parser=sim)
 
-    sub.add_parser("verify", help="symbolic verification of the derivations "
-                   "(etadesign verify [--json FILE])", **fmt)
+    ver = sub.add_parser("verify", help="symbolic verification of the derivations "
+                         "(etadesign verify [--json FILE])", **fmt)
+    ver.add_argument("--json", metavar="FILE", help="write the checks as JSON to FILE")
+    ver.set_defaults(command_parser=ver)
     return parser
 
 
@@ -331,11 +334,17 @@ def main(argv: list[str] | None = None) -> int:
     and one line on stderr (``SystemExit``).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
     if argv[:1] == ["verify"]:
         from etadesign.symbolic import verify_main
 
+        args, _ = parser.parse_known_args(argv)
+        if args.json is not None:   # the JSON file must be writable before the checks run
+            path = Path(args.json)
+            if not args.json.strip() or path.is_dir() or not path.parent.is_dir() \
+                    or not os.access(path.parent, os.W_OK):
+                args.command_parser.error(f"argument --json: cannot write to {args.json!r}")
         return verify_main(argv[1:])
-    parser = build_parser()
     if not argv:
         parser.print_help(sys.stderr)
         return 2

@@ -126,3 +126,13 @@ def test_powerflow_prints_iterations_and_mismatch(capsys):
     for key in ("case", "base_mva", "buses", "generators", "branches", "pv_to_pq",
                 "converged"):
         assert key in res                                    # the earlier keys are kept
+
+
+def test_verify_json_path_checked_before_the_checks_run(tmp_path, capsys, monkeypatch):
+    import etadesign.symbolic
+    monkeypatch.setattr(etadesign.symbolic, "verify_main",
+                        lambda argv: pytest.fail("the checks ran before --json was checked"))
+    line = _refused(["verify", "--json", str(tmp_path / "no_dir" / "checks.json")], capsys)
+    assert "--json" in line and "cannot write" in line
+    line = _refused(["verify", "--json", str(tmp_path)], capsys)
+    assert "--json" in line
