@@ -107,10 +107,13 @@ class Scenario:
 
     def __post_init__(self) -> None:
         tf = self.t_final
-        if isinstance(tf, bool) or not isinstance(tf, (int, float)) or not math.isfinite(tf) \
-                or tf <= 0:
+        if not _is_real(tf):
+            raise TypeError(f"Scenario: parameter 't_final' = {tf!r} has type "
+                            f"{type(tf).__name__}; expected a real number in (0, inf) s")
+        if not math.isfinite(tf) or tf <= 0:
             raise ValueError(f"Scenario: parameter 't_final' = {tf!r} is outside the accepted "
                              "range (0, inf) s")
+        object.__setattr__(self, "t_final", float(tf))
         flat = []
         for ev in self.events:
             if not hasattr(ev, "apply") or not hasattr(ev, "t"):

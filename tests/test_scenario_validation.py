@@ -120,3 +120,14 @@ def test_case_checks_follow_the_event_sequence():
     with pytest.raises(ValueError, match="last synchronous machine"):
         check_events_against_case(both, case)
     check_events_against_case(parse_event("trip:gen=G2,t=1"), wscc9(original=True))
+
+
+def test_scenario_horizon_types():
+    from etadesign.scenario import Scenario
+    assert Scenario(t_final=np.float32(2.0)).t_final == 2.0
+    with pytest.raises(TypeError, match="'t_final'"):
+        Scenario(t_final="30")
+    with pytest.raises(TypeError, match="'t_final'"):
+        Scenario(t_final=True)
+    with pytest.raises(ValueError, match="'t_final'"):
+        Scenario(t_final=math.nan)
