@@ -268,6 +268,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     -------
     ClosedLoop
     """
+    if config is not None and not isinstance(config, IBRConfig):
+        raise TypeError(f"build_closed_loop: parameter 'config' = {config!r} has type "
+                        f"{type(config).__name__}; expected an IBRConfig (or None)")
     cfg = config or IBRConfig()
     op = plant.operating_point
     want = {"regfm_a1": "voltage", "none": None}.get(cfg.control, "current")
