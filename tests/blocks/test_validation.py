@@ -205,3 +205,9 @@ def test_current_limit_below_the_operating_current_is_named():
     with pytest.raises(ValueError, match="'I_max'"):
         build_closed_loop(thevenin_plant(source="voltage", I_max=1.0),
                           IBRConfig(control="regfm_a1"))
+
+
+def test_build_closed_loop_refuses_a_config_of_another_type():
+    from etadesign.ibr import build_closed_loop
+    with pytest.raises(TypeError, match="'config'.*IBRConfig"):
+        build_closed_loop(thevenin_plant(), {"control": "eta"})
