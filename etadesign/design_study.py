@@ -131,7 +131,8 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
         signals, dests = DELAY_PLACEMENTS[name]
         fam = gain_family(make, signals, destinations=dests)
         dg = delay_gain_map(fam, taus, k_max=k_max, points=PAPER_DELAY_POINTS,
-                            progress=progress, rtol=1e-2)
+                            progress=f"delay-gain map ({name} placement)" if progress else False,
+                            rtol=1e-2)
         maps[name] = {**dg.as_dict(), "affinity_error": fam.affinity_error}
     out["delay_gain_map"] = maps
     return out

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["complex_frequency", "cumulative_mu", "arc_length_mu", "frequency_nadir", "rocof",
-           "value_at"]
+           "signed_rocof", "value_at", "mu_split"]
 
 
 def complex_frequency(v_d: np.ndarray, v_q: np.ndarray, dv_d: np.ndarray, dv_q: np.ndarray,
@@ -96,26 +96,68 @@ def value_at(t: np.ndarray, y: np.ndarray, t_at: float) -> float:
 
 def frequency_nadir(t: np.ndarray, f_pu: np.ndarray, f_nom: float = 60.0,
                     t_from: float = 0.0) -> float:
-    """Largest frequency deviation below nominal after ``t_from``, in Hz (<= 0)."""
+    """Nadir *deviation*: the lowest frequency after ``t_from`` minus nominal, in Hz (<= 0).
+
+    Sign convention (shared with :func:`signed_rocof`): negative below nominal.
+    """
     sel = np.asarray(t) >= t_from
     return float(min(0.0, (np.min(np.asarray(f_pu)[sel]) - 1.0) * f_nom))
 
 
-def rocof(t: np.ndarray, f_pu: np.ndarray, window: float = 0.1, f_nom: float = 60.0) -> float:
-    """Largest |RoCoF| in Hz/s over a sliding window (default 100 ms).
-
-    The window mirrors how protection measures RoCoF; with a window it stays
-    finite where an algebraic bus frequency jumps.
-    """
+def _windowed_slopes(t: np.ndarray, f_pu: np.ndarray, window: float, f_nom: float
+                     ) -> np.ndarray:
+    """(f(t + window) - f(t)) / window on a grid of window/10 (Hz/s), right values at events."""
     t = np.asarray(t, float)
     f = np.asarray(f_pu, float) * f_nom
-    if window <= 0:
+    if not (window > 0):
         raise ValueError(f"rocof: parameter 'window' = {window!r} is outside (0, inf) s")
     tg = np.arange(t[0], t[-1] - window, window / 10)
     if tg.size == 0:
-        return 0.0
+        return np.zeros(1)
     _, keep = np.unique(t[::-1], return_index=True)        # last sample at a repeated time
     idx = len(t) - 1 - keep
     fa = np.interp(tg, t[idx], f[idx])
     fb = np.interp(tg + window, t[idx], f[idx])
-    return float(np.max(np.abs(fb - fa)) / window)
+    return (fb - fa) / window
+
+
+def signed_rocof(t: np.ndarray, f_pu: np.ndarray, window: float = 0.1,
+                 f_nom: float = 60.0) -> float:
+    """RoCoF of largest magnitude over a sliding window (default 100 ms), signed, in Hz/s.
+
+    :math:`\\max_{|\\cdot|} (f(t+T_w) - f(t))/T_w`: negative for a falling frequency, the
+    sign convention of :func:`frequency_nadir` (a load step gives a negative nadir
+    deviation and a negative RoCoF).  The window mirrors how protection measures RoCoF;
+    with a window it stays finite where an algebraic bus frequency jumps.
+    """
+    slopes = _windowed_slopes(t, f_pu, window, f_nom)
+    return float(slopes[np.argmax(np.abs(slopes))])
+
+
+def rocof(t: np.ndarray, f_pu: np.ndarray, window: float = 0.1, f_nom: float = 60.0) -> float:
+    """Largest |RoCoF| in Hz/s over a sliding window (default 100 ms): ``|signed_rocof|``."""
+    return abs(signed_rocof(t, f_pu, window, f_nom))
+
+
+def mu_split(t: np.ndarray, mu: np.ndarray, t_event: float, t_fast: float,
+             t_mu: float) -> dict[str, float]:
+    """Where a cumulative mu comes from: the event's jump, the first ``t_fast`` s, the rest.
+
+    ``jump``: mu's step at the repeated time ``t_event`` (the chord |Δ ln v| of the
+    algebraic jump; 0 for a meter, which sees no jump); ``fast``: the growth over
+    (t_event, t_event + t_fast]; ``rest``: from there to ``t_mu``; ``before``: mu at the
+    event.  ``before + jump + fast + rest = mu(t_mu)``.
+    """
+    t = np.asarray(t, float)
+    mu = np.asarray(mu, float)
+    if not (t[0] <= t_event < t_event + t_fast <= t_mu <= t[-1]):
+        raise ValueError(f"mu_split: need t[0] <= t_event < t_event + t_fast <= t_mu <= t[-1]; "
+                         f"got t_event = {t_event}, t_fast = {t_fast}, t_mu = {t_mu}, "
+                         f"run [{t[0]}, {t[-1]}] s")
+    i_left = int(np.searchsorted(t, t_event, side="left"))
+    i_right = int(np.searchsorted(t, t_event, side="right")) - 1
+    before = float(mu[i_left]) if t[i_left] == t_event else value_at(t, mu, t_event)
+    after = float(mu[i_right]) if t[i_right] == t_event else before
+    fast = value_at(t, mu, t_event + t_fast)
+    end = value_at(t, mu, t_mu)
+    return {"before": before, "jump": after - before, "fast": fast - after, "rest": end - fast}

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import platform
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,11 +19,13 @@ import control as ct
 import numpy as np
 
 from etadesign import __version__
-from etadesign.comparison import CONTROL_LABELS, compare_controls
+from etadesign.comparison import CONTROL_LABELS, METER_SETTLE_S, compare_controls
+from etadesign.metrics import mu_split, value_at
 from etadesign.plotting import plot_comparison
 from etadesign.scenario import load_step_scenario
 
-__all__ = ["write_report", "TABLE_COLUMNS", "SCHEMA_VERSION", "schema_path"]
+__all__ = ["write_report", "TABLE_COLUMNS", "SCHEMA_VERSION", "schema_path", "markdown_table",
+           "escape_cell", "report_verdict", "verdict_markdown", "mu_variant_gap"]
 
 #: Version of the report.json layout described by ``report_schema.json``.
 SCHEMA_VERSION = 1
@@ -32,10 +35,13 @@ def schema_path() -> Path:
     """Path of the JSON schema of ``report.json``."""
     return Path(__file__).with_name("report_schema.json")
 
-#: Columns of the comparison table (CSV header and JSON keys).
+#: Columns of the comparison table (CSV header and JSON keys).  ``nadir_deviation_hz`` and
+#: ``rocof_signed_hz_s`` are negative for a falling frequency; ``nadir_hz`` (the same
+#: number) and ``rocof_hz_s`` (its magnitude) are kept for earlier readers.
 TABLE_COLUMNS = ("control", "mu_h", "mu", "mu_meas_h", "mu_meas", "mu_h_ratio", "mu_ratio",
-                 "mu_meas_h_ratio", "mu_meas_ratio", "nadir_hz", "rocof_hz_s",
-                 "peak_current_pu", "max_eta_deviation", "rms_eta_deviation")
+                 "mu_meas_h_ratio", "mu_meas_ratio", "nadir_deviation_hz", "rocof_signed_hz_s",
+                 "nadir_hz", "rocof_hz_s", "peak_current_pu", "max_eta_deviation",
+                 "rms_eta_deviation")
 
 
 def _rows(summaries) -> list[dict[str, Any]]:
@@ -78,19 +84,250 @@ def _fmt(v: Any, spec: str) -> str:
     return format(v, spec)
 
 
+def escape_cell(text: Any) -> str:
+    """A Markdown table cell: ``|`` escaped (GFM), newlines folded into spaces."""
+    return str(text).replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    """GFM table lines: every header and data cell escaped, one delimiter row.
+
+    Raises ValueError if a row has not as many cells as the header.
+    """
+    for r in rows:
+        if len(r) != len(header):
+            raise ValueError(f"markdown_table: a row has {len(r)} cells, the header "
+                             f"{len(header)}: {list(r)!r}")
+    lines = ["| " + " | ".join(escape_cell(h) for h in header) + " |",
+             "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(escape_cell(c) for c in r) + " |" for r in rows]
+    return lines
+
+
 def _markdown(rows, t_mu: float) -> str:
-    head = ("| control | μ_h@{t} (exact) | μ@{t} (exact) | μ_h@{t} (meas.) | μ@{t} (meas.) | "
-            "μ_h / Std | μ / Std | μ_h / Std (meas.) | nadir (Hz) | RoCoF (Hz/s) | "
-            "peak |i| (pu) |").format(t=f"{t_mu:g}s")
-    lines = [head, "|" + "---|" * 11]
+    """The comparison table (Markdown), ``rows`` as in ``report.json`` ``comparison``."""
+    t = f"{t_mu:g}s"
+    head = ["control", f"μ_h@{t} (exact)", f"μ@{t} (exact)", f"μ_h@{t} (meas.)",
+            f"μ@{t} (meas.)", "μ_h / Std", "μ / Std", "μ_h / Std (meas.)",
+            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)"]
+    body = []
     for r in rows:
         cells = [CONTROL_LABELS.get(r["control"], r["control"])]
         cells += [_fmt(r[k], ".4g") for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")]
         cells += [_fmt(r[k], ".3g") for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio")]
-        cells += [_fmt(r["nadir_hz"], ".4f"), _fmt(r["rocof_hz_s"], ".4f"),
+        cells += [_fmt(r["nadir_deviation_hz"], "+.4f"), _fmt(r["rocof_signed_hz_s"], "+.4f"),
                   _fmt(r["peak_current_pu"], ".3f")]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        body.append(cells)
+    return "\n".join(markdown_table(head, body))
+
+
+def mu_variant_gap(resp, t_mu: float, t_event: float, t_fast: float = METER_SETTLE_S
+                   ) -> dict[str, Any]:
+    """Where the exact and measured mu_h of a response come from (:func:`mu_split`).
+
+    Also |v_h| just before and after the event and at ``t_event + t_fast`` (pu).
+    """
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
+    h = getattr(resp, "ibr_bus", "h")
+    t = resp.time
+    i_left = int(np.searchsorted(t, t_event, side="left"))
+    i_right = int(np.searchsorted(t, t_event, side="right")) - 1
+    v = y["v_h_mag"]
+    return {"t_fast_s": t_fast,
+            "exact": mu_split(t, y[f"mu_{h}"], t_event, t_fast, t_mu),
+            "measured": mu_split(t, y[f"mu_meas_{h}"], t_event, t_fast, t_mu),
+            "v_h_before_pu": float(v[i_left]), "v_h_after_pu": float(v[i_right]),
+            "v_h_fast_pu": value_at(t, v, t_event + t_fast)}
+
+
+def _gap_sentence(gap: dict[str, Any], label: str, t_mu: float) -> str:
+    """One line: why the exact mu_h of a control exceeds its measured one."""
+    ex, me = gap["exact"], gap["measured"]
+    tot_e = sum(ex.values())
+    tot_m = sum(me.values())
+    ms = f"{gap['t_fast_s'] * 1e3:g} ms"
+    back = abs(gap["v_h_fast_pu"] - gap["v_h_before_pu"]) < \
+        0.1 * abs(gap["v_h_after_pu"] - gap["v_h_before_pu"])
+    return (f"{label}: exact μ_h@{t_mu:g}s = {tot_e:.3g} against {tot_m:.3g} measured. Of the "
+            f"exact value, {ex['jump']:.3g} is the chord of the algebraic jump of v_h at the "
+            f"step (|v_h| {gap['v_h_before_pu']:.4f} → {gap['v_h_after_pu']:.4f} pu) and "
+            f"{ex['fast']:.3g} the path of v_h in the next {ms} "
+            + (f"(back to {gap['v_h_fast_pu']:.4f} pu)" if back else
+               f"(to {gap['v_h_fast_pu']:.4f} pu)")
+            + f"; the 10 ms meter sees no jump and averages that out-and-back excursion to "
+            f"{me['fast']:.3g}. After {ms} the variants add {ex['rest']:.3g} (exact) and "
+            f"{me['rest']:.3g} (measured).")
+
+
+def default_k_eta() -> float:
+    """K_eta of the eta-control block by default (the gain of the mode table)."""
+    from blocks.eta import eta_control
+
+    return float(next(p.default for p in eta_control.spec().params if p.name == "K_eta"))
+
+
+def _delay_limit(maps: dict[str, Any], k: float) -> dict[str, Any]:
+    """Per placement: the largest grid delay with K*(tau) > k and the first with K* <= k."""
+    out = {}
+    for name, d in maps.items():
+        stable, unstable, k_at = None, None, None
+        for tau, lim in zip(d["tau_s"], d["k_eta_limit"], strict=True):
+            ok = lim is None or lim > k        # None: stable up to k_max_searched >= k
+            if ok and unstable is None:
+                stable = tau
+            elif not ok and unstable is None:
+                unstable, k_at = tau, lim
+        out[name] = {"k_eta": k, "tau_stable_s": stable, "tau_unstable_s": unstable,
+                     "k_limit_at_unstable": k_at,
+                     "k_max_searched": d["k_max_searched"]}
+    return out
+
+
+def _ratio_block(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    by = {r["control"]: r for r in rows}
+    return {c: {k: by[c][k] for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio",
+                                       "mu_meas_ratio")}
+            for c in ("regfm_a1", "eta") if c in by}
+
+
+def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
+    """The verdict at the top of the report, computed from the run's own numbers.
+
+    Reads ``data`` as written to ``report.json``: the comparison rows (mu ratios to
+    Standard), for the 9-bus case the fault study and the paper comparison, and (with
+    ``analysis``) the mode table, the electromechanical modes, the margins and the
+    delay-gain map.  Returns the ``verdict`` object of ``report.json``: the numbers and
+    ``lines``, the sentences of the report (nothing in them is written by hand).
+    """
+    t_mu = data["mu_time_s"]
+    v: dict[str, Any] = {"mu_time_s": t_mu, "load_step_ratios": _ratio_block(data["comparison"])}
+    lines = []
+
+    def ratios_text(block, what):
+        parts = [f"{CONTROL_LABELS[c]} {r['mu_meas_h_ratio']:.3g} measured / "
+                 f"{r['mu_h_ratio']:.3g} exact at the IBR bus (whole network "
+                 f"{r['mu_meas_ratio']:.3g} / {r['mu_ratio']:.3g})"
+                 for c, r in block.items()]
+        return f"**μ@{t_mu:g}s relative to Standard, {what}:** " + "; ".join(parts) + "."
+
+    lines.append(ratios_text(v["load_step_ratios"], "load step"))
+    w9 = data.get("wscc9")
+    if w9:
+        fault = [{"control": s["control"], **{f"{k}_ratio": s["ratios"][k]
+                                              for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}}
+                 for s in w9["fault"]]
+        v["fault_ratios"] = _ratio_block(fault)
+        lines.append(ratios_text(v["fault_ratios"], "fault"))
+        paper = [r for r in data.get("paper_comparison", []) if r["variant"] == "measured"]
+        off = [r for r in paper if not 0.5 <= r["ratio"] <= 2]
+        v["paper_rows_outside_half_to_double"] = len(off)
+        lines.append(f"**Against the published ratios** (measured variant): "
+                     f"{len(paper) - len(off)} of {len(paper)} within a factor 2"
+                     + (": outside, " + "; ".join(
+                         f"{r['study']} {r['quantity']} {CONTROL_LABELS[r['control']]} "
+                         f"{r['toolkit']:.3g} vs {r['paper']:g}" for r in off) if off else "")
+                     + " (table and notes below).")
+        lim = w9.get("regfm_a1_current_limit")
+        if lim:
+            lines.append(f"**REGFM_A1 current limit** in the base studies: "
+                         f"{lim['i_max_pu']:g} pu; its peak |i| is {lim['peak_load_step_pu']:.3f}"
+                         f" pu (load step) and {lim['peak_fault_pu']:.3f} pu (fault): "
+                         + ("inactive." if lim["active"] is False else "ACTIVE."))
+    if not analysis:
+        v.update(eta_loop_stable=None, not_assessed=[
+            "stability of the η closed loop and its modes", "the electromechanical mode",
+            "stability margins", "the delay–gain map and the delay limit at the default gain"])
+        lines.append("**Not assessed in this run** (--no-analysis): " + "; ".join(
+            v["not_assessed"]) + ". Run the report without --no-analysis for them.")
+        v["lines"] = lines
+        return v
+    k0 = default_k_eta()
+    modes = data["modes"]
+    right = max(modes, key=lambda m: m["eigenvalue_real"])
+    stable = bool(right["eigenvalue_real"] < 0)
+    v.update(eta_loop_stable=stable, k_eta_default=k0,
+             rightmost_mode={k: right[k] for k in ("eigenvalue_real", "eigenvalue_imag",
+                                                    "frequency_hz", "damping_ratio")})
+    rm = f"{right['eigenvalue_real']:.3g} ± {abs(right['eigenvalue_imag']):.4g}j 1/s"
+    em = data.get("electromechanical_modes") or []
+    is_em = any(abs(m["eigenvalue_real"] - right["eigenvalue_real"]) < 1e-9
+                and abs(abs(m["eigenvalue_imag"]) - abs(right["eigenvalue_imag"])) < 1e-9
+                for m in em)
+    lines.append(f"**η closed loop (K_η = {k0:g}, no delay): "
+                 + ("stable" if stable else "UNSTABLE") + f"**; rightmost mode {rm} "
+                 f"({right['frequency_hz']:.3g} Hz, ζ = {100 * right['damping_ratio']:.2g} %)"
+                 + (", the electromechanical swing mode." if is_em else "."))
+    dl = _delay_limit(data["delay_gain_map"], k0)
+    v["delay_limit_at_default_gain"] = dl
+    parts = []
+    for name, d in dl.items():
+        if d["tau_unstable_s"] is None:
+            parts.append(f"{name}: stable over the whole grid (to "
+                         f"{1e3 * data['delay_gain_map'][name]['tau_s'][-1]:g} ms)")
+        elif d["tau_stable_s"] is None:
+            parts.append(f"{name}: unstable already at τ = {1e3 * d['tau_unstable_s']:g} ms")
+        else:
+            parts.append(f"{name}: the limit lies between τ = {1e3 * d['tau_stable_s']:g} ms "
+                         f"(stable) and {1e3 * d['tau_unstable_s']:g} ms "
+                         f"(K* = {d['k_limit_at_unstable']:.3g} < {k0:g})")
+    m0 = next((m for m in data.get("margins", []) if m["k_eta"] == k0 and m["tau_s"] == 0.0),
+              None)
+    margin_txt = ""
+    if stable and m0 is not None and m0.get("delay_margin_s") is not None:
+        v["delay_margin_eta_current_s"] = m0["delay_margin_s"]
+        margin_txt = (f" Opened at the η current reference the loop has a delay margin of "
+                      f"{1e3 * m0['delay_margin_s']:.3g} ms"
+                      + (f" at ω_c = {m0['gain_crossover_rad_s']:.3g} rad/s"
+                         if m0.get("gain_crossover_rad_s") else "") + ".")
+    lines.append(f"**Delay limit at the default gain K_η = {k0:g}** (delay–gain map grid): "
+                 + "; ".join(parts) + "." + margin_txt)
+    if em:
+        worst = min(em, key=lambda m: m["damping_ratio"])
+        v["electromechanical_mode"] = {k: worst[k] for k in
+                                       ("eigenvalue_real", "eigenvalue_imag", "frequency_hz",
+                                        "damping_ratio")}
+        pts = [(name, p) for name, d in data["delay_gain_map"].items() for p in d["points"]]
+        near = [f"{name} τ = {1e3 * p['tau_s']:g} ms, K_η = {p['k_eta']:g}: "
+                f"{p['rightmost_root'][0]:.3g}{p['rightmost_root'][1]:+.3g}j "
+                f"({abs(p['rightmost_root'][1]) / (2 * np.pi):.2g} Hz)" for name, p in pts]
+        band = [n for (name, p), n in zip(pts, near, strict=True)
+                if 0.1 <= abs(p["rightmost_root"][1]) / (2 * np.pi) <= 3.0]
+        crossover = (m0 is not None and m0.get("gain_crossover_rad_s") is not None
+                     and abs(m0["gain_crossover_rad_s"] / abs(worst["eigenvalue_imag"]) - 1)
+                     < 0.05)
+        v["electromechanical_mode"]["sets_loop_crossover"] = bool(crossover)
+        lines.append(
+            f"**Caveat:** with η-control the electromechanical mode is barely damped: "
+            f"{worst['frequency_hz']:.3g} Hz, ζ = {100 * worst['damping_ratio']:.2g} % "
+            "(machines without damping, D = 0, and no stabiliser)."
+            + (" The loop's gain crossover at the η current is that mode, so its margins are "
+               "the mode's." if crossover else "")
+            + (" Rightmost roots at the method's points in the electromechanical band "
+               "(0.1–3 Hz): " + "; ".join(band) + "." if band else "")
+            + (" Outside it: " + "; ".join(n for n in near if n not in band) + "."
+               if len(band) < len(near) else ""))
+    v["lines"] = lines
+    return v
+
+
+def verdict_markdown(verdict: dict[str, Any]) -> list[str]:
+    """The verdict section (Markdown lines)."""
+    return ["## Verdict", "", *[f"- {line}" for line in verdict["lines"]], ""]
+
+
+def _stages(progress: bool, total: int, desc: str):
+    """The overall progress bar of a report (None without progress)."""
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, unit="study", position=0)
+
+
+def tick(bar, what: str) -> None:
+    """Advance the overall progress bar (if any) past a finished study."""
+    if bar is not None:
+        bar.set_postfix_str(what, refresh=False)
+        bar.update(1)
 
 
 def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final: float = 30.0,
@@ -103,7 +340,7 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     ----------
     out : path
         Output folder (created).
-    case : {"thevenin"}
+    case : {"thevenin", "wscc9"}
         Plant.
     t_final : float
         Horizon of the load-step simulations (s).
@@ -111,6 +348,8 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         Time at which mu is read (s).
     analysis : bool
         Include the linear study (modes, margins, delay-gain map).
+    progress : bool
+        Progress bars: one per study, named, and an overall count of the studies.
     taus : tuple of float
         Delays of the delay-gain map (s).
 
@@ -125,16 +364,25 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     out.mkdir(parents=True, exist_ok=True)
     if case == "wscc9":
         return _write_wscc9(out, t_final, t_mu, progress, analysis, taus)
+    bar = _stages(progress, 2 if analysis else 1, "report (thevenin)")
     scenario = load_step_scenario(t_final=t_final)
     responses, summaries = compare_controls(scenario=scenario, t_mu=t_mu, progress=progress)
+    tick(bar, "load step")
     rows = _rows(summaries)
+    t_ev = scenario.events[0].t
+    t_read = min(t_mu, t_final)
     fig = plot_comparison(responses, title=f"Thevenin plant — {scenario.name} at t = "
-                          f"{scenario.events[0].t:g} s")
+                          f"{t_ev:g} s", t_event=t_ev, t_mu=t_read)
     fig.savefig(out / "comparison.png")
+    import matplotlib.pyplot as plt
+    plt.close(fig)
     figures = ["comparison.png"]
     _write_csv(out / "comparison.csv", rows)
     table = _markdown(rows, t_mu)
     (out / "comparison.md").write_text(table + "\n")
+    gap = None
+    if t_read >= t_ev + METER_SETTLE_S and "eta" in responses:
+        gap = mu_variant_gap(responses["eta"], t_read, t_ev)
     data: dict[str, Any] = {
         **_header(case, scenario, next(iter(responses.values())).frame, t_final, t_mu),
         "comparison": rows,
@@ -142,25 +390,35 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         "solver": next(iter(responses.values())).method,
         "wall_time_s": {s.control: s.wall_time_s for s in summaries},
     }
+    if gap is not None:
+        data["mu_variant_gap"] = {"eta": gap}
     sections = ["## Time-domain comparison of the three controls", "", table, "",
                 "μ is dimensionless (ρ in 1/s, ω in rad/s); ratios are to the Standard control. "
-                "Nadir and RoCoF (100 ms window) of the grid frequency.", "",
-                "![comparison](comparison.png)", ""]
+                "Nadir deviation (lowest grid frequency minus 60 Hz) and RoCoF (largest slope "
+                "over a 100 ms window) of the grid frequency, both negative for a falling "
+                "frequency.", ""]
+    if gap is not None:
+        sections += [_gap_sentence(gap, "Exact vs measured μ of η-control", t_read), ""]
+    sections += ["![comparison](comparison.png)", ""]
     if analysis:
         from etadesign.design_study import design_study, plot_delay_gain
 
         study = design_study(taus=taus, progress=progress, figures_to=out)
+        tick(bar, "linear study")
         data.update(study)
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
         figures += [study.pop("loop_figure"), "delay_gain.png"]
         sections += _analysis_markdown(study)
+    if bar is not None:
+        bar.close()
     data["figures"] = figures
+    data["verdict"] = report_verdict(data, analysis=analysis)
     data = _finite(data)
     (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
     md = [f"# etadesign report — {case}", "",
           f"Scenario: {scenario.name} ({'; '.join(data['scenario']['events'])}), "
           f"{t_final:g} s; IBR synchronisation frame: {data['synchronisation_frame']}.", "",
-          *sections]
+          *verdict_markdown(data["verdict"]), *sections]
     text = "\n".join(md)
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(_html(text, out))
@@ -170,19 +428,24 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
 def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysis: bool,
                  taus: tuple[float, ...]) -> dict[str, Any]:
     """The 9-bus report: the method's studies beside its tables, and the linear study."""
-    from etadesign.report_wscc9 import wscc9_section
+    from etadesign.report_wscc9 import WSCC9_STAGES, wscc9_section
 
-    data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress)
+    bar = _stages(progress, WSCC9_STAGES + (1 if analysis else 0), "report (wscc9)")
+    data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress,
+                                           overall=bar)
     if analysis:
         from etadesign.design_study import design_study, plot_delay_gain
         from etadesign.plants import wscc9_plant
 
         study = design_study(taus=taus, plant_factory=wscc9_plant, progress=progress,
                              figures_to=out)
+        tick(bar, "linear study")
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
         figs = figs + [study.pop("loop_figure"), "delay_gain.png"]
         data9.update(study)
         md9 = md9 + _analysis_markdown(study)
+    if bar is not None:
+        bar.close()
     rows = _rows(load.summaries)
     _write_csv(out / "comparison.csv", rows)
     first = load.responses.get("eta", next(iter(load.responses.values())))
@@ -191,13 +454,15 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysi
         "comparison": rows, "engine": first.engine, "solver": first.method,
         "figures": figs, **data9,
     }
+    data["verdict"] = report_verdict(data, analysis=analysis)
     data = _finite(data)
     (out / "report.json").write_text(json.dumps(data, indent=2) + "\n")
     text = "\n".join([
         "# etadesign report — wscc9", "",
         f"WSCC 9-bus system, the IBR at bus 2 through transformer 2–7 (η-control's adjacent "
         f"bus 7); two-axis machines with IEEE Type-1 exciters, TGOV1 governors and AGC; "
-        f"constant-impedance loads; IBR frame: {first.frame}.", "", *md9])
+        f"constant-impedance loads; IBR frame: {first.frame}.", "",
+        *verdict_markdown(data["verdict"]), *md9])
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(_html(text, out))
     return data
@@ -261,32 +526,65 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _split_row(line: str) -> list[str]:
+    """Cells of a GFM table row: split at unescaped ``|``, then unescape."""
+    import re
+
+    inner = line.strip()
+    inner = inner[1:] if inner.startswith("|") else inner
+    inner = inner[:-1] if inner.endswith("|") and not inner.endswith("\\|") else inner
+    cells = re.split(r"(?<!\\)\|", inner)
+    return [c.strip().replace("\\|", "|").replace("\\\\", "\\") for c in cells]
+
+
+def _inline(text: str) -> str:
+    """HTML of a line: escaped, ``**bold**`` and ``*em*`` marked up."""
+    import html
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
+    return re.sub(r"(?<![\w*])\*([^*\s][^*]*?)\*(?![\w*])", r"<em>\1</em>", t)
+
+
 def _html(markdown_text: str, out: Path) -> str:
-    """A self-contained HTML page from the report's Markdown (figures embedded)."""
+    """A self-contained HTML page from the report's Markdown (figures embedded).
+
+    Tables: the first row a header (``<th>``), the delimiter row dropped, cells split at
+    unescaped ``|`` as GFM does; ``- `` lines a list.
+    """
     import base64
     import html
     import re
 
     body = []
-    in_table = False
+    block = None                  # "table" or "ul" while one is open
+    head = False
     for line in markdown_text.splitlines():
         img = re.match(r"!\[(.*)\]\((.*)\)", line)
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if all(set(c) <= {"-"} for c in cells):
+        kind = "table" if line.startswith("|") else "ul" if line.startswith("- ") else None
+        if block and kind != block:
+            body.append(f"</{'tbody></table' if block == 'table' else 'ul'}>")
+            block = None
+        if kind == "table":
+            cells = _split_row(line)
+            if all(re.fullmatch(r":?-+:?", c) for c in cells):
+                body.append("</thead><tbody>")
+                head = False
                 continue
-            if not in_table:
-                body.append("<table>")
-                in_table = True
-                tag = "th"
-            else:
-                tag = "td"
-            body.append("<tr>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in cells)
+            if block is None:
+                body.append("<table><thead>")
+                block, head = "table", True
+            tag = "th" if head else "td"
+            body.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells)
                         + "</tr>")
             continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
+        if kind == "ul":
+            if block is None:
+                body.append("<ul>")
+                block = "ul"
+            body.append(f"<li>{_inline(line[2:])}</li>")
+            continue
         if line.startswith("#"):
             level = len(line) - len(line.lstrip("#"))
             body.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
@@ -295,9 +593,9 @@ def _html(markdown_text: str, out: Path) -> str:
             body.append(f'<p><img alt="{html.escape(img.group(1))}" '
                         f'src="data:image/png;base64,{data}" style="max-width:100%"></p>')
         elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    if in_table:
-        body.append("</table>")
+            body.append(f"<p>{_inline(line)}</p>")
+    if block:
+        body.append(f"</{'tbody></table' if block == 'table' else 'ul'}>")
     style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto}"
              "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}")
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>etadesign report</title>"

@@ -10,8 +10,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from etadesign.comparison import CONTROL_LABELS
-from etadesign.plotting import PAPER_STYLE
+from etadesign.plotting import Panel, plot_time_panels
+from etadesign.report import markdown_table, tick
 from etadesign.studies import (
+    REGFM_I_MAX,
     eta_estimator_sensitivity,
     fault_current_response,
     ibr_currents,
@@ -20,33 +22,34 @@ from etadesign.studies import (
     wscc9_study,
 )
 
-__all__ = ["wscc9_section", "plot_panels"]
+__all__ = ["wscc9_section", "plot_panels", "signal", "bus2_voltage", "WSCC9_STAGES",
+           "study_table"]
 
 _LABELS = {**CONTROL_LABELS, "original": "Original (all SM)"}
-_COLORS = {"original": "0.4", "standard": "tab:blue", "regfm_a1": "tab:orange",
-           "eta": "tab:green"}
+
+#: Studies the 9-bus section runs (the overall progress count): load step, fault, the
+#: m_p and estimator sensitivities, R/X, current limits, delay.
+WSCC9_STAGES = 7
 
 
-def plot_panels(responses: dict, left: tuple, right: tuple, title: str) -> plt.Figure:
-    """Two panels side by side, one line per control (the method's figure layout).
+def plot_panels(responses: dict, left: tuple, right: tuple, title: str, *,
+                t_event: float | None = 1.0, t_mu: float | None = 5.0,
+                ibr_only: tuple[bool, bool] = (False, False)) -> plt.Figure:
+    """Two quantities, one line per control: a zoom on the first 2 s beside the whole run.
 
-    ``left``/``right``: (function resp -> array or None, y label).
+    ``left``/``right``: (function resp -> array or None, y label with unit); the
+    layout of :func:`etadesign.plotting.plot_time_panels` (the event's spike kept off the
+    y range and stated, ``t_mu`` marked).  ``ibr_only``: leave the all-machine system
+    out of that quantity's axes (it has no IBR).
     """
-    with plt.rc_context(PAPER_STYLE):
-        fig, axes = plt.subplots(1, 2, figsize=(8, 3.0), constrained_layout=True)
-        for ax, (fn, label) in zip(axes, (left, right), strict=True):
-            for c, r in responses.items():
-                y = fn(r)
-                if y is not None:
-                    ax.plot(r.time, y, color=_COLORS.get(c), label=_LABELS.get(c, c))
-            ax.set_xlabel("Time (s)")
-            ax.set_ylabel(label)
-        axes[0].legend(loc="best")
-        fig.suptitle(title)
-    return fig
+    panels = [Panel(fn, label, ibr_only=only)
+              for (fn, label), only in zip((left, right), ibr_only, strict=True)]
+    return plot_time_panels(responses, panels, t_event=t_event, t_mu=t_mu, title=title,
+                            labels=_LABELS, row_height=1.9)
 
 
-def _sig(name: str, scale: float = 1.0):
+def signal(name: str, scale: float = 1.0):
+    """resp -> the output ``name`` times ``scale`` (None if the response has none)."""
     def get(r):
         if name not in r.output_labels:
             return None
@@ -54,9 +57,16 @@ def _sig(name: str, scale: float = 1.0):
     return get
 
 
-def _v2(r):
+_sig = signal
+
+
+def bus2_voltage(r):
+    """|v_2| (pu) of a 9-bus response."""
     y = dict(zip(r.output_labels, r.outputs, strict=True))
     return np.hypot(y["v_2_d"], y["v_2_q"])
+
+
+_v2 = bus2_voltage
 
 
 def _sm_power(r):
@@ -71,93 +81,158 @@ def _ibr(fn):
     return get
 
 
-def _table(rows: list[dict], title: str) -> list[str]:
-    lines = [f"### {title}", "", "| control | μ_2@5s meas. | μ@5s meas. | μ_2@5s exact | "
-             "μ@5s exact | nadir (Hz) | peak |i| (pu) |", "|---|---|---|---|---|---|---|"]
+def study_table(rows: list, title: str, t_mu: float = 5.0) -> list[str]:
+    """Markdown of one study's summaries: mu ratios (both variants), nadir deviation, |i|."""
+    t = f"{t_mu:g}s"
+    head = ["control", f"μ_2@{t} meas.", f"μ@{t} meas.", f"μ_2@{t} exact", f"μ@{t} exact",
+            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)"]
+    body = []
     for s in rows:
         r = s.ratios
         peak = "–" if not np.isfinite(s.peak_current_pu) else f"{s.peak_current_pu:.3f}"
-        lines.append(f"| {_LABELS[s.control]} | {r['mu_meas_h']:.4g} | {r['mu_meas']:.4g} | "
-                     f"{r['mu_h']:.4g} | {r['mu']:.4g} | {s.nadir_hz:.4f} | {peak} |")
-    return lines + ["", "μ normalised to the Standard control."]
+        body.append([_LABELS[s.control], f"{r['mu_meas_h']:.4g}", f"{r['mu_meas']:.4g}",
+                     f"{r['mu_h']:.4g}", f"{r['mu']:.4g}", f"{s.nadir_deviation_hz:+.4f}",
+                     f"{s.rocof_signed_hz_s:+.4f}", peak])
+    return [f"### {title}", "", *markdown_table(head, body), "",
+            "μ normalised to the Standard control; nadir deviation (lowest CoI frequency "
+            "minus 60 Hz) and RoCoF (100 ms window) negative for a falling frequency."]
 
 
 def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
-                  progress: bool = True) -> tuple[dict[str, Any], list[str], list[str], Any]:
-    """Run the load-step and fault studies.
+                  progress: bool = True, overall: Any = None
+                  ) -> tuple[dict[str, Any], list[str], list[str], Any]:
+    """Run the load-step and fault studies and the 9-bus studies after them.
 
+    ``overall``: a progress bar counting the :data:`WSCC9_STAGES` studies (or None).
     Returns (json data, markdown lines, figure names, the load-step result).
     """
     load = wscc9_study("load_step", t_final=t_load, progress=progress)
+    tick(overall, "load step")
     fault = wscc9_study("fault", t_final=t_fault, progress=progress)
+    tick(overall, "fault")
     figs = []
     f = 1 / (2 * np.pi)
+    t_mu = min(5.0, t_load)
     for study, res in (("load_step", load), ("fault", fault)):
-        plot_panels(res.responses, (_v2, "Voltage at bus 2 (pu)"),
-                    (_sig("omega_meas_2", f), "Frequency at bus 2 (Hz, 10 ms meter)"),
-                    f"WSCC 9-bus — {res.scenario.name}").savefig(out / f"wscc9_{study}_v_f.png")
+        ev = [res.scenario.events[0].t]
+        if study == "fault":
+            ev.append(res.scenario.events[0].clear)
+        plot_panels(res.responses, (_v2, "$|v_2|$ (pu)"),
+                    (_sig("omega_meas_2", f), "$f_2$ (Hz, 10 ms meter)"),
+                    f"WSCC 9-bus — {res.scenario.name}", t_event=ev,
+                    t_mu=min(5.0, res.scenario.t_final)).savefig(out / f"wscc9_{study}_v_f.png")
         figs.append(f"wscc9_{study}_v_f.png")
-    plot_panels(load.responses, (_sm_power, "Active power of the SMs (pu)"),
-                (_sig("P"), "Active power of the IBR (pu)"),
-                "WSCC 9-bus — load step: active power").savefig(out / "wscc9_load_step_P.png")
-    plot_panels(fault.responses, (_ibr(lambda r: ibr_currents(r)[0]), "IBR i_d (pu)"),
-                (_ibr(lambda r: ibr_currents(r)[1]), "IBR i_q (pu)"),
-                "WSCC 9-bus — fault: IBR currents").savefig(out / "wscc9_fault_i.png")
+    plot_panels(load.responses, (_sm_power, "SMs' $P$ (pu)"),
+                (_sig("P"), "IBR $P$ (pu)"),
+                "WSCC 9-bus — load step: active power", t_mu=t_mu,
+                ibr_only=(False, True)).savefig(out / "wscc9_load_step_P.png")
+    fault_ev = [fault.scenario.events[0].t, fault.scenario.events[0].clear]
+    plot_panels(fault.responses, (_ibr(lambda r: ibr_currents(r)[0]), "IBR $i_d$ (pu)"),
+                (_ibr(lambda r: ibr_currents(r)[1]), "IBR $i_q$ (pu)"),
+                "WSCC 9-bus — fault: IBR currents in the terminal-voltage frame",
+                t_event=fault_ev, t_mu=None,
+                ibr_only=(True, True)).savefig(out / "wscc9_fault_i.png")
     plt.close("all")
     figs += ["wscc9_load_step_P.png", "wscc9_fault_i.png"]
     rows = paper_comparison([load, fault])
-    currents = {c: fault_current_response(r) for c, r in fault.responses.items()
-                if c != "original"}
+    ev0 = fault.scenario.events[0]
+    currents = {c: fault_current_response(r, t_on=ev0.t, t_off=ev0.clear)
+                for c, r in fault.responses.items() if c != "original"}
     sens = regfm_sensitivity()
+    tick(overall, "REGFM_A1 m_p sensitivity")
     est = eta_estimator_sensitivity()
+    tick(overall, "η estimator sensitivity")
+    peak = {st: next(s.peak_current_pu for s in res.summaries if s.control == "regfm_a1")
+            for st, res in (("load_step", load), ("fault", fault))}
+    regfm_lim = {"i_max_pu": REGFM_I_MAX, "peak_load_step_pu": peak["load_step"],
+                 "peak_fault_pu": peak["fault"],
+                 "active": bool(max(peak.values()) >= REGFM_I_MAX * (1 - 1e-6))}
     data = {
         "wscc9": {
             "load_step": [s.as_dict() for s in load.summaries],
             "fault": [s.as_dict() for s in fault.summaries],
             "fault_current_change": currents,
+            "regfm_a1_current_limit": regfm_lim,
             "regfm_a1_m_p_sensitivity": sens,
             "eta_estimator_sensitivity": est,
         },
         "paper_comparison": rows,
     }
-    eta_lowers = currents["eta"]["delta_i_d"] < 0 and all(
-        v["delta_i_d"] > 0 for c, v in currents.items() if c != "eta")
     md = ["## WSCC 9-bus studies (full network, IBR at bus 2)", "",
-          *_table(load.summaries, load.scenario.name), "",
-          *_table(fault.summaries, fault.scenario.name), "",
+          *study_table(load.summaries, load.scenario.name, t_mu), "",
+          *study_table(fault.summaries, fault.scenario.name, min(5.0, t_fault)), "",
           "### Paper vs toolkit (μ normalised to Standard)", "",
-          "| study | quantity | control | variant | paper | toolkit | ratio | note |",
-          "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        md.append(f"| {r['study']} | {r['quantity']} | {_LABELS[r['control']]} | "
-                  f"{r['variant']} | {r['paper']:g} | {r['toolkit']:.4g} | {r['ratio']:.3g} | "
-                  f"{r['note']} |")
-    md += ["", "Change of the IBR currents during the fault (mean over the fault minus the "
-           "pre-fault value; i_d = P/|v|, i_q = −Q/|v|): " + "; ".join(
-               f"{_LABELS[c]}: Δi_d = {v['delta_i_d']:+.3f}, Δi_q = {v['delta_i_q']:+.3f} pu"
-               for c, v in currents.items()) + ". "
-           + ("η-control lowers i_d during the fault while the others raise it, as the method "
-              "reports." if eta_lowers else "The method reports that η-control lowers i_d "
-              "while the others raise it; this run does not show that pattern."), "",
-           "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
-               f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
-               f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" for s in sens)
-           + ".", "",
-           "η-control sensitivity to the controls' CF estimator (load step, 5 s, measured "
-           "μ@5s / Standard with the same estimator): " + "; ".join(
-               f"{s['estimator']}: μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}"
-               for s in est) + ".", ""]
+          *markdown_table(
+              ["study", "quantity", "control", "variant", "paper", "toolkit", "ratio", "note"],
+              [[r["study"], r["quantity"], _LABELS[r["control"]], r["variant"],
+                f"{r['paper']:g}", f"{r['toolkit']:.4g}", f"{r['ratio']:.3g}", r["note"]]
+               for r in rows]), "",
+          f"REGFM_A1 current limit: {REGFM_I_MAX:g} pu in these studies (peak |i| "
+          f"{peak['load_step']:.3f} pu in the load step, {peak['fault']:.3f} pu in the fault: "
+          + ("inactive" if not regfm_lim["active"] else "ACTIVE")
+          + "). The plant's default of 2.4 pu saturates it during the fault and lowers its "
+          "fault ratios; the published runs state no REGFM_A1 limit.", "",
+          *_fault_current_lines(currents), "",
+          "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
+              f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
+              f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" for s in sens)
+          + ".", "",
+          "η-control sensitivity to the controls' CF estimator (load step, 5 s, measured "
+          "μ@5s / Standard with the same estimator): " + "; ".join(
+              f"{s['estimator']}: μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}"
+              for s in est) + ".", ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
     from etadesign.study_rx import rx_section  # the R/X study (reuses the base load step)
     data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,
                                                      base=load)
+    tick(overall, "R/X")
     md, figs = md + md_rx, figs + figs_rx
     from etadesign.study_delay import delay_section  # the method's study 4
     from etadesign.study_limits import limits_section  # the method's study 3
     data["wscc9"]["current_limits"], md_lim, figs_lim = limits_section(
         out, t_final=t_load, progress=progress)
+    tick(overall, "current limits")
     data["wscc9"]["delay"], md_dly, figs_dly = delay_section(out, t_final=t_load,
                                                              progress=progress)
+    tick(overall, "delay")
     md, figs = md + md_lim + md_dly, figs + figs_lim + figs_dly
     json.dumps(data)  # fail early if not serialisable
     return data, md, figs, load
+
+
+def _fault_current_lines(currents: dict[str, dict[str, float]]) -> list[str]:
+    """The fault-current table in both frames and what it shows about the method's claim."""
+    body = [[_LABELS[c], f"{v['delta_i_d']:+.3f}", f"{v['delta_i_q']:+.3f}",
+             f"{v['delta_i_d_fixed']:+.3f}", f"{v['delta_i_q_fixed']:+.3f}",
+             f"{v['angle_swing_deg']:+.2f}"] for c, v in currents.items()]
+    lines = ["Change of the IBR currents during the fault (mean over the fault minus the "
+             "pre-fault value, pu; current into the grid, i_q < 0 reactive injection), in the "
+             "frame of the terminal voltage (i_d = P/|v|, i_q = −Q/|v|) and in axes fixed at "
+             "the pre-fault angle of the bus-2 voltage:", "",
+             *markdown_table(["control", "Δi_d (voltage frame)", "Δi_q (voltage frame)",
+                              "Δi_d (fixed axes)", "Δi_q (fixed axes)",
+                              "bus-2 angle swing (°)"], body), ""]
+    others = [c for c in currents if c != "eta"]
+    if "eta" not in currents or not others:
+        return lines
+
+    def pattern(key):
+        return currents["eta"][key] < 0 and all(currents[c][key] > 0 for c in others)
+
+    verdicts = {"voltage frame": pattern("delta_i_d"), "fixed axes": pattern("delta_i_d_fixed")}
+    shows = [k for k, v in verdicts.items() if v]
+    std = currents.get("standard")
+    text = ("The method reports that η-control lowers its direct current during the fault "
+            "while the others raise it. ")
+    if shows:
+        text += ("That pattern holds in " + " and ".join(shows) + ".")
+    else:
+        text += "Neither frame shows that pattern for every control."
+    if std is not None:
+        text += (f" Standard: Δi_d = {std['delta_i_d']:+.3f} pu in the voltage frame, "
+                 f"{std['delta_i_d_fixed']:+.3f} pu in fixed axes; η-control "
+                 f"{currents['eta']['delta_i_d']:+.3f} and "
+                 f"{currents['eta']['delta_i_d_fixed']:+.3f} pu. The difference between the "
+                 "frames is the fault's turn of the bus-2 voltage (last column): the terminal "
+                 "frame turns with it and shows part of the current as i_q.")
+    return lines + [text]

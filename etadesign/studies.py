@@ -25,7 +25,7 @@ from etadesign.simulate import simulate
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
            "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
            "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
-           "current_limit_study"]
+           "current_limit_study", "REGFM_I_MAX", "governor_droop_sum"]
 
 #: Published mu@5s, normalised to Standard: (study, quantity) -> control -> value.
 PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
@@ -38,18 +38,60 @@ PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
 #: Controls of the studies; "original" is the all-machine system (G2 a machine).
 STUDY_CONTROLS = ("original", "standard", "regfm_a1", "eta")
 
-#: Why the toolkit may differ from the published ratios (the models and values the
-#: paper leaves unstated); attached to every row outside 0.5-2.
-LIKELY_CAUSES = {
-    "regfm_a1": "REGFM_A1 taken with the paper's literal T_omega = 20 s, m_p = 0.001 "
-                "(M = 20 000 s, D = 1000 pu): almost an infinite bus at bus 2, so its mu is far "
-                "below the published ratio; the m_p sensitivity run moves it towards it "
-                "(filters and limits unstated).",
-    "eta": "governor, AGC, load model and the CF estimators of the published runs are "
-           "unstated; the toolkit uses TGOV1, an integral AGC, constant-impedance loads and "
-           "an ideal 1 ms CF estimator (the estimator sensitivity run shows how the eta "
-           "ratios move with an SRF-PLL estimator).",
-}
+#: Current limit of REGFM_A1 in the base studies (pu).  The plant's default, 2.4 pu
+#: (:func:`etadesign.plants.network_plant` ``I_max``, the Thevenin plant's too), is active in
+#: the fault (|i| = 2.400 pu for the whole 200 ms; unlimited it peaks at 2.56 pu) and pulls
+#: REGFM_A1's fault ratios down to 0.24 / 0.37 (measured mu_2 / mu at 5 s); the published
+#: runs state no REGFM_A1 limit and their 0.416 / 0.441 are those of the unlimited
+#: converter (0.27 / 0.44 here).  The base studies therefore give REGFM_A1 the same 3 pu as
+#: the current-source controls' limiter default, inactive in every base study; a study of
+#: the limit sets ``plant_options={"I_max": ...}``.
+REGFM_I_MAX = 3.0
+
+
+def governor_droop_sum() -> float:
+    """Sum of 1/R of the 9-bus study's governors (pu on 100 MVA; G1 and G3, 5 % droop each).
+
+    The Standard control's mu, the denominator of every ratio, is that of the frequency
+    the governors and the AGC restore.
+    """
+    from etadesign.plants.wscc9 import wscc9_governor_data
+
+    return float(sum(1.0 / g["R"] for g in wscc9_governor_data(("G1", "G3")).values()))
+
+
+def _likely_causes() -> dict[tuple[str, str], str]:
+    """Why the toolkit may differ from the published ratios, per (study, control)."""
+    from blocks.governors import AGC_T_I
+
+    gov = (f"the Standard control's mu, the denominator of every ratio, is that of the "
+           f"frequency excursion the governors and the AGC shape, and their data are "
+           f"unstated in the published runs: here TGOV1 at 5 % droop on each machine's rating "
+           f"(sum 1/R = {governor_droop_sum():.1f} pu on 100 MVA) and an integral AGC "
+           f"(T_i = {AGC_T_I:g} s) on the CoI frequency")
+    return {
+        ("load_step", "regfm_a1"):
+            "REGFM_A1 taken with the paper's literal T_omega = 20 s, m_p = 0.001 "
+            "(M = 20 000 s, D = 1000 pu): almost an infinite bus at bus 2, so its mu is far "
+            "below the published ratio; the m_p sensitivity run moves it towards it "
+            "(filters unstated).",
+        ("fault", "regfm_a1"):
+            f"REGFM_A1 runs with a {REGFM_I_MAX:g} pu current limit here (inactive); with the "
+            "plant's 2.4 pu limit it saturates during the fault and its ratio drops (m_p does "
+            "not set the fault ratio).",
+        ("load_step", "eta"):
+            gov + "; loads constant impedance and the controls' CF estimator an ideal 1 ms "
+            "filter (the estimator sensitivity run shows how the eta ratios move with an "
+            "SRF-PLL estimator).",
+        ("fault", "eta"):
+            gov + "; loads constant impedance and the controls' CF estimator an ideal 1 ms "
+            "filter.",
+    }
+
+
+#: Notes of :func:`paper_comparison` rows outside 0.5-2, per (study, control).
+LIKELY_CAUSES: dict[tuple[str, str], str] = _likely_causes()
+
 JUMP_CAUSE = ("exact variant: the algebraic voltage jumps at fault inception and clearing "
               "(the same for every current-source control, whose current is a state) dominate "
               "it and pull the ratio towards 1; the published simulator measures frequency "
@@ -98,7 +140,9 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
     it: Any = list(controls)
     if progress:
         from tqdm.auto import tqdm
-        it = tqdm(it, desc=f"wscc9 {study}", unit="run")
+        rx = (plant_options or {}).get("x_over_r")
+        it = tqdm(it, desc=f"wscc9 {study}" + ("" if rx is None else f" (lines X/R = {rx})"),
+                  unit="run", leave=False)
     responses, summaries = {}, []
     for c in it:
         if c not in STUDY_CONTROLS:
@@ -130,19 +174,23 @@ def study_closed_loop(control: str, *, machine: str = "two-axis",
 
     ``control`` is one of :data:`STUDY_CONTROLS` ("original": the all-machine system);
     ``config`` the :class:`~etadesign.ibr.IBRConfig` options, ``plant_options`` those of
-    :func:`~etadesign.plants.wscc9_plant`.
+    :func:`~etadesign.plants.wscc9_plant`.  REGFM_A1 gets ``I_max`` =
+    :data:`REGFM_I_MAX` unless ``plant_options`` sets it.
     """
     if control not in STUDY_CONTROLS:
         raise ValueError(f"study_closed_loop: control {control!r} is not one of "
                          f"{list(STUDY_CONTROLS)}")
+    plant_options = dict(plant_options or {})
+    if control == "regfm_a1":
+        plant_options.setdefault("I_max", REGFM_I_MAX)
     key = repr((control, machine, sorted((config or {}).items()),
-                sorted((plant_options or {}).items())))
+                sorted(plant_options.items())))
     cl = _LOOPS.get(key)
     if cl is None:
         original = control == "original"
         plant = wscc9_plant(original=original,
                             control_source="voltage" if control == "regfm_a1" else "current",
-                            machine=machine, **(plant_options or {}))
+                            machine=machine, **plant_options)
         cl = build_closed_loop(plant, IBRConfig(control="none" if original else control,
                                                 **(config or {})))
         if len(_LOOPS) >= _LOOPS_MAX:
@@ -156,13 +204,13 @@ def _summary(control: str, resp, t_mu: float, t_event: float) -> ControlSummary:
         return summarise(control, resp, t_mu=t_mu, t_event=t_event)
     # no IBR: the same figures with the bus-2 machine's terminal in place of the IBR bus
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
-    from etadesign.metrics import frequency_nadir, rocof, value_at
+    from etadesign.metrics import frequency_nadir, signed_rocof, value_at
     t = resp.time
     return ControlSummary(
         control=control, mu_h=value_at(t, y["mu_2"], t_mu), mu=value_at(t, y["mu"], t_mu),
         mu_meas_h=value_at(t, y["mu_meas_2"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
-        nadir_hz=frequency_nadir(t, y["omega_coi"], t_from=t_event),
-        rocof_hz_s=rocof(t, y["omega_coi"]), peak_current_pu=float("nan"),
+        nadir_deviation_hz=frequency_nadir(t, y["omega_coi"], t_from=t_event),
+        rocof_signed_hz_s=signed_rocof(t, y["omega_coi"]), peak_current_pu=float("nan"),
         max_eta_deviation=float("nan"), rms_eta_deviation=float("nan"), t_mu=t_mu,
         wall_time_s=resp.wall_time)
 
@@ -174,6 +222,7 @@ def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
     ``note`` explains the likely cause wherever the ratio lies outside 0.5-2.
     """
     rows = []
+    causes = LIKELY_CAUSES
     for res in results:
         by = {s.control: s for s in res.summaries}
         for (study, quantity), paper in PAPER_TABLES.items():
@@ -190,7 +239,7 @@ def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
                     if not 0.5 <= ratio <= 2:
                         note = JUMP_CAUSE if (study == "fault" and variant == "exact"
                                               and control == "eta") \
-                            else LIKELY_CAUSES.get(control, "")
+                            else causes.get((study, control), "")
                     rows.append({"study": study, "quantity": quantity, "control": control,
                                  "variant": variant, "paper": p, "toolkit": tk,
                                  "ratio": ratio, "note": note})
@@ -209,13 +258,40 @@ def ibr_currents(resp: ct.TimeResponseData) -> tuple:
 
 def fault_current_response(resp: ct.TimeResponseData, t_on: float = 1.0,
                            t_off: float = 1.2) -> dict[str, float]:
-    """Mean change of i_d and i_q during the fault against the pre-fault value."""
+    r"""Mean change of the IBR's i_d and i_q during the fault against the pre-fault value.
+
+    In two frames (pu, current positive into the grid, i_q < 0 reactive injection):
+
+    * ``delta_i_d``, ``delta_i_q``: the frame of the terminal voltage at each instant
+      (:func:`ibr_currents`, :math:`i_d + \jmath i_q = \bar\imath\,\bar v^*/|\bar v|`).
+      A fault turns the bus-2 voltage, so this frame turns with it;
+    * ``delta_i_d_fixed``, ``delta_i_q_fixed``: axes fixed at the pre-fault angle
+      :math:`\theta_0` of the bus-2 voltage,
+      :math:`i_d + \jmath i_q = \bar\imath\, e^{-\jmath\theta_0}` (the network-frame current
+      ``i_net``), the frame of a converter whose synchronisation holds its pre-fault angle.
+
+    ``angle_swing_deg``: the mean angle of the bus-2 voltage during the fault minus
+    :math:`\theta_0`, the rotation between the two frames.
+    """
     i_d, i_q = ibr_currents(resp)
+    y = dict(zip(resp.output_labels, resp.outputs, strict=True))
     t = resp.time
     pre = t < t_on
     on = (t > t_on) & (t < t_off)
-    return {"delta_i_d": float(i_d[on].mean() - i_d[pre][-1]),
-            "delta_i_q": float(i_q[on].mean() - i_q[pre][-1])}
+    if not pre.any() or not on.any():
+        raise ValueError(f"fault_current_response: the run [{t[0]}, {t[-1]}] s holds no "
+                         f"sample before t_on = {t_on} s or inside ({t_on}, {t_off}) s")
+    out = {"delta_i_d": float(i_d[on].mean() - i_d[pre][-1]),
+           "delta_i_q": float(i_q[on].mean() - i_q[pre][-1])}
+    bus = getattr(resp, "ibr_bus", 2)
+    v = y[f"v_{bus}_d"] + 1j * y[f"v_{bus}_q"] if f"v_{bus}_d" in y else \
+        y["v_h_d"] + 1j * y["v_h_q"]
+    theta0 = float(np.angle(v[pre][-1]))
+    i_fixed = (y["i_net_d"] + 1j * y["i_net_q"]) * np.exp(-1j * theta0)
+    out.update(delta_i_d_fixed=float(i_fixed.real[on].mean() - i_fixed.real[pre][-1]),
+               delta_i_q_fixed=float(i_fixed.imag[on].mean() - i_fixed.imag[pre][-1]),
+               angle_swing_deg=float(np.degrees(np.mean(np.unwrap(np.angle(v[on])) - theta0))))
+    return out
 
 
 def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
@@ -287,7 +363,7 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
     it: Any = list(i_max_values)
     if progress:
         from tqdm.auto import tqdm
-        it = tqdm(it, desc="current limits", unit="run")
+        it = tqdm(it, desc="current limits (η-control, load step)", unit="run", leave=False)
     for i_max in it:
         res = wscc9_study("load_step", ("eta",), t_final=t_final, engine=engine,
                           configs={"eta": {"limiter": {"i_max": i_max, "K_wu": K_wu}}})

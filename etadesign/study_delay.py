@@ -297,8 +297,12 @@ class _Bounds:
     v_range: tuple[float, float]
     v_idx: list[tuple[int, int]]
     solvable_idx: int | None
+    x0: np.ndarray | None = None            # the divergence bound on the states
+    movable: np.ndarray | None = None       # (the angles excluded)
+    state_bound: float = math.inf
+    state_labels: Sequence[str] = ()
 
-    def check(self, y: np.ndarray) -> str:
+    def check(self, y: np.ndarray, x: np.ndarray | None = None) -> str:
         if self.solvable_idx is not None and y[self.solvable_idx] < 0.5:
             return "the network has no solution (voltage collapse)"
         lo, hi = self.v_range
@@ -306,7 +310,47 @@ class _Bounds:
             v = math.hypot(y[jd], y[jq])
             if not lo <= v <= hi:
                 return f"a bus voltage left [{lo:g}, {hi:g}] pu (|v| = {v:.3g} pu)"
+        if x is not None and self.x0 is not None and self.movable is not None:
+            dev = np.abs(x - self.x0) / np.maximum(1.0, np.abs(self.x0))
+            dev[~self.movable] = 0.0
+            j = int(np.argmax(dev))
+            if dev[j] > self.state_bound:
+                return (f"state {self.state_labels[j]} = {x[j]:.4g} left the divergence bound "
+                        f"|x - x0| <= {self.state_bound:g} max(1, |x0|) (x0 = {self.x0[j]:.4g})")
         return ""
+
+
+def _initial_rightmost(op: _Opened, x: np.ndarray, u: np.ndarray) -> complex:
+    r"""Rightmost root of the delayed loop linearised at the initial equilibrium.
+
+    :math:`\dot x = A_0 x + \sum_j A_j x(t - \tau_j)` with :math:`A_0 = f_x` and
+    :math:`A_j = f_{w_j} g_{j,x}` (the opened loop's Jacobian and a central
+    difference of the delayed source :math:`z_j = g_j(x)`); structural zero roots
+    (``|s| < 1e-3`` rad/s) excluded.  NaN if the roots cannot be resolved.
+    """
+    from etadesign.analysis.delay import delay_eigenvalues
+    from etadesign.simulate import ZERO_MODE_TOL, rightmost_mode
+
+    fused = op.fused
+    A0 = fused.jac_x(x, u)
+    if not op.links:
+        return rightmost_mode(A0)
+    Bw = fused.jac_u(x, u)[:, op.nu_cl:]
+    G = np.empty((len(op.links), x.size))
+    for i in range(x.size):
+        h = 1e-6 * max(1.0, abs(x[i]))
+        e = np.zeros(x.size)
+        e[i] = h
+        G[:, i] = (fused.out(x + e, u)[op.z_idx] - fused.out(x - e, u)[op.z_idx]) / (2 * h)
+    terms: dict[float, np.ndarray] = {}
+    for j, lk in enumerate(op.links):
+        terms[lk.tau] = terms.get(lk.tau, 0.0) + np.outer(Bw[:, j], G[j])
+    try:
+        roots = delay_eigenvalues(A0, list((A, tau) for tau, A in terms.items()), n_roots=8)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError):
+        return complex(math.nan, math.nan)
+    roots = roots[np.abs(roots) >= ZERO_MODE_TOL]
+    return complex(roots[np.argmax(roots.real)]) if roots.size else complex(math.nan, math.nan)
 
 
 def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, float], *,
@@ -315,7 +359,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                      method: str = "trapezoid", interpolation: str = "hermite",
                      v_bounds: tuple[float, float] = (0.2, 2.0), rtol: float = 1e-6,
                      atol: float = 1e-8, newton_tol: float = 1e-3, max_newton: int = 6,
-                     derived: bool = True) -> ct.TimeResponseData:
+                     derived: bool = True, bounds: Any = None,
+                     check_stability: bool = True) -> Any:
     r"""Simulate ``cl`` through ``scenario`` with pure delays on some of its connections.
 
     The retarded system :math:`\dot x = f(x, u, w)`, :math:`w(t) = z(t-\tau)`
@@ -351,24 +396,34 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     v_bounds : (float, float)
         The run stops (``resp.diverged``) when a bus voltage magnitude leaves
         this range (pu), when the network has no solution (``solvable``
-        output), when Newton fails or the state is not finite.
+        output), when Newton fails, when the state is not finite or when a
+        state leaves the divergence bound of ``bounds``.
     rtol, atol, newton_tol, max_newton : float
         Newton convergence (see :func:`etadesign.fast.integrate.integrate`).
     derived : bool
         Add the exact CF and mu outputs of :func:`etadesign.simulate.simulate`
         (``rho_<bus>``, ``omega_<bus>``, ``mu_<bus>``, ``mu``, ``mu_meas``).
+    bounds : etadesign.simulate.RunBounds, optional
+        The divergence bound on the states and the operating bounds judged at
+        the final sample (default ``RunBounds()``).
+    check_stability : bool
+        Compute the rightmost root of the delayed loop linearised at the
+        initial equilibrium, with the exact delays (``linearly_unstable``).
 
     Returns
     -------
-    control.TimeResponseData
+    etadesign.simulate.SimulationResult
         Outputs: the closed loop's, then the delayed signals
         (``<subsystem>_<output>_delayed``, :attr:`DelayedLink.name`), then the
-        derived ones.  Extra attributes as :func:`etadesign.simulate.simulate`
-        (``events``, ``engine``, ``method``, ``buses``, ``ibr_bus``,
-        ``wall_time``, ``frame``, ``omega_o``) and ``delays`` (source ->
-        tau), ``step`` (s), ``diverged`` (bool), ``t_stop`` (s, NaN when the
-        run completed), ``stop_reason``, ``stats``
-        (:class:`etadesign.fast.integrate.IntegrationStats`).
+        derived ones.  The record of :func:`etadesign.simulate.simulate`
+        (``events``, ``engine`` = ``"delayed"``, ``method``, ``buses``,
+        ``ibr_bus``, ``wall_time``, ``frame``, ``omega_o``, ``stats``
+        (:class:`etadesign.fast.integrate.IntegrationStats`), ``diverged``,
+        ``t_stop`` (s, NaN when the run completed), ``stop_reason``,
+        ``linearly_unstable``, ``rightmost_eigenvalue``, ``out_of_bounds``,
+        ``status``, ``normal``) and ``delays`` (source -> tau), ``step`` (s).
+        A flagged run also issues a :class:`etadesign.simulate.DivergenceWarning`
+        or :class:`etadesign.simulate.OperatingLimitWarning`.
 
     Raises
     ------
@@ -379,7 +434,21 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         If the plant cannot be compiled.
     """
     from etadesign.fast.integrate import IntegrationStats, _hermite
-    from etadesign.simulate import _derived, _output_rate, restore
+    from etadesign.simulate import (
+        UNSTABLE_REAL_PART,
+        RunBounds,
+        SimulationResult,
+        _derived,
+        _output_rate,
+        angle_states,
+        check_run,
+        restore,
+        warn_flagged,
+    )
+
+    bounds = RunBounds() if bounds is None else bounds
+    if not isinstance(bounds, RunBounds):
+        raise TypeError(f"simulate_delayed: parameter 'bounds' = {bounds!r} is not a RunBounds")
 
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.01):
         raise ValueError(f"simulate_delayed: parameter 'dt' = {dt!r} is outside the accepted "
@@ -419,9 +488,15 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             z0 = fused.out(x, np.concatenate([u_cl, z0]))[opened.z_idx]
         _check_no_feedthrough(opened, x, np.concatenate([u_cl, z0]))
     labels_cl = list(cl.sys.output_labels)
-    bounds = _Bounds((lo, hi), [(labels_cl.index(f"v_{b}_d"), labels_cl.index(f"v_{b}_q"))
-                                for b in cl.buses if f"v_{b}_d" in labels_cl],
-                     labels_cl.index("solvable") if "solvable" in labels_cl else None)
+    u_full0 = np.concatenate([u_cl, z0])
+    movable = np.ones(x.size, dtype=bool)
+    movable[angle_states(fused.rhs, x, u_full0)] = False
+    lam = _initial_rightmost(opened, x, u_full0) if check_stability \
+        else complex(math.nan, math.nan)
+    stop_bounds = _Bounds((lo, hi), [(labels_cl.index(f"v_{b}_d"), labels_cl.index(f"v_{b}_q"))
+                                     for b in cl.buses if f"v_{b}_d" in labels_cl],
+                          labels_cl.index("solvable") if "solvable" in labels_cl else None,
+                          x.copy(), movable, bounds.state_bound, list(cl.sys.state_labels))
     # segments: events, and the breakpoints where an event's jump reaches the delayed inputs
     ev_times = [ev.t for ev in scenario.events]
     brk = {round(te + k * tau, 12) for te in ev_times for tau in set(taus.tolist())
@@ -468,7 +543,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             in_fine = any(te - _TTOL <= t0 and t1 <= te + fine_span + _TTOL for te in ev_times)
             h_seg = min(h_max, fine_step) if in_fine else h_max
             Ts, Xs, Us, Fs = _segment(fused, opened, hist, x, u_cl, f, t0, t1, h_seg, method,
-                                      bounds, stats, stop, rtol, atol, newton_tol, max_newton)
+                                      stop_bounds, stats, stop, rtol, atol, newton_tol,
+                                      max_newton)
             if t_grid_arr is None or Ts.size < 2:
                 te, Xe, Ue = Ts, Xs.T, Us.T
             else:
@@ -492,6 +568,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             x = Xs[-1].copy()
             if stop.stopped:
                 break
+        dy_end = D_out[-1][:, -1] if derived else \
+            _output_rate(cl, X_out[-1][:, -1:], U_out[-1][:, -1:], fused)[:, 0]
     finally:
         restore(cl, fused)
     t = np.concatenate(T_out)
@@ -501,23 +579,24 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                            else (np.zeros((0, t.size)), []))
     ys = np.vstack([ys_all[:opened.ny_cl], us[opened.nu_cl:]])
     labels = labels_cl + [lk.name for lk in links]
-    resp = ct.TimeResponseData(
+    omega_o = float(getattr(cl.plant, "values", {}).get("omega_o", math.nan))
+    violations = check_run(cl.buses, labels_cl, ys_all[:, -1], dy_end, omega_o, bounds)
+    stats.success = True
+    stats.t_reached = float(t[-1])
+    resp = SimulationResult(
         t, np.vstack([ys, extra]), xs, us[:opened.nu_cl],
         output_labels=labels + extra_labels, state_labels=list(cl.sys.state_labels),
         input_labels=list(cl.sys.input_labels), sysname=cl.sys.name,
         title=f"{cl.config.control}: {scenario.name}, delays "
               + ", ".join(f"{lk.source} {lk.tau * 1e3:g} ms" for lk in links),
-        issiso=False, squeeze=False)
-    resp.events = [ev.describe() for ev in scenario.events]
-    resp.engine, resp.method = "delayed", method
-    resp.buses, resp.ibr_bus = tuple(cl.buses), cl.ibr_bus
-    resp.frame = getattr(cl.plant, "frame", None)
-    resp.omega_o = float(getattr(cl.plant, "values", {}).get("omega_o", math.nan))
-    resp.delays = {lk.source: lk.tau for lk in links}
-    resp.step = h_max
-    resp.diverged, resp.t_stop, resp.stop_reason = stop.stopped, stop.t, stop.reason
-    resp.stats = stats
-    resp.wall_time = _time.perf_counter() - t_start
+        events=[ev.describe() for ev in scenario.events], engine="delayed", method=method,
+        buses=tuple(cl.buses), ibr_bus=cl.ibr_bus, frame=getattr(cl.plant, "frame", None),
+        omega_o=omega_o, wall_time=_time.perf_counter() - t_start, stats=stats,
+        t_stop=stop.t, stop_reason=stop.reason, diverged=stop.stopped,
+        linearly_unstable=bool(lam.real > UNSTABLE_REAL_PART), rightmost_eigenvalue=lam,
+        out_of_bounds=bool(violations), bound_violations=violations, bounds=bounds,
+        delays={lk.source: lk.tau for lk in links}, step=h_max)
+    warn_flagged(resp, "simulate_delayed")
     return resp
 
 
@@ -573,7 +652,7 @@ def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.nda
         y = fused.out(x, u_new)
         if nw:
             hist.append(T[k + 1], y[opened.z_idx], _slope(fused, x, u_new, f, opened.z_idx))
-        why = bounds.check(y)
+        why = bounds.check(y, x)
         if why:
             stop.reason, stop.t = why, float(T[k + 1])
             last = k + 1
@@ -870,7 +949,8 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
     it: Any = pts
     if progress:
         from tqdm.auto import tqdm
-        it = tqdm(pts, desc=f"delay study ({name}, {placement})", unit="run")
+        it = tqdm(pts, desc=f"delay study ({name}, {placement} placement)", unit="run",
+                  leave=False)
     rows, responses = [], {}
     for tau, K in it:
         root = rightmost_root(*fam.at(K), tau)
@@ -942,46 +1022,54 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
     -------
     matplotlib.figure.Figure
     """
-    from etadesign.report_wscc9 import _sig, plot_panels
+    from etadesign.plotting import robust_limits
+    from etadesign.report_wscc9 import plot_panels, signal
 
     by_label = {}
     for row in rows:
         by_label[_point_label(row)] = responses[row["placement"], row["tau_s"], row["k_eta"]]
-    bus = next(iter(by_label.values())).ibr_bus
-    fig = plot_panels(by_label, (_sig(f"omega_meas_{bus}", 1 / (2 * np.pi)),
-                                 f"Frequency at bus {bus} (Hz, 10 ms meter)"),
-                      (_sig("i_mag"), "IBR current |i| (pu)"), title)
+    first = next(iter(by_label.values()))
+    bus = first.ibr_bus
+    t_ev = 1.0
+    fig = plot_panels(by_label, (signal(f"omega_meas_{bus}", 1 / (2 * np.pi)),
+                                 f"$f_{{{bus}}}$ (Hz, 10 ms meter)"),
+                      (signal("i_mag"), "IBR $|\\bar\\imath|$ (pu)"), title,
+                      t_event=t_ev, t_mu=None)
     calm = [r for r in by_label.values() if not getattr(r, "diverged", False)]
-    for ax, name, scale in zip(fig.axes[:2], (f"omega_meas_{bus}", "i_mag"),
-                               (1 / (2 * np.pi), 1.0), strict=True):
-        for line, r in zip(ax.get_lines(), by_label.values(), strict=False):
-            if getattr(r, "diverged", False):
-                y = r.outputs[r.output_labels.index(name)] * scale
-                ax.plot(r.time[-1], y[-1], "x", color=line.get_color(), ms=8)
-        if calm:
-            ys = np.concatenate([r.outputs[r.output_labels.index(name)] * scale for r in calm])
-            lo, hi = float(np.min(ys)), float(np.max(ys))
-            pad = 0.15 * (hi - lo) + 1e-6
-            ax.set_ylim(lo - pad, hi + pad)
+    n_cols = len(fig.axes) // 2
+    for k, (name, scale) in enumerate(((f"omega_meas_{bus}", 1 / (2 * np.pi)),
+                                       ("i_mag", 1.0))):
+        for ax in fig.axes[k * n_cols:(k + 1) * n_cols]:
+            for line, r in zip(ax.get_lines(), by_label.values(), strict=False):
+                if getattr(r, "diverged", False):
+                    y = r.outputs[r.output_labels.index(name)] * scale
+                    ax.plot(r.time[-1], y[-1], "x", color=line.get_color(), ms=8)
+            if calm:          # the diverging runs leave the axes within a few tens of ms
+                lim = robust_limits([(r.time, r.outputs[r.output_labels.index(name)] * scale)
+                                     for r in calm], [t_ev], t_range=ax.get_xlim())
+                if lim is not None:
+                    ax.set_ylim(*lim)
     return fig
 
 
 def delay_table(rows: Sequence[dict[str, Any]]) -> list[str]:
     """Markdown table of :func:`delay_study` rows (one line per point), as a list of lines."""
-    lines = ["| placement | τ (ms) | K_η | map: rightmost root (1/s) | map | K*(τ) | "
-             "time domain | growth rate (1/s) | diverged at (s) | agrees |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    from etadesign.report import markdown_table
+
+    body = []
     for r in rows:
         re_, im_ = r["map_rightmost_root"]
         k_lim = "–" if r.get("k_eta_limit") is None else f"{r['k_eta_limit']:.3g}"
         stop = (f"{r['t_stop_s']:.3f}" if r["diverged"]
                 else "–")
         g = r["growth_rate_1_s"]
-        lines.append(f"| {r['placement']} | {1e3 * r['tau_s']:g} | {r['k_eta']:g} | "
-                     f"{re_:+.4g} {im_:+.4g}j | {'stable' if r['map_stable'] else 'unstable'} | "
-                     f"{k_lim} | {r['verdict']} | {'–' if not np.isfinite(g) else f'{g:+.4g}'} | "
-                     f"{stop} | {'yes' if r['agrees'] else 'NO'} |")
-    return lines
+        body.append([r["placement"], f"{1e3 * r['tau_s']:g}", f"{r['k_eta']:g}",
+                     f"{re_:+.4g} {im_:+.4g}j", "stable" if r["map_stable"] else "unstable",
+                     k_lim, r["verdict"], "–" if not np.isfinite(g) else f"{g:+.4g}", stop,
+                     "yes" if r["agrees"] else "NO"])
+    return markdown_table(["placement", "τ (ms)", "K_η", "map: rightmost root (1/s)", "map",
+                           "K*(τ)", "time domain", "growth rate (1/s)", "diverged at (s)",
+                           "agrees"], body)
 
 
 def delay_section(out: Path | str, *, plant: str | Callable[..., Any] = "wscc9",

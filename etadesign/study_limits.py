@@ -66,18 +66,18 @@ def plot_limits(responses: dict[float, Any], out: Path, *, prefix: str = "wscc9_
     """
     import matplotlib.pyplot as plt
 
-    from etadesign.report_wscc9 import _sig, _v2, plot_panels
+    from etadesign.report_wscc9 import bus2_voltage, plot_panels, signal
     from etadesign.studies import ibr_currents
 
     by_label = {_label(k): r for k, r in sorted(responses.items())}
     f = 1 / (2 * np.pi)
     names = [f"{prefix}_v_f.png", f"{prefix}_i.png"]
-    plot_panels(by_label, (_v2, "Voltage at bus 2 (pu)"),
-                (_sig("omega_meas_2", f), "Frequency at bus 2 (Hz, 10 ms meter)"),
+    plot_panels(by_label, (bus2_voltage, "$|v_2|$ (pu)"),
+                (signal("omega_meas_2", f), "$f_2$ (Hz, 10 ms meter)"),
                 "WSCC 9-bus — η-control with current limits, load step"
                 ).savefig(out / names[0])
-    plot_panels(by_label, (lambda r: ibr_currents(r)[0], "IBR i_d (pu)"),
-                (lambda r: ibr_currents(r)[1], "IBR i_q (pu)"),
+    plot_panels(by_label, (lambda r: ibr_currents(r)[0], "IBR $i_d$ (pu)"),
+                (lambda r: ibr_currents(r)[1], "IBR $i_q$ (pu)"),
                 "WSCC 9-bus — η-control with current limits: IBR currents"
                 ).savefig(out / names[1])
     plt.close("all")
@@ -89,19 +89,18 @@ def limits_table(rows: list[dict[str, Any]], t_mu: float = 5.0) -> list[str]:
 
     ``t_mu``: the time mu was read at (s), for the headers.
     """
+    from etadesign.report import markdown_table
+
     t = f"{t_mu:g}"
-    lines = [f"| i_max (pu) | reserve 1 − P0/i_max | reserve 1 − P0/(v0 i_max) | μ@{t}s meas. | "
-             f"μ@{t}s exact | μ_2@{t}s meas. | max |i| (pu) | max |i| − i_max (pu) | "
-             "max |i_η| (pu) | limit active (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(
-            f"| {r['i_max_pu']:g} | {100 * r['reserve_paper']:.1f} % | "
-            f"{100 * r['reserve_at_v0']:.1f} % | {r['mu_meas']:.4g} | {r['mu']:.4g} | "
-            f"{r['mu_meas_2']:.4g} | {r['max_current_pu']:.4f} | "
-            f"{r['max_current_pu'] - r['i_max_pu']:+.2e} | {r['max_i_eta_pu']:.4f} | "
-            f"{r['time_limited_s']:.3f} |")
-    return lines
+    head = ["i_max (pu)", "reserve 1 − P0/i_max", "reserve 1 − P0/(v0 i_max)", f"μ@{t}s meas.",
+            f"μ@{t}s exact", f"μ_2@{t}s meas.", "max |i| (pu)", "max |i| − i_max (pu)",
+            "max |i_η| (pu)", "limit active (s)"]
+    body = [[f"{r['i_max_pu']:g}", f"{100 * r['reserve_paper']:.1f} %",
+             f"{100 * r['reserve_at_v0']:.1f} %", f"{r['mu_meas']:.4g}", f"{r['mu']:.4g}",
+             f"{r['mu_meas_2']:.4g}", f"{r['max_current_pu']:.4f}",
+             f"{r['max_current_pu'] - r['i_max_pu']:+.2e}", f"{r['max_i_eta_pu']:.4f}",
+             f"{r['time_limited_s']:.3f}"] for r in rows]
+    return markdown_table(head, body)
 
 
 def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",

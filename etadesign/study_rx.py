@@ -254,19 +254,6 @@ def _f2(r):
     return r.outputs[r.output_labels.index("omega_meas_2")] / (2 * np.pi)
 
 
-def _clip(fig, fns, responses, t_event: float) -> None:
-    """y limits of each panel from the response outside the first SETTLE_S after the step."""
-    for ax, fn in zip(fig.axes, fns, strict=True):
-        vals = []
-        for r in responses:
-            keep = (r.time < t_event) | (r.time >= t_event + SETTLE_S)
-            vals.append(fn(r)[keep])
-        lo, hi = float(min(v.min() for v in vals)), float(max(v.max() for v in vals))
-        pad = max(0.08 * (hi - lo), 1e-6 * max(abs(hi), 1e-12))
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.ticklabel_format(axis="y", useOffset=False)
-
-
 def plot_rx_panels(study: RXStudyResult, control: str = "eta"):
     """Bus-2 voltage and measured frequency of one control, one line per X/R (the method's
     figure of the R/X study, :func:`etadesign.report_wscc9.plot_panels` layout).
@@ -281,27 +268,23 @@ def plot_rx_panels(study: RXStudyResult, control: str = "eta"):
     Returns
     -------
     matplotlib.figure.Figure
-        Time in s, voltage in pu, frequency in Hz; the y limits are those of the response
-        outside the first :data:`SETTLE_S` after the step (the algebraic jump at the step,
-        off scale, would hide it).
+        Time in s, voltage in pu, frequency in Hz; a zoom on the first 2 s beside the whole
+        run; the algebraic jump at the step is kept off the y range and its value stated
+        (:func:`etadesign.plotting.plot_time_panels`).
     """
     from etadesign.report_wscc9 import plot_panels
 
     by_ratio = {rx_label(r): study.results[r].responses[control] for r in study.ratios}
-    fig = plot_panels(by_ratio, (_v2, "Voltage at bus 2 (pu)"),
-                      (_f2, "Frequency at bus 2 (Hz, 10 ms meter)"),
-                      f"WSCC 9-bus — load step at bus 5, {_label(control)}, per X/R of the "
-                      "lines (jump at the step off scale)")
     t_event = study.results[study.ratios[0]].scenario.events[0].t
-    _clip(fig, (_v2, _f2), by_ratio.values(), t_event)
-    return fig
+    return plot_panels(by_ratio, (_v2, "$|v_2|$ (pu)"), (_f2, "$f_2$ (Hz, 10 ms meter)"),
+                       f"WSCC 9-bus — load step at bus 5, {_label(control)}, per X/R of the "
+                       "lines", t_event=t_event, t_mu=study.t_mu)
 
 
 def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
     import matplotlib.pyplot as plt
 
     from etadesign.plotting import PAPER_STYLE
-    from etadesign.report_wscc9 import _COLORS, _LABELS
 
     x = np.arange(len(study.ratios))
     with plt.rc_context(PAPER_STYLE):
@@ -312,7 +295,7 @@ def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
                                   strict=True):
             for c in controls:
                 ax.plot(x, [study.row(r, c)[k] for r in study.ratios], "o-",
-                        color=_COLORS.get(c), label=_LABELS.get(c, c))
+                        color=_COLOR.get(c), label=_label(c))
             ax.set_yscale("log")
             ax.yaxis.set_minor_formatter(plt.NullFormatter())
             ax.set_xticks(x, [rx_label(r) for r in study.ratios])
@@ -359,9 +342,12 @@ def _finding(study: RXStudyResult, controls: Sequence[str]) -> str:
     return text
 
 
+_COLOR = {"original": "0.4", "standard": "tab:blue", "regfm_a1": "tab:orange", "eta": "tab:green"}
+
+
 def _label(control: str) -> str:
-    from etadesign.report_wscc9 import _LABELS
-    return _LABELS.get(control, control)
+    from etadesign.comparison import CONTROL_LABELS
+    return {**CONTROL_LABELS, "original": "Original (all SM)"}.get(control, control)
 
 
 def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
@@ -406,16 +392,19 @@ def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
     data = {"ratios": [_key(r) for r in study.ratios], "t_final_s": t_final,
             "t_mu_s": study.t_mu, "transformers": "unchanged (pure reactances)",
             "charging": "unchanged", "rows": rows, "power_flow": study.power_flow}
+    from etadesign.report import markdown_table
+
     md = ["### R/X of the lines (load step; |R + jX| and charging kept, transformers "
           "unchanged)", "",
-          "| X/R | control | μ_2 meas. | μ meas. | μ_2 exact | μ exact | μ_2 meas. / Std | "
-          "μ meas. / Std | μ_2 exact / Std | μ exact / Std | nadir (Hz) |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in study.rows:
-        md.append(f"| {rx_label(r['x_over_r'])} | {_label(r['control'])} | "
-                  f"{r['mu_meas_2']:.4g} | {r['mu_meas']:.4g} | {r['mu_2']:.4g} | "
-                  f"{r['mu']:.4g} | {r['mu_meas_2_ratio']:.4g} | {r['mu_meas_ratio']:.4g} | "
-                  f"{r['mu_2_ratio']:.4g} | {r['mu_ratio']:.4g} | {r['nadir_hz']:.4f} |")
+          *markdown_table(
+              ["X/R", "control", "μ_2 meas.", "μ meas.", "μ_2 exact", "μ exact",
+               "μ_2 meas. / Std", "μ meas. / Std", "μ_2 exact / Std", "μ exact / Std",
+               "nadir deviation (Hz)"],
+              [[rx_label(r["x_over_r"]), _label(r["control"]), f"{r['mu_meas_2']:.4g}",
+                f"{r['mu_meas']:.4g}", f"{r['mu_2']:.4g}", f"{r['mu']:.4g}",
+                f"{r['mu_meas_2_ratio']:.4g}", f"{r['mu_meas_ratio']:.4g}",
+                f"{r['mu_2_ratio']:.4g}", f"{r['mu_ratio']:.4g}", f"{r['nadir_hz']:+.4f}"]
+               for r in study.rows])]
     case = wscc9()
     base_rx = [br.x / br.r for br in case.branches if not is_transformer(case, br)]
     md += ["", f"μ at {study.t_mu:g} s, normalised (/ Std) to the Standard control of the "

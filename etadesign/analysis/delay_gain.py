@@ -134,13 +134,17 @@ class DelayGainMap:
 
 
 def delay_gain_map(fam: GainFamily, taus: Sequence[float], *, k_max: float = 5.0,
-                   points: Sequence[tuple[float, float]] = (), progress: bool = False,
+                   points: Sequence[tuple[float, float]] = (), progress: bool | str = False,
                    **kw) -> DelayGainMap:
-    """K*(tau) on a grid of delays, and the verdict on given (tau, K) points."""
+    """K*(tau) on a grid of delays, and the verdict on given (tau, K) points.
+
+    ``progress``: a progress bar; a string names it.
+    """
     it = list(taus)
     if progress:
         from tqdm.auto import tqdm
-        it = tqdm(it, desc="delay-gain map", unit="delay")
+        it = tqdm(it, desc=progress if isinstance(progress, str) else "delay-gain map",
+                  unit="delay", leave=False)
     lim = np.array([stable_gain_limit(fam, float(t), k_max=k_max, **kw) for t in it])
     verdicts = []
     for tau, K in points:
