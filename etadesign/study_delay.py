@@ -84,6 +84,9 @@ INTERPOLATIONS = ("hermite", "linear")
 #: Subsystems that only observe (their inputs are never delayed).
 _OBSERVERS = ("meters",)
 
+#: Largest loop (states) whose delayed spectrum simulate_delayed checks by default.
+STABILITY_CHECK_MAX_STATES = 40
+
 #: Times closer than this (s) are the same instant when the history is read.
 _TTOL = 1e-9
 
@@ -360,7 +363,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                      v_bounds: tuple[float, float] = (0.2, 2.0), rtol: float = 1e-6,
                      atol: float = 1e-8, newton_tol: float = 1e-3, max_newton: int = 6,
                      derived: bool = True, bounds: Any = None,
-                     check_stability: bool = True) -> Any:
+                     check_stability: bool | None = None) -> Any:
     r"""Simulate ``cl`` through ``scenario`` with pure delays on some of its connections.
 
     The retarded system :math:`\dot x = f(x, u, w)`, :math:`w(t) = z(t-\tau)`
@@ -406,9 +409,14 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     bounds : etadesign.simulate.RunBounds, optional
         The divergence bound on the states and the operating bounds judged at
         the final sample (default ``RunBounds()``).
-    check_stability : bool
+    check_stability : bool, optional
         Compute the rightmost root of the delayed loop linearised at the
-        initial equilibrium, with the exact delays (``linearly_unstable``).
+        initial equilibrium, with the exact delays (``linearly_unstable``;
+        :func:`etadesign.analysis.delay.delay_eigenvalues`).  Default: for
+        loops of at most :data:`STABILITY_CHECK_MAX_STATES` states (the
+        discretised generator's eigenproblem grows as the cube of the states:
+        1-2 s for the 19-state Thevenin eta loop, minutes for the 9-bus one,
+        whose delay studies take the verdict from the delay-gain map instead).
 
     Returns
     -------
@@ -491,6 +499,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     u_full0 = np.concatenate([u_cl, z0])
     movable = np.ones(x.size, dtype=bool)
     movable[angle_states(fused.rhs, x, u_full0)] = False
+    if check_stability is None:
+        check_stability = x.size <= STABILITY_CHECK_MAX_STATES
     lam = _initial_rightmost(opened, x, u_full0) if check_stability \
         else complex(math.nan, math.nan)
     stop_bounds = _Bounds((lo, hi), [(labels_cl.index(f"v_{b}_d"), labels_cl.index(f"v_{b}_q"))
@@ -956,7 +966,7 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         root = rightmost_root(*fam.at(K), tau)
         k_lim = stable_gain_limit(fam, tau, k_max=k_max, rtol=1e-2) if limits else None
         cl = build_closed_loop(factory(), IBRConfig(control="eta", eta={"K_eta": K}))
-        resp = simulate_delayed(cl, scenario, {placement: tau}, dt=dt)
+        resp = simulate_delayed(cl, scenario, {placement: tau}, dt=dt, check_stability=False)
         v = time_domain_verdict(resp, t_ev)
         y = dict(zip(resp.output_labels, resp.outputs, strict=True))
         t5 = 5.0 if resp.time[-1] >= 5.0 else None

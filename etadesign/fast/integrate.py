@@ -37,6 +37,19 @@ strong (additive noise) like Euler-Maruyama.  ``scheme="theta"`` solves
 the drift-implicit θ-scheme with Newton instead; ``scheme="explicit"`` is
 plain Euler-Maruyama.
 
+Every adaptive integration (``solve_ivp`` and ``odeint``) runs under a
+:class:`Budget`: its right-hand side is watched, and the integration stops with
+``stats.success = False`` and a message naming the time reached and the cause
+when it spends more right-hand sides or wall time than allowed, when the state
+stops being finite, or when the algebraic unknowns of a DAE-form system have no
+solution at many successive evaluations (``FusedSystem.algebraic.n_fail``).  A
+solver that reports a failure (``odeint``'s ``full_output`` message, the
+``solve_ivp`` status, the fixed-step Newton iteration) also ends the
+integration with ``stats.success = False``; the trajectory then holds the
+samples up to the failure and ``stats.t_reached`` the time reached.  The
+fixed-step methods need no budget: their number of steps and of Newton
+iterations per step is bounded.
+
 Arrays follow python-control and scipy: ``x`` has shape (nx, nt), ``y``
 (ny, nt), ``u`` (nu, nt).
 """
@@ -58,7 +71,8 @@ from etadesign.fast.compile import FusedSystem
 
 __all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "Trajectory",
            "IntegrationStats", "StiffnessWarning", "explicit_amplification", "IVP_METHODS",
-           "FIXED_METHODS", "EM_SCHEMES"]
+           "FIXED_METHODS", "EM_SCHEMES", "Budget", "BudgetExceeded", "BudgetedRHS",
+           "check_tolerances"]
 
 IVP_METHODS = ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853")
 ODEINT = "odeint"
@@ -68,6 +82,107 @@ EM_SCHEMES = ("semi-implicit", "theta", "explicit")
 
 class StiffnessWarning(UserWarning):
     """An explicit step is outside the stability region of the linearised system."""
+
+
+def check_tolerances(owner: str, rtol: Any, atol: Any) -> tuple[float, float]:
+    """``rtol`` and ``atol`` as floats; ``ValueError`` unless both are finite and > 0."""
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(v) or not v > 0:
+            raise ValueError(f"{owner}: parameter {name!r} = {v!r} is outside the accepted "
+                             "range (0, inf) (a finite positive tolerance)")
+    return float(rtol), float(atol)
+
+
+class BudgetExceeded(RuntimeError):
+    """An integration stopped by its :class:`Budget` (``t``: the time reached)."""
+
+    def __init__(self, message: str, t: float):
+        super().__init__(message)
+        self.t = t
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Limits of one adaptive integration (one segment of a run).
+
+    Attributes
+    ----------
+    max_rhs : int or None
+        Right-hand-side evaluations (None: unlimited).
+    max_wall : float or None
+        Wall time (s; None: unlimited).
+    max_unsolved : int or None
+        Successive evaluations at which the algebraic unknowns of a DAE-form
+        system have no solution (the network lost its solution; None:
+        unlimited).  A single failing trial point of a step is not enough:
+        the solver may still step back to where the network is solvable.
+    """
+
+    max_rhs: int | None = None
+    max_wall: float | None = None
+    max_unsolved: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_rhs", "max_unsolved"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                                  or v < 1):
+                raise ValueError(f"Budget: parameter {name!r} = {v!r} is outside the accepted "
+                                 "range: an integer >= 1, or None")
+        v = self.max_wall
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                              or not math.isfinite(v) or v <= 0):
+            raise ValueError(f"Budget: parameter 'max_wall' = {v!r} is outside the accepted "
+                             "range (0, inf) s, or None")
+
+
+class BudgetedRHS:
+    """A right-hand side ``f(t, x, u)`` watched by a :class:`Budget`.
+
+    Each call counts; it raises :class:`BudgetExceeded` when the state is not
+    finite or a limit of the budget is passed.  ``algebraic`` (an object with a
+    failure counter ``n_fail``, e.g. ``FusedSystem.algebraic``) enables the
+    ``max_unsolved`` test.
+    """
+
+    def __init__(self, rhs: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
+                 budget: Budget | None = None, algebraic: Any = None):
+        self.f = rhs
+        self.b = budget or Budget()
+        self.start = time.perf_counter()
+        self.n = 0
+        self.t = math.nan
+        self.unsolved = 0
+        self.alg = algebraic if self.b.max_unsolved else None
+
+    def __call__(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self.n += 1
+        self.t = float(t)
+        if not math.isfinite(float(np.sum(x))):
+            raise BudgetExceeded(f"the state is not finite at t = {t:.9g} s", t)
+        b = self.b
+        if b.max_rhs is not None and self.n > b.max_rhs:
+            raise BudgetExceeded(f"step budget exhausted: {b.max_rhs} right-hand sides by "
+                                 f"t = {t:.9g} s", t)
+        if b.max_wall is not None and (self.n & 31) == 0 \
+                and time.perf_counter() - self.start > b.max_wall:
+            raise BudgetExceeded(f"wall-clock budget exhausted: {b.max_wall:g} s "
+                                 f"({self.n} right-hand sides) by t = {t:.9g} s", t)
+        if self.alg is None:
+            return self.f(t, x, u)
+        fails = self.alg.n_fail
+        f = self.f(t, x, u)
+        self.unsolved = self.unsolved + 1 if self.alg.n_fail > fails else 0
+        if self.unsolved >= b.max_unsolved:
+            raise BudgetExceeded(f"the algebraic (network) equations have no solution at "
+                                 f"{self.unsolved} successive evaluations, t = {t:.9g} s", t)
+        return f
+
+
+def _watch(fused: FusedSystem, budget: Budget | None) -> BudgetedRHS:
+    return BudgetedRHS(lambda t, x, u: fused.rhs(x, u), budget,
+                       getattr(fused, "algebraic", None))
 
 
 def explicit_amplification(fused: FusedSystem, x: Sequence[float], u: Sequence[float],
@@ -102,6 +217,9 @@ class IntegrationStats:
         Wall time including the output evaluation (s).
     success : bool
     message : str
+        The solver's or the budget's message when ``success`` is False.
+    t_reached : float
+        Time the integration reached (s; the end of the interval on success).
     """
 
     method: str
@@ -114,6 +232,7 @@ class IntegrationStats:
     wall_s: float = 0.0
     success: bool = True
     message: str = ""
+    t_reached: float = math.nan
 
     def add(self, other: IntegrationStats) -> None:
         """Accumulate the counts and times of another segment."""
@@ -123,6 +242,8 @@ class IntegrationStats:
         self.success = self.success and other.success
         if other.message and not other.success:
             self.message = other.message
+        if not math.isnan(other.t_reached):
+            self.t_reached = other.t_reached
 
 
 @dataclass
@@ -195,7 +316,7 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
               rtol: float = 1e-6, atol: float = 1e-8, max_step: float = math.inf,
               first_step: float | None = None, dt: float | None = None,
               sparse: bool | None = None, newton_tol: float = 1e-3,
-              max_newton: int = 6) -> Trajectory:
+              max_newton: int = 6, budget: Budget | None = None) -> Trajectory:
     """Integrate ``dx/dt = f(x, u(t))`` over ``t_span``.
 
     Parameters
@@ -234,12 +355,23 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
     max_newton : int
         Fixed-step methods: iterations before the Jacobian is refreshed (and
         then before the step fails).
+    budget : Budget, optional
+        Limits of the adaptive methods (default: none; the state must stay
+        finite in any case).
 
     Returns
     -------
     Trajectory
-        Iterable as ``t, x, y, stats``.
+        Iterable as ``t, x, y, stats``.  On a failure (``stats.success``
+        False) it holds the samples up to the failure, ``stats.message`` says
+        why and ``stats.t_reached`` where.
+
+    Raises
+    ------
+    ValueError
+        For bad arguments (tolerances not finite and positive, unknown method).
     """
+    rtol, atol = check_tolerances("integrate", rtol, atol)
     x0 = np.asarray(x0, dtype=float).reshape(-1)
     if x0.size != fused.nx:
         raise ValueError(f"x0 has {x0.size} values, expected {fused.nx}")
@@ -252,7 +384,8 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
         return _fixed_step(fused, x0, ufun, t0, t1, float(step), method, t_eval, rtol, atol,
                            newton_tol, max_newton)
     if method == ODEINT:
-        return _odeint(fused, x0, ufun, t0, t1, t_eval, rtol, atol, max_step, first_step)
+        return _odeint(fused, x0, ufun, t0, t1, t_eval, rtol, atol, max_step, first_step,
+                       budget)
     if method not in IVP_METHODS:
         raise ValueError(f"integrate: method {method!r} is not one of "
                          f"{list(IVP_METHODS + (ODEINT,) + FIXED_METHODS)}")
@@ -272,17 +405,28 @@ def integrate(fused: FusedSystem, x0: Sequence[float], u: Any, t_span: tuple[flo
             kwargs["jac"] = lambda t, x: fused.jac_x_sparse(x, ufun(t))
         else:
             kwargs["jac"] = lambda t, x: fused.jac_x(x, ufun(t))
-    sol = solve_ivp(lambda t, x: fused.rhs(x, ufun(t)), (t0, t1), x0, method=method, **kwargs)
+    watch = _watch(fused, budget)
+    try:
+        sol = solve_ivp(lambda t, x: watch(t, x, ufun(t)), (t0, t1), x0, method=method,
+                        **kwargs)
+    except BudgetExceeded as exc:
+        stats = IntegrationStats(method=method, n_rhs=fused.n_rhs - n0[0],
+                                 n_jac=fused.n_jac - n0[1], success=False, message=str(exc),
+                                 t_reached=exc.t)
+        return _trajectory(fused, np.array([t0]), x0[:, None].copy(), ufun, stats, start)
+    ok = bool(sol.success) and sol.status == 0
+    t_reached = t1 if ok else (watch.t if math.isfinite(watch.t) else t0)
     stats = IntegrationStats(method=method, n_rhs=fused.n_rhs - n0[0],
                              n_jac=fused.n_jac - n0[1], n_lu=int(getattr(sol, "nlu", 0)),
-                             n_steps=int(sol.t.size), success=bool(sol.success),
-                             message=str(sol.message))
+                             n_steps=int(sol.t.size), success=ok,
+                             message="" if ok else str(sol.message),
+                             t_reached=t_reached)
     return _trajectory(fused, sol.t, sol.y, ufun, stats, start)
 
 
 def _odeint(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: float,
             t_eval: Sequence[float] | None, rtol: float, atol: float, max_step: float,
-            first_step: float | None) -> Trajectory:
+            first_step: float | None, budget: Budget | None) -> Trajectory:
     start = time.perf_counter()
     if not fused.has_jacobian:
         raise ValueError("integrate: method 'odeint' needs a system compiled with jacobian=True")
@@ -292,17 +436,44 @@ def _odeint(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: f
     else:
         t_grid = t
     n0 = (fused.n_rhs, fused.n_jac)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ODEintWarning)
-        X, info = odeint(lambda tt, x: fused.rhs(x, ufun(tt)), x0, t_grid,
-                         Dfun=lambda tt, x: fused.jac_x(x, ufun(tt)), tfirst=True, rtol=rtol,
-                         atol=atol, hmax=max_step if math.isfinite(max_step) else 0.0,
-                         h0=first_step or 0.0, mxstep=10**6, full_output=True)
-    ok = info["message"] == "Integration successful."
-    X = X[t_grid.size - t.size:].T.copy()
+    watch = _watch(fused, budget)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ODEintWarning)
+            X, info = odeint(lambda tt, x: watch(tt, x, ufun(tt)), x0, t_grid,
+                             Dfun=lambda tt, x: fused.jac_x(x, ufun(tt)), tfirst=True,
+                             rtol=rtol, atol=atol,
+                             hmax=max_step if math.isfinite(max_step) else 0.0,
+                             h0=first_step or 0.0, mxstep=10**6, full_output=True)
+    except BudgetExceeded as exc:
+        stats = IntegrationStats(method=ODEINT, n_rhs=fused.n_rhs - n0[0],
+                                 n_jac=fused.n_jac - n0[1], n_lu=None, success=False,
+                                 message=str(exc), t_reached=exc.t)
+        return _trajectory(fused, np.array([t0]), x0[:, None].copy(), ufun, stats, start)
+    # LSODA's return flag: 2 is success; on a failure the rows after the last output time
+    # reached are not solutions (tcur: the time reached at each output)
+    ok = int(info.get("istate", 2)) == 2 and info["message"] == "Integration successful."
+    n_good = t_grid.size
+    t_reached = t1
+    if not ok:
+        tcur = np.asarray(info["tcur"], dtype=float)
+        reached = tcur >= t_grid[1:] - 1e-12 * np.maximum(1.0, np.abs(t_grid[1:]))
+        n_good = 1 + int(np.argmin(reached)) if not reached.all() else t_grid.size
+        n_good = min(n_good, t_grid.size)
+        t_reached = float(tcur[n_good - 1]) if n_good - 1 < tcur.size else t0
+        if not (math.isfinite(t_reached) and t0 <= t_reached <= t1):
+            t_reached = float(t_grid[n_good - 1])
+        if not np.all(np.isfinite(X[:n_good])):
+            n_good = int(np.argmin(np.all(np.isfinite(X), axis=1))) or 1
+    skip = t_grid.size - t.size
+    X = X[skip:max(n_good, skip + 1)].T.copy()
+    t = t[:X.shape[1]]
+    nst = info.get("nst", [])
     stats = IntegrationStats(method=ODEINT, n_rhs=fused.n_rhs - n0[0], n_jac=fused.n_jac - n0[1],
-                             n_lu=None, n_steps=int(info["nst"][-1]) if len(info["nst"]) else 0,
-                             success=ok, message=str(info["message"]))
+                             n_lu=None, n_steps=int(nst[n_good - 2]) if len(nst) and n_good > 1
+                             else 0, success=ok,
+                             message="" if ok else f"odeint (LSODA): {info['message']}",
+                             t_reached=t_reached)
     return _trajectory(fused, t, X, ufun, stats, start)
 
 
@@ -422,8 +593,10 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
         z = x if x_prev is None else 2.0 * x - x_prev
         try:
             z = newton.solve(z, c, gamma, u_new, T[k + 1])
-        except RuntimeError as exc:
-            stats.success, stats.message = False, str(exc)
+            if not math.isfinite(float(np.sum(z))):
+                raise RuntimeError(f"the state is not finite at t = {T[k + 1]:.9g} s")
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            stats.success, stats.message = False, f"{method}: {exc}"
             T, Xs, Fs = T[:k + 1], Xs[:k + 1], Fs[:k + 1]
             break
         x_prev, x = x, z
@@ -431,10 +604,13 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
         Xs[k + 1], Fs[k + 1] = x, f
     stats.n_steps = T.size - 1
     stats.n_rhs, stats.n_jac = fused.n_rhs - n_rhs0, fused.n_jac - n_jac0
+    stats.t_reached = float(T[-1])
     if t_eval is None:
         t_out, X = T, Xs.T.copy()
     else:
         t_out = np.asarray(t_eval, dtype=float)
+        if not stats.success:          # no samples past the last converged step
+            t_out = t_out[t_out <= T[-1]]
         X = _hermite(T, Xs, Fs, t_out).T
     return _trajectory(fused, t_out, X, ufun, stats, start)
 
