@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -80,27 +79,29 @@ def robust_limits(series: Sequence[tuple[np.ndarray, np.ndarray]], events: Seque
 
 
 def _off_scale(ax, lines, lim, events, t_range, unit: str) -> str:
-    """Mark samples outside ``lim`` in the first instants after an event; describe them."""
-    notes: dict[float, list[str]] = {}
+    """Mark samples outside ``lim`` in the first instants after an event; state the extremes."""
     lo, hi = lim
-    for (t, y), color, label in lines:
+    below, above = [], []
+    for (t, y), color, _ in lines:
         sel = np.isfinite(y) & (t >= t_range[0]) & (t <= t_range[1])
+        near = np.zeros_like(sel)
         for te in events:
-            near = sel & (t >= te) & (t < te + SPIKE_S)
-            if not near.any():
-                continue
-            yy, tt = y[near], t[near]
-            out = []
-            for k, edge, up in ((int(np.argmin(yy)), lo, False), (int(np.argmax(yy)), hi, True)):
-                if (up and yy[k] > hi) or (not up and yy[k] < lo):
-                    ax.plot([tt[k]], [edge], marker="^" if up else "v", color=color, ms=5,
-                            clip_on=False, zorder=5)
-                    out.append(f"{yy[k]:.4g}")
-            if out:
-                notes.setdefault(te, []).append(f"{label} {' to '.join(out)}")
-    text = "; ".join(f"off scale within {SPIKE_S * 1e3:g} ms of t = {te:g} s: "
-                     + ", ".join(v) + unit for te, v in notes.items())
-    return textwrap.fill(text, 95)
+            near |= (t >= te) & (t < te + SPIKE_S)
+        near &= sel
+        if not near.any():
+            continue
+        yy, tt = y[near], t[near]
+        for k, edge, up in ((int(np.argmin(yy)), lo, False), (int(np.argmax(yy)), hi, True)):
+            if (up and yy[k] > hi) or (not up and yy[k] < lo):
+                ax.plot([tt[k]], [edge], marker="^" if up else "v", color=color, ms=5,
+                        clip_on=False, zorder=5)
+                (above if up else below).append(yy[k])
+    parts = ([f"min {min(below):.4g}"] if below else []) + \
+        ([f"max {max(above):.4g}"] if above else [])
+    if not parts:
+        return ""
+    return (f"off scale within {SPIKE_S * 1e3:g} ms of an event (▲▼): " + ", ".join(parts)
+            + unit)
 
 
 def plot_time_panels(responses: Mapping[str, ct.TimeResponseData], panels: Sequence[Panel], *,

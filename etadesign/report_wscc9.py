@@ -212,27 +212,25 @@ def _fault_current_lines(currents: dict[str, dict[str, float]]) -> list[str]:
              *markdown_table(["control", "Δi_d (voltage frame)", "Δi_q (voltage frame)",
                               "Δi_d (fixed axes)", "Δi_q (fixed axes)",
                               "bus-2 angle swing (°)"], body), ""]
-    others = [c for c in currents if c != "eta"]
-    if "eta" not in currents or not others:
+    if "eta" not in currents or "standard" not in currents:
         return lines
 
-    def pattern(key):
-        return currents["eta"][key] < 0 and all(currents[c][key] > 0 for c in others)
+    def frame_text(key):
+        return ", ".join(f"{_LABELS[c]} {'raises' if v[key] > 0 else 'lowers'} it "
+                         f"({v[key]:+.3f})" for c, v in currents.items())
 
-    verdicts = {"voltage frame": pattern("delta_i_d"), "fixed axes": pattern("delta_i_d_fixed")}
-    shows = [k for k, v in verdicts.items() if v]
-    std = currents.get("standard")
-    text = ("The method reports that η-control lowers its direct current during the fault "
-            "while the others raise it. ")
-    if shows:
-        text += ("That pattern holds in " + " and ".join(shows) + ".")
-    else:
-        text += "Neither frame shows that pattern for every control."
-    if std is not None:
-        text += (f" Standard: Δi_d = {std['delta_i_d']:+.3f} pu in the voltage frame, "
-                 f"{std['delta_i_d_fixed']:+.3f} pu in fixed axes; η-control "
-                 f"{currents['eta']['delta_i_d']:+.3f} and "
-                 f"{currents['eta']['delta_i_d_fixed']:+.3f} pu. The difference between the "
-                 "frames is the fault's turn of the bus-2 voltage (last column): the terminal "
-                 "frame turns with it and shows part of the current as i_q.")
+    std, eta = currents["standard"], currents["eta"]
+    fixed_agrees = std["delta_i_d_fixed"] > 0 > eta["delta_i_d_fixed"]
+    volt_agrees = std["delta_i_d"] > 0 > eta["delta_i_d"]
+    swing = max(abs(v["angle_swing_deg"]) for v in currents.values())
+    text = (f"i_d in fixed axes: {frame_text('delta_i_d_fixed')}; in the terminal-voltage "
+            f"frame: {frame_text('delta_i_d')}. The method reports that η-control lowers its "
+            "direct current during the fault while the conventional control raises it: "
+            + ("the fixed axes show that" if fixed_agrees else "the fixed axes do not show that")
+            + (" and so does the voltage frame." if volt_agrees else
+               ", the voltage frame does not." if fixed_agrees else "."))
+    if fixed_agrees and not volt_agrees:
+        text += (f" The difference is a frame effect: the terminal-voltage frame turns with the "
+                 f"bus-2 voltage during the fault (up to {swing:.2g}° on average, last column), "
+                 "which moves part of the current from i_d into i_q.")
     return lines + [text]
