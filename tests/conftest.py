@@ -18,4 +18,7 @@ def isolated_cache_dir(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ETADESIGN_CACHE_DIR", str(path))
         mp.delenv("ETADESIGN_CACHE", raising=False)
+        # numba's cache location is fixed when the kernels are first imported: now, here
+        import etadesign.fast.kernels  # noqa: F401
+
         yield path

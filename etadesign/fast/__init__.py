@@ -4,6 +4,8 @@
 :class:`blocks.core.Block` into a :class:`FusedSystem` (right-hand side,
 outputs and analytic Jacobians generated from the block traces, compiled
 with numba when available); :mod:`etadesign.fast.integrate` integrates it.
+Compiled models and numba's machine code are cached on disk
+(:mod:`etadesign.fast.cache`), so a later process only loads them.
 """
 
 from etadesign.fast.compile import (
@@ -12,8 +14,9 @@ from etadesign.fast.compile import (
     CompileStats,
     FusedSystem,
     compile_system,
+    model_key,
     numba_available,
 )
 
 __all__ = ["compile_system", "FusedSystem", "CompileStats", "AlgebraicLoopError", "BACKENDS",
-           "numba_available"]
+           "numba_available", "model_key"]

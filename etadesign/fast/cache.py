@@ -248,7 +248,9 @@ def load_entry(key: str) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
         if hashlib.blake2b(raw, digest_size=20).hexdigest() != meta.get("checksum"):
             raise ValueError("checksum mismatch")
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+            # copies: arrays read from a zip member are read-only, and numba would compile
+            # every kernel a second time for read-only arguments
+            arrays = {k: np.array(z[k]) for k in z.files}
     except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile):
         # a damaged json is a ValueError, a damaged archive a BadZipFile or ValueError
         remove_entry(key)

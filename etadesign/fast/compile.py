@@ -83,7 +83,7 @@ from blocks.core import Block
 from etadesign.fast import cache as disk
 
 __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
-           "numba_available"]
+           "numba_available", "model_key", "check_tape", "OPS"]
 
 BACKENDS = ("auto", "numba", "numba-source", "numpy")
 
@@ -1300,6 +1300,17 @@ _STORED_STATS = ("n_assign_rhs", "n_assign_out", "n_assign_jac", "n_ops_rhs", "n
                  "n_ops_jac", "nnz_jac_x", "nnz_jac_u", "t_substitute", "t_cse", "t_jacobian",
                  "t_codegen")
 _ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu")
+
+
+def model_key(sys: ct.InterconnectedSystem, *, backend: str = "auto",
+              jacobian: bool = True) -> str:
+    """The cache key of an interconnection (:mod:`etadesign.fast.cache`, "The key").
+
+    Equal keys mean equal compiled programs: the key digests every subsystem's trace
+    (parameter values included, since they are substituted in the traces), the
+    connection maps, the backend, ``jacobian`` and the version stamps.
+    """
+    return _model_key(sys, _layout(sys), _resolve_backend(backend), jacobian)
 
 
 def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
