@@ -638,9 +638,9 @@ def warn_flagged(resp: SimulationResult, owner: str) -> None:
     if resp.diverged or resp.linearly_unstable:
         warnings.warn(f"{owner}: {resp.title}: {resp.status_text()}", DivergenceWarning,
                       stacklevel=3)
-    elif resp.out_of_bounds:
-        warnings.warn(f"{owner}: {resp.title}: {resp.status_text()}", OperatingLimitWarning,
-                      stacklevel=3)
+    if resp.out_of_bounds:
+        warnings.warn(f"{owner}: {resp.title}: out of the operating bounds at the end: "
+                      + "; ".join(resp.bound_violations), OperatingLimitWarning, stacklevel=3)
 
 
 def restore(cl: ClosedLoop, *fused) -> None:
