@@ -251,7 +251,7 @@ def test_exact_delay_spectrum_at_start_matches_the_delay_gain_map(eta):
     from etadesign.analysis.linear import delayed_model
     from etadesign.design_study import DELAY_PLACEMENTS
 
-    r = simulate_delayed(eta, load_step_scenario(t_final=0.5), {"remote": 0.05})
+    r = simulate_delayed(eta, Scenario(t_final=0.1), {"remote": 0.05})
     signals, destinations = DELAY_PLACEMENTS["remote"]
     dm = delayed_model(eta, signals, 0.05, destinations=destinations)
     ref = rightmost_root(dm.A0, dm.A1, 0.05)
