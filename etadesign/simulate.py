@@ -522,7 +522,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         else:
             from etadesign.analysis.linear import jacobians
 
-            A = jacobians(sys, x, u)[0]
+            A = jacobians(sys, x, u, method="central-difference")[0]   # no compiler here
         lam = rightmost_mode(A)
     unstable = bool(lam.real > UNSTABLE_REAL_PART)
 
@@ -670,6 +670,7 @@ def _segment_python_control(sys, tk, u, x, method, rtol, atol, budget):
     """
     Uk = np.tile(u[:, None], (1, tk.size))
     watch = BudgetedRHS(sys._rhs, budget)
+    shadowed = vars(sys).get("_rhs")      # a caller's own instance hook (a counter), kept
     sys._rhs = watch                      # shadows the method for this segment only
     try:
         r = ct.input_output_response(
@@ -684,7 +685,10 @@ def _segment_python_control(sys, tk, u, x, method, rtol, atol, budget):
                               t=float(tk[0]), cause="segment",
                               engine="python-control") from err
     finally:
-        del sys._rhs
+        if shadowed is None:
+            del sys._rhs
+        else:
+            sys._rhs = shadowed
     xs, ys = np.atleast_2d(r.states), np.atleast_2d(r.outputs)
     if not r.success:
         return xs[:, :1], ys[:, :1], False, f"solve_ivp: {r.message}", \

@@ -154,6 +154,20 @@ def test_step_budget_ends_a_run_with_a_named_error(standard, engine, method):
     assert simulate(standard, Scenario(t_final=0.2), engine=engine).normal
 
 
+def test_a_callers_rhs_hook_survives_a_python_control_run(standard):
+    """The budget hooks the interconnection's right-hand side; a caller's own hook (the
+    benchmark's counter) stays in place and sees every evaluation."""
+    calls = []
+    rhs = type(standard.sys)._rhs
+    standard.sys._rhs = lambda t, x, u: (calls.append(t), rhs(standard.sys, t, x, u))[1]
+    try:
+        simulate(standard, Scenario(t_final=0.05), engine="python-control",
+                 check_stability=False)
+    finally:
+        hook = vars(standard.sys).pop("_rhs", None)
+    assert hook is not None and len(calls) > standard.x0.size     # angle test + the solver
+
+
 def test_wall_budget_and_non_finite_state():
     watch = BudgetedRHS(lambda t, x, u: -x, Budget(max_wall=1e-9))
     with pytest.raises(BudgetExceeded, match="wall-clock budget"):
