@@ -233,6 +233,15 @@ def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
                          f"{lim['i_max_pu']:g} pu; its peak |i| is {lim['peak_load_step_pu']:.3f}"
                          f" pu (load step) and {lim['peak_fault_pu']:.3f} pu (fault): "
                          + ("inactive." if lim["active"] is False else "ACTIVE."))
+        dly = (w9.get("delay") or {}).get("rows") or []
+        if dly:
+            v["delay_time_domain"] = [{k: r[k] for k in ("placement", "tau_s", "k_eta",
+                                                         "verdict", "agrees")} for r in dly]
+            lines.append("**Exact delay in the time domain** (load step): " + "; ".join(
+                f"τ = {1e3 * r['tau_s']:g} ms ({r['placement']}), K_η = {r['k_eta']:g}: "
+                f"{r['verdict']}" for r in dly) + (
+                "; the delay–gain map's verdict agrees at every point." if all(
+                    r["agrees"] for r in dly) else "; the map DISAGREES at some point."))
     if not analysis:
         v.update(eta_loop_stable=None, not_assessed=[
             "stability of the η closed loop and its modes", "the electromechanical mode",
