@@ -34,9 +34,13 @@ A model is looked up by a BLAKE2b digest of everything the compiled programs dep
 The block traces exist before compilation (a :class:`~blocks.core.Block` traces its
 equations when it is built, for python-control's own evaluation), so the key costs
 milliseconds; on a hit no sympy work is done at all.  A subsystem that is not a Block
-(the full-network plant) contributes the trace of its DAE form, built for the key (its
-``algebraic_trace()``, kept on the subsystem; its parameter and solution callables are
-needed to run the model anyway).
+(the full-network plant) contributes the data its DAE form is built from, when it lists
+them (``algebraic_trace_inputs()``: for the network plant its device blocks' traces, the
+machines' constants and indices, the ports, the options and the source of the module that
+writes the DAE form; :func:`etadesign.plants.network_trace.network_trace_inputs`), so that
+on a hit its DAE form is never built either (its run-time parameters and the start of the
+algebraic solve come from ``algebraic_runtime()``); a subsystem that does not list them
+contributes the trace of its DAE form, built for the key.
 
 **Limitation: parameters are part of the key.**  Parameter values are substituted into the
 traces when a block is built (``Block.trace`` holds numbers, not symbols), so they are
@@ -152,6 +156,66 @@ class ExprHasher:
         a = np.ascontiguousarray(a)
         self.text(str(a.dtype), a.shape)
         self._h.update(a.tobytes())
+
+    def obj(self, value: Any) -> None:
+        """Add plain data: numbers, strings, None, slices, arrays, sparse matrices,
+        sequences, mappings and sets of them, sympy expressions, dataclass instances (by
+        their fields) and :class:`blocks.core.Block` (by its trace).
+
+        Raises
+        ------
+        TypeError
+            For anything else (the caller then keys on the built trace instead).
+        """
+        import dataclasses
+
+        import scipy.sparse as sps
+        import sympy as sp
+
+        from blocks.core import Block
+
+        v = value
+        if v is None or isinstance(v, (bool, int, float, complex, str, bytes, np.generic)):
+            self.text(type(v).__name__, v)
+        elif isinstance(v, slice):
+            self.text("slice", v.start, v.stop, v.step)
+        elif isinstance(v, np.ndarray):
+            self.text("ndarray")
+            self.array(v)
+        elif sps.issparse(v):
+            c = sps.csr_matrix(v)
+            self.text("sparse", c.shape)
+            for a in (c.indptr, c.indices, c.data):
+                self.array(a)
+        elif isinstance(v, Block):
+            tr = v.trace
+            self.text("Block", v.name, v.spec.name)
+            for part in (tr.x, tr.u, tr.f, tr.g):
+                self.exprs(part)
+        elif isinstance(v, sp.Basic):
+            self.text("sympy")
+            self.exprs([v])
+        elif isinstance(v, Mapping):
+            items = sorted(v.items(), key=lambda kv: repr(kv[0]))
+            self.text("map", len(items))
+            for k, x in items:
+                self.obj(k)
+                self.obj(x)
+        elif isinstance(v, (set, frozenset)):
+            self.text("set", len(v))
+            for x in sorted(v, key=repr):
+                self.obj(x)
+        elif isinstance(v, (list, tuple)):
+            self.text(type(v).__name__, len(v))
+            for x in v:
+                self.obj(x)
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            self.text("dataclass", type(v).__qualname__)
+            for f in dataclasses.fields(v):
+                self.text(f.name)
+                self.obj(getattr(v, f.name))
+        else:
+            raise TypeError(f"cache key: cannot hash a {type(v).__name__}")
 
     def exprs(self, exprs: Iterable[Any]) -> None:
         """Add a sequence of sympy expressions (or numbers, which are sympified)."""

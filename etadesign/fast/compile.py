@@ -436,6 +436,33 @@ class _Layout:
     owner_out: list[tuple[int, int]]
     algebraic: list[int] = field(default_factory=list)
 
+    def trace(self, b: int) -> Any:
+        """Subsystem ``b``'s trace, built now if it was deferred (:func:`_deferred`)."""
+        if self.traces[b] is None:
+            sub = self.blocks[b]
+            tr = _checked(sub, _trace_of(sub))
+            if not hasattr(tr, "h"):
+                raise TypeError(f"compile_system: subsystem {sub.name!r} lists the inputs of "
+                                "a DAE form but its algebraic_trace() has no residuals")
+            self.traces[b] = tr
+        return self.traces[b]
+
+
+def _deferred(sub: Any) -> bool:
+    """Whether a DAE subsystem's trace can wait: it lists what the trace is built from
+    (``algebraic_trace_inputs()``, the cache key) and gives its run-time callables without
+    it (``algebraic_runtime()``), and has an operating point (``x0``, ``u0``)."""
+    return (not isinstance(sub, Block) and hasattr(sub, "algebraic_trace")
+            and hasattr(sub, "algebraic_trace_inputs") and hasattr(sub, "algebraic_runtime")
+            and hasattr(sub, "x0") and hasattr(sub, "u0"))
+
+
+def _checked(sub: Any, tr: Any) -> Any:
+    if (len(tr.x), len(tr.u), len(tr.g)) != (sub.nstates, sub.ninputs, sub.noutputs):
+        raise ValueError(f"compile_system: the trace of subsystem {sub.name!r} does not "
+                         "match its python-control signals")
+    return tr
+
 
 def _trace_of(sub: Any) -> Any:
     """A subsystem's trace: a Block's, or the DAE form of a subsystem that has one."""
@@ -457,11 +484,9 @@ def _layout(sys: ct.InterconnectedSystem) -> _Layout:
     lay = _Layout([], [], [], [], [], [], [])
     nx = nu = 0
     for b, sub in enumerate(sys.syslist):
-        tr = _trace_of(sub)
-        if (len(tr.x), len(tr.u), len(tr.g)) != (sub.nstates, sub.ninputs, sub.noutputs):
-            raise ValueError(f"compile_system: the trace of subsystem {sub.name!r} does not "
-                             "match its python-control signals")
-        if hasattr(tr, "h"):
+        # a DAE subsystem's trace costs sympy work: deferred until it is compiled
+        tr = None if _deferred(sub) else _checked(sub, _trace_of(sub))
+        if tr is None or hasattr(tr, "h"):
             lay.algebraic.append(b)
         lay.blocks.append(sub)
         lay.traces.append(tr)
@@ -536,7 +561,8 @@ class _Resolver:
         self.maps: list[dict[sp.Basic, sp.Basic]] = []
         self.memos: list[dict[sp.Basic, sp.Basic]] = []
         extra = list(extra) or [{} for _ in lay.blocks]
-        for b, tr in enumerate(lay.traces):
+        for b in range(len(lay.blocks)):
+            tr = lay.trace(b)
             off = lay.x_off[b]
             self.maps.append({s: X[off + k] for k, s in enumerate(tr.x)} | extra[b])
             self.memos.append({})
@@ -578,7 +604,7 @@ class _Resolver:
 
     def _bind_inputs(self, b: int, used: Iterable[sp.Basic]) -> dict[sp.Basic, sp.Basic]:
         mapping = self.maps[b]
-        for k, s in enumerate(self.lay.traces[b].u):
+        for k, s in enumerate(self.lay.trace(b).u):
             if s in used and s not in mapping:
                 mapping[s] = self.input(self.lay.u_off[b] + k)
         return mapping
@@ -589,7 +615,7 @@ class _Resolver:
             key = ("out", j)
             self._enter(key)
             b, k = self.lay.owner_out[j]
-            g = self.lay.traces[b].g[k]
+            g = self.lay.trace(b).g[k]
             g = sp.sympify(g)
             mapping = self._bind_inputs(b, _symbols_in(g))
             self.out[j] = _replace(g, mapping, self.memos[b])
@@ -598,7 +624,7 @@ class _Resolver:
 
     def dynamics(self, b: int, which: str = "f") -> list[sp.Expr]:
         """Right-hand side (or, ``which="h"``, residuals) of block ``b`` in global symbols."""
-        fs = [sp.sympify(f) for f in getattr(self.lay.traces[b], which)]
+        fs = [sp.sympify(f) for f in getattr(self.lay.trace(b), which)]
         used = _symbols_in(*fs)
         mapping = self._bind_inputs(b, used)
         return [_replace(f, mapping, self.memos[b]) for f in fs]
@@ -1116,9 +1142,15 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
 
 
 class _Symbols:
-    """Global symbols of an interconnection and the run-time data of its DAE subsystems."""
+    """Global symbols of an interconnection and the run-time data of its DAE subsystems.
+
+    Built without the deferred traces: a DAE subsystem's parameter source and the start of
+    its algebraic solve come from its run-time callables; the map from its trace's symbols
+    to the global ones (``extra_maps``, needed only to compile) builds the trace.
+    """
 
     def __init__(self, sys: ct.InterconnectedSystem, lay: _Layout) -> None:
+        self.lay = lay
         self.X = [sp.Symbol(f"x_{i}", real=True) for i in range(sys.nstates)]
         self.U = [sp.Symbol(f"u_{k}", real=True) for k in range(sys.ninputs)]
         self.ny = sys.noutputs
@@ -1126,27 +1158,52 @@ class _Symbols:
         self.Z: list[sp.Symbol] = []
         self.P: list[sp.Symbol] = []
         self.OK = sp.Symbol("alg_ok", real=True)
-        self.extra_maps: list[dict[sp.Basic, sp.Basic]] = []
         self.p_sources: list[Callable[[], np.ndarray]] = []
-        self._seeds: list[tuple[Any, Any, int]] = []
-        for b, tr in enumerate(lay.traces):
-            m: dict[sp.Basic, sp.Basic] = {}
-            if b in lay.algebraic:
-                zs = [sp.Symbol(f"z_{len(self.Z) + i}", real=True) for i in range(len(tr.z))]
-                ps = [sp.Symbol(f"p_{len(self.P) + i}", real=True) for i in range(len(tr.p))]
-                m = dict(zip(tr.z, zs, strict=True)) | dict(zip(tr.p, ps, strict=True))
-                m[tr.ok] = self.OK
-                self.Z, self.P = self.Z + zs, self.P + ps
-                self.p_sources.append(tr.p_values)
-                self._seeds.append((tr, lay.blocks[b], len(zs)))
-            self.extra_maps.append(m)
+        self._alg: list[tuple[int, list, list]] = []
+        seeds = []
+        for b in lay.algebraic:
+            sub, tr = lay.blocks[b], lay.traces[b]
+            if tr is None:
+                p_values, z_values = sub.algebraic_runtime()
+                z0 = np.asarray(z_values(sub.x0, sub.u0), dtype=float).ravel()
+                n_z, n_p = z0.size, np.asarray(p_values()).size
+            else:
+                p_values = tr.p_values
+                z0 = (np.asarray(tr.z_values(sub.x0, sub.u0), dtype=float).ravel()
+                      if hasattr(sub, "x0") else np.zeros(len(tr.z)))
+                n_z, n_p = len(tr.z), len(tr.p)
+            zs = [sp.Symbol(f"z_{len(self.Z) + i}", real=True) for i in range(n_z)]
+            ps = [sp.Symbol(f"p_{len(self.P) + i}", real=True) for i in range(n_p)]
+            self.Z, self.P = self.Z + zs, self.P + ps
+            self._alg.append((b, zs, ps))
+            self.p_sources.append(p_values)
+            seeds.append(z0)
+        self._z_seed = np.concatenate(seeds) if seeds else np.zeros(0)
+        self._maps: list[dict[sp.Basic, sp.Basic]] | None = None
         # the programs' (extended) input vector
         self.W = self.U + self.Z + self.P + [self.OK] if self.Z else self.U
 
+    @property
+    def extra_maps(self) -> list[dict[sp.Basic, sp.Basic]]:
+        """Per subsystem: its trace's algebraic symbols -> the global ones."""
+        if self._maps is None:
+            maps: list[dict[sp.Basic, sp.Basic]] = [{} for _ in self.lay.blocks]
+            for b, zs, ps in self._alg:
+                tr = self.lay.trace(b)
+                if (len(tr.z), len(tr.p)) != (len(zs), len(ps)):
+                    raise ValueError(
+                        f"compile_system: subsystem {self.lay.blocks[b].name!r}: its DAE form "
+                        f"has {len(tr.z)} unknowns and {len(tr.p)} parameters, its run-time "
+                        f"callables {len(zs)} and {len(ps)}")
+                m = dict(zip(tr.z, zs, strict=True)) | dict(zip(tr.p, ps, strict=True))
+                m[tr.ok] = self.OK
+                maps[b] = m
+            self._maps = maps
+        return self._maps
+
     def z_seed(self) -> np.ndarray:
         """The algebraic subsystems' own solution at their operating point."""
-        return np.concatenate([tr.z_values(sub.x0, sub.u0) if hasattr(sub, "x0")
-                               else np.zeros(n) for tr, sub, n in self._seeds])
+        return self._z_seed.copy()
 
 
 @dataclass
@@ -1319,10 +1376,20 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
            sys.noutputs, len(lay.blocks))
-    for b, tr in enumerate(lay.traces):
-        sub = lay.blocks[b]
+    for b, sub in enumerate(lay.blocks):
         dae = b in lay.algebraic
         h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
+        if _deferred(sub):
+            # the data the DAE form is built from (cheap), not the form (sympy work)
+            try:
+                inputs = disk.ExprHasher()
+                inputs.obj(sub.algebraic_trace_inputs())
+                h.text("inputs", type(sub).__module__, type(sub).__qualname__,
+                       inputs.hexdigest())
+                continue
+            except TypeError:               # not plain data: key on the form itself
+                pass
+        tr = lay.trace(b)
         h.exprs(tr.x)
         h.exprs(tr.u)
         h.exprs(tr.f)

@@ -885,6 +885,21 @@ class NetworkPlant(ct.NonlinearIOSystem):
             self._algebraic_trace = network_trace(self)
         return self._algebraic_trace
 
+    def algebraic_trace_inputs(self) -> dict:
+        """The data :meth:`algebraic_trace` is built from (the compiled-model cache's key).
+
+        See :func:`etadesign.plants.network_trace.network_trace_inputs`.
+        """
+        from etadesign.plants.network_trace import network_trace_inputs
+
+        return network_trace_inputs(self)
+
+    def algebraic_runtime(self) -> tuple:
+        """``(p_values, z_values)`` of :meth:`algebraic_trace` without building it."""
+        from etadesign.plants.network_trace import network_runtime
+
+        return network_runtime(self)
+
     def _fast_ports(self) -> list[int]:
         """Bus rows of the fused form's port voltages (fixed whatever the events)."""
         rows: list[int] = []

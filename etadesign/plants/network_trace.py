@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -45,7 +46,7 @@ import sympy as sp
 from blocks.ops import EPS2
 from etadesign.plants.network import V_BREAK
 
-__all__ = ["AlgebraicTrace", "network_trace"]
+__all__ = ["AlgebraicTrace", "network_trace", "network_runtime", "network_trace_inputs"]
 
 
 @dataclass
@@ -287,12 +288,52 @@ def network_trace(plant) -> AlgebraicTrace:
         y[oi[f"V_{bus}_d"]], y[oi[f"V_{bus}_q"]] = V[b]
     y[oi["omega_coi"]] = w_coi
 
+    p_values, z_values = network_runtime(plant)
+    return AlgebraicTrace(x=X, u=U, z=Z, p=P.symbols, ok=ok, f=f, g=y, h=h,
+                          p_values=p_values, z_values=z_values)
+
+
+def network_runtime(plant) -> tuple[Callable[[], np.ndarray],
+                                    Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """The DAE form's run-time callables without the form itself: ``(p_values, z_values)``
+    (:class:`AlgebraicTrace`), for a compiled form loaded from the cache."""
+    ports = plant._fast_ports()
+    nsets = 2 if (plant.has_ibr and plant.source == "voltage") else 1
+
     def z_values(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         v = plant.network_solution(x, u).v
-        z = np.empty(2 * npt)
+        z = np.empty(2 * len(ports))
         z[0::2], z[1::2] = v[ports].real, v[ports].imag
         return np.concatenate([z] * nsets)
 
-    return AlgebraicTrace(x=X, u=U, z=Z, p=P.symbols, ok=ok, f=f, g=y, h=h,
-                          p_values=plant._fast_parameters, z_values=z_values)
+    return plant._fast_parameters, z_values
+
+
+#: What :func:`network_trace` reads of the plant and of each machine slot (the slots'
+#: in-service flags and the network matrices are parameters ``p``, read at run time).
+#: ``tests/fast/test_cache.py`` records every attribute :func:`network_trace` touches and
+#: checks that it is listed here.
+TRACE_PLANT_FIELDS = ("name", "nstates", "ninputs", "input_labels", "_index", "bus_numbers",
+                      "has_ibr", "source", "frame", "h", "k", "load_input_bus",
+                      "zip_fractions", "values", "_agc", "_xa", "_oi", "_slots")
+TRACE_SLOT_FIELDS = ("name", "bus", "row", "model", "block", "xs", "a_fold", "H", "T_M0",
+                     "E_fd0", "out", "exciter", "xe", "governor", "xg", "P_ref0", "agc_output",
+                     "oy", "om", "oir")
+#: Plant methods :func:`network_trace` calls (their results, or run-time callables).
+TRACE_PLANT_METHODS = ("_fast_ports", "_fast_loads", "_fast_parameters", "network_solution")
+
+
+def network_trace_inputs(plant) -> dict:
+    """Everything :func:`network_trace` is built from, as plain data and blocks.
+
+    Equal inputs give the same DAE form; :func:`etadesign.fast.compile_system` keys its
+    cache on them, so that a loaded model needs no symbolic work at all.  The source of
+    this module is part of them.
+    """
+    d = {f: getattr(plant, f) for f in TRACE_PLANT_FIELDS if f != "_slots"}
+    d["_slots"] = [{f: getattr(s, f) for f in TRACE_SLOT_FIELDS} for s in plant._slots]
+    d["ports"], d["loads"] = plant._fast_ports(), plant._fast_loads()
+    d["constants"] = {"V_BREAK": V_BREAK, "EPS2": EPS2}
+    d["source"] = Path(__file__).read_bytes()
+    return d
 

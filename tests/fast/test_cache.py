@@ -356,3 +356,67 @@ def test_a_second_process_only_loads(tmp_path):
     assert runs[0][0] == "miss" and runs[1][0] == "hit" and float(runs[1][1]) == 0.0
     # the kernels came from numba's cache: far less than compiling them (2-5 s)
     assert float(runs[1][2]) < 0.25 * float(runs[0][2])
+
+
+# --------------------------------------------------------------------------- the network plant
+class _Recorder:
+    """Attribute access log of an object (and of the machine slots of a plant)."""
+
+    def __init__(self, obj, log: set, prefix: str = "") -> None:
+        object.__setattr__(self, "_obj", obj)
+        object.__setattr__(self, "_log", log)
+        object.__setattr__(self, "_prefix", prefix)
+
+    def __getattr__(self, name: str):
+        self._log.add(self._prefix + name)
+        value = getattr(self._obj, name)
+        if name == "_slots":
+            return [_Recorder(s, self._log, "slot.") for s in value]
+        return value
+
+
+def test_network_key_lists_everything_its_dae_form_reads():
+    from etadesign.plants import network_trace as nt
+    from etadesign.plants import wscc9_plant
+
+    plant = wscc9_plant()
+    log: set[str] = set()
+    nt.network_trace(_Recorder(plant, log))
+    plant_read = {n for n in log if not n.startswith("slot.")}
+    slot_read = {n[5:] for n in log if n.startswith("slot.")}
+    assert plant_read <= set(nt.TRACE_PLANT_FIELDS) | set(nt.TRACE_PLANT_METHODS), \
+        plant_read - set(nt.TRACE_PLANT_FIELDS) - set(nt.TRACE_PLANT_METHODS)
+    assert slot_read <= set(nt.TRACE_SLOT_FIELDS), slot_read - set(nt.TRACE_SLOT_FIELDS)
+    assert "_slots" in plant_read and "block" in slot_read
+
+
+def _trace_digest(plant) -> str:
+    tr = plant.algebraic_trace()
+    h = disk.ExprHasher()
+    for part in (tr.x, tr.u, tr.f, tr.g, tr.z, tr.p, [tr.ok], tr.h):
+        h.exprs(part)
+    return h.hexdigest()
+
+
+def test_network_plant_is_keyed_without_building_its_dae_form():
+    from etadesign.plants import wscc9_plant
+
+    cl = build_closed_loop(wscc9_plant(), IBRConfig(control="eta"))
+    plant = cl.sys.syslist[0]
+    k = model_key(cl.sys)
+    assert getattr(plant, "_algebraic_trace", None) is None       # no sympy work for the key
+    twin = wscc9_plant()
+    assert twin.algebraic_trace_inputs is not None
+    variants = [plant, twin, wscc9_plant(x_over_r=10.0), wscc9_plant(agc=False)]
+    keys = []
+    for p in variants:
+        h = disk.ExprHasher()
+        h.obj(p.algebraic_trace_inputs())
+        keys.append(h.hexdigest())
+    digests = [_trace_digest(p) for p in variants]
+    # equal keys exactly where the DAE forms are equal
+    for i in range(len(variants)):
+        for j in range(len(variants)):
+            assert (keys[i] == keys[j]) == (digests[i] == digests[j]), (i, j)
+    assert keys[0] == keys[1] and keys[0] != keys[3]
+    assert model_key(cl.sys) == k                                 # built or not: same key
