@@ -36,9 +36,12 @@ expressions and compiled once:
    * ``"numba"`` (the default when numba is installed): the programs are
      encoded as instruction tapes (``op, dst, a, b, c`` over a register file
      holding x, u, the constants and the temporaries) executed by one
-     ``numba.njit`` interpreter.  The interpreter is compiled once per
-     process (2-5 s), after which a system of any size costs no
-     compilation at all, and it can be called from other compiled code.
+     ``numba.njit`` interpreter (:mod:`etadesign.fast.kernels`).  The
+     interpreter is compiled once (2-5 s) and kept in numba's disk cache,
+     after which a system of any size costs no compilation at all, and it
+     can be called from other compiled code.  The tapes are data: they are
+     kept in the compiled-model cache (:mod:`etadesign.fast.cache`), so a
+     later process compiling the same model only loads them.
      Measured on the eta closed loop (19 states): 4-5 µs for the
      right-hand side (310 operations), 15 µs for both Jacobians (1429),
      against 1.3 µs for the straight-line code below and 0.8-1.6 ms for
@@ -48,7 +51,8 @@ expressions and compiled once:
      (1.3 µs for the eta loop's right-hand side) but numba's front end
      costs 2-5 ms per scalar operation (type inference and lowering, not
      LLVM), i.e. 13 s for the eta loop with its Jacobians.  Worth it only
-     for long runs of one model.
+     for long runs of one model.  Not cached (the functions are generated
+     source, which numba cannot cache and this package does not store).
    * ``"numpy"``: the printed scalar Python executed with ``exec`` (no numba
      needed; inputs and outputs are numpy arrays, the arithmetic is Python
      floats).
