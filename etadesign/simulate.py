@@ -58,7 +58,13 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from etadesign.fast.integrate import Budget, BudgetedRHS, BudgetExceeded, check_tolerances
+from etadesign.fast.integrate import (
+    IVP_METHODS,
+    Budget,
+    BudgetedRHS,
+    BudgetExceeded,
+    check_tolerances,
+)
 from etadesign.ibr import ClosedLoop
 from etadesign.metrics import complex_frequency, cumulative_mu, log_voltage
 from etadesign.scenario import Scenario
@@ -66,9 +72,13 @@ from etadesign.scenario import Scenario
 __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning",
            "DivergenceWarning", "OperatingLimitWarning", "RunBounds", "OutputGrid",
            "output_grid", "restore", "ENGINES", "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
-           "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode"]
+           "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode",
+           "no_solution_error", "warn_flagged", "FAST_METHODS"]
 
 ENGINES = ("python-control", "fast")
+#: Solvers of the compiled engine (the fixed-step methods of
+#: :func:`etadesign.fast.integrate.integrate` need a step, which a run does not take).
+FAST_METHODS = ("odeint",) + IVP_METHODS
 
 #: Default limits of one segment: right-hand sides, wall time (s), successive
 #: evaluations without a network solution.  A 30 s 9-bus run spends about 9e3
@@ -400,9 +410,12 @@ def check_run(buses: Sequence[str], labels: Sequence[str], y_end: np.ndarray,
     return out
 
 
-def _no_solution(cl: ClosedLoop, labels: Sequence[str], y: np.ndarray, t: float,
-                 engine: str) -> SimulationError:
-    """The error for a sample where the network has no solution, with what is known there."""
+def no_solution_error(cl: ClosedLoop, labels: Sequence[str], y: np.ndarray, t: float,
+                      engine: str) -> SimulationError:
+    """The error for a sample where the network has no solution, with what is known there.
+
+    ``y``: the outputs (``labels``) at the best iterate of the network solve.
+    """
     lab = list(labels)
     mags = {b: math.hypot(y[lab.index(f"v_{b}_d")], y[lab.index(f"v_{b}_q")])
             for b in cl.buses if f"v_{b}_d" in lab}
@@ -492,6 +505,10 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     if engine not in ENGINES:
         raise ValueError(f"simulate: parameter 'engine' = {engine!r} is not one of "
                          f"{list(ENGINES)}")
+    accepted = FAST_METHODS if engine == "fast" else IVP_METHODS
+    if method is not None and method not in accepted:
+        raise ValueError(f"simulate: parameter 'method' = {method!r} is not one of "
+                         f"{list(accepted)} (engine {engine!r})")
     rtol, atol = check_tolerances("simulate", rtol, atol)
     for name, v, kind in (("grid", grid, OutputGrid), ("bounds", bounds, RunBounds),
                           ("budget", budget, Budget)):
@@ -549,7 +566,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             if i_solv is not None:      # the network after the event, before any step
                 y_start = np.asarray(out_fn(x, u), dtype=float)
                 if not y_start[i_solv] >= 0.5:
-                    raise _no_solution(cl, labels, y_start, t0, engine)
+                    raise no_solution_error(cl, labels, y_start, t0, engine)
             tk = output_grid(t0, t1, grid)
             if t1 - t0 < SHORT_SEGMENT:
                 tk = np.array([t0, t1])
@@ -581,7 +598,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             if i_solv is not None:
                 bad = np.flatnonzero(~(yk[i_solv] >= 0.5))
                 if bad.size and (kd < 0 or bad[0] <= kd):
-                    raise _no_solution(cl, labels, yk[:, bad[0]], float(tk[bad[0]]), engine)
+                    raise no_solution_error(cl, labels, yk[:, bad[0]], float(tk[bad[0]]), engine)
             if kd >= 0:
                 xk, yk, tk = xk[:, :kd + 1], yk[:, :kd + 1], tk[:kd + 1]
                 dev = np.abs(xk[:, -1] - cl.x0) / np.maximum(1.0, np.abs(cl.x0))

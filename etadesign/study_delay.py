@@ -440,6 +440,11 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         the accepted range).
     TypeError
         If the plant cannot be compiled.
+    etadesign.simulate.SimulationError
+        If the network has no solution right after an event (before any
+        step; e.g. the voltage-aligned IBR behind a near-bolted fault).  Later
+        in a run, a lost network solution or a failed implicit step stops it
+        as diverged.
     """
     from etadesign.fast.integrate import IntegrationStats, _hermite
     from etadesign.simulate import (
@@ -450,6 +455,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         _output_rate,
         angle_states,
         check_run,
+        no_solution_error,
         restore,
         warn_flagged,
     )
@@ -544,6 +550,10 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                 fused.refresh_parameters()
             # the right-hand values at the segment start (after the event or the jump)
             u_full = np.concatenate([u_cl, hist.delayed(t0)])
+            if k > 0 and marks[k - 1][1] == "event" and stop_bounds.solvable_idx is not None:
+                y_start = fused.out(x, u_full)     # the network just after the event
+                if not y_start[stop_bounds.solvable_idx] >= 0.5:
+                    raise no_solution_error(cl, labels_cl, y_start, t0, "delayed")
             f = fused.rhs(x, u_full)
             if nw:
                 hist.append(t0, fused.out(x, u_full)[opened.z_idx],

@@ -107,6 +107,13 @@ def test_bad_output_grid_is_refused(kw, name):
         OutputGrid(**kw)
 
 
+@pytest.mark.parametrize("engine,method", [("fast", "trapezoid"), ("fast", "euler"),
+                                           ("python-control", "odeint")])
+def test_unknown_solver_is_refused(standard, engine, method):
+    with pytest.raises(ValueError, match=rf"'method' = '{method}' is not one of"):
+        simulate(standard, load_step_scenario(t_final=3.0), engine=engine, method=method)
+
+
 def test_bad_bounds_and_budget_are_refused():
     with pytest.raises(ValueError, match="v_range"):
         RunBounds(v_range=(1.5, 0.5))
@@ -196,6 +203,14 @@ def test_near_bolted_fault_ends_in_seconds_with_the_cause(wscc9_eta, z):
     e = err.value
     assert e.cause == "no network solution" and e.t == pytest.approx(0.1)
     assert "bus 2" in str(e) and "voltage-aligned" in str(e)
+
+
+def test_near_bolted_fault_ends_the_delayed_run_too(wscc9_eta):
+    sc = Scenario(events=parse_event("fault:bus=7,r=1e-9,x=1e-9,t=0.1,clear=0.2"), t_final=0.3)
+    with deadline(60), pytest.raises(SimulationError) as err:
+        simulate_delayed(wscc9_eta, sc, {"remote": 0.0})      # no delay: the loop's own form
+    assert err.value.cause == "no network solution" and err.value.t == pytest.approx(0.1)
+    assert err.value.engine == "delayed" and "bus 2" in str(err.value)
 
 
 def test_lost_network_solution_inside_a_segment_ends_the_integration(wscc9_eta):
