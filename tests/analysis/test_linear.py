@@ -2,6 +2,7 @@
 
 Oracles:
 
+* the symbolic layer's chain-rule linearisation (exact, another code path);
 * closed forms of blocks (wash-out, lag, a PI loop around a lag) and of the
   output map of an interconnection;
 * second-order central differences of python-control's own evaluation
@@ -113,6 +114,21 @@ def test_pi_around_a_lag_closed_form():
 def test_thevenin_loops_equal_central_differences(control):
     cl = _thevenin(control)
     assert_matches_oracle(cl.sys, cl.x0, cl.u0)
+
+
+@pytest.mark.parametrize("control", ["eta", "regfm_a1"])
+def test_thevenin_loops_equal_the_symbolic_chain_rule(control):
+    """An exact oracle from another code path: the symbolic layer's linearisation (each
+    block's partial derivatives in sympy, chained along the interconnection's maps).
+    Both are exact, so they agree to rounding (measured 3e-15 of a row's largest entry)."""
+    from etadesign.symbolic.smallsignal import SymbolicInterconnect
+
+    cl = _thevenin(control)
+    ref = SymbolicInterconnect(cl.sys).linearize(cl.x0, cl.u0,
+                                                 outputs=[p for p, _ in cl.ext_outputs])
+    A, B, C, D = jacobians(cl)
+    assert row_error(np.hstack([A, B]), np.hstack([ref.A, ref.B])) <= 1e-13
+    assert row_error(np.hstack([C, D]), np.hstack([ref.C, ref.D])) <= 1e-13
 
 
 def test_closed_loop_argument_and_names(eta_loop, monkeypatch):

@@ -136,6 +136,32 @@ def test_known_eigenvector_structure():
     assert osc.condition == pytest.approx(kappa, rel=1e-10)
 
 
+def test_modes_of_a_loop_built_from_blocks():
+    """PI Kp + Ki/s around the lag K/(1 + sT), linearised exactly from the blocks:
+    T s^2 + (1 + K Kp) s + K Ki = 0, so wn^2 = K Ki/T, 2 zeta wn = (1 + K Kp)/T, and
+    the mode's eigenvector [x_c, x_p] of the companion structure involves both states."""
+    from blocks.filters import lag, pi_controller
+    from etadesign.analysis.linear import linearise
+
+    Kp, Ki, K, T = 0.5, 20.0, 2.0, 0.4
+    sys = control.interconnect(
+        [pi_controller(name="c", Kp=Kp, Ki=Ki), lag(name="p", T=T, K=K)],
+        connections=[["p.u", "c.y"], ["c.e", "-p.y"]], inplist=["c.e"], outlist=["p.y"],
+        inputs=["r"], outputs=["y"])
+    lin = linearise(sys, np.zeros(sys.nstates), [0.0])
+    (mode,) = mode_table(lin)
+    wn = math.sqrt(K * Ki / T)
+    zeta = (1 + K * Kp) / (2 * T * wn)
+    assert mode.natural_frequency == pytest.approx(wn, rel=1e-13)
+    assert mode.damping_ratio == pytest.approx(zeta, rel=1e-13)
+    assert mode.frequency_hz == pytest.approx(wn * math.sqrt(1 - zeta**2) / (2 * math.pi),
+                                              rel=1e-13)
+    assert mode.paired and mode.state_labels == tuple(sys.state_labels)
+    assert math.fsum(mode.participation) == pytest.approx(1.0, abs=1e-14)
+    # a real 2x2 block with complex eigenvalues: participation 1/2 per state
+    np.testing.assert_allclose(mode.participation, [0.5, 0.5], atol=1e-12)
+
+
 def test_state_space_input_uses_state_names():
     A = scipy.linalg.block_diag(second_order(2.0, 0.1), [[-1.0]])
     sys = control.ss(A, np.ones((3, 1)), np.eye(3), 0, states=["delta", "omega", "v_f"])
