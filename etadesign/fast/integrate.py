@@ -450,9 +450,10 @@ def _odeint(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: f
                                  n_jac=fused.n_jac - n0[1], n_lu=None, success=False,
                                  message=str(exc), t_reached=exc.t)
         return _trajectory(fused, np.array([t0]), x0[:, None].copy(), ufun, stats, start)
-    # LSODA's return flag: 2 is success; on a failure the rows after the last output time
-    # reached are not solutions (tcur: the time reached at each output)
-    ok = int(info.get("istate", 2)) == 2 and info["message"] == "Integration successful."
+    # odeint reports LSODA's return flag through its message only; on a failure the rows
+    # after the last output time reached are not solutions (tcur: the time reached at each
+    # output, garbage after the failure)
+    ok = info["message"] == "Integration successful."
     n_good = t_grid.size
     t_reached = t1
     if not ok:
