@@ -63,7 +63,9 @@ on Windows.  ``ETADESIGN_CACHE=0`` (or ``off``, ``false``, ``no``) switches both
 off.  Entries are written atomically (temporary file, then rename), so concurrent
 processes never read a half-written one; an unreadable, truncated, stale or inconsistent
 entry is ignored, removed and rebuilt; an unwritable directory only means nothing is
-stored.  ``python -m etadesign.fast.cache`` prints the location and size,
+stored.  The compiled models are kept under ``$ETADESIGN_CACHE_MAX_MB`` (default 500 MB;
+a 9-bus model takes 0.2-0.3 MB), the least recently used removed first.
+``python -m etadesign.fast.cache`` prints the location and size,
 ``python -m etadesign.fast.cache --clear`` empties it (or delete the directory).
 """
 
@@ -85,13 +87,16 @@ import numpy as np
 
 __all__ = ["FORMAT_VERSION", "cache_dir", "cache_enabled", "numba_cache_dir", "tape_dir",
            "ExprHasher", "package_stamp", "load_entry", "store_entry", "remove_entry",
-           "clear_cache", "cache_info"]
+           "clear_cache", "cache_info", "prune"]
 
 #: Version of the entry layout (bumped whenever the stored arrays or fields change meaning).
 FORMAT_VERSION = 1
 #: Environment variables: the directory, and the switch.
 ENV_DIR = "ETADESIGN_CACHE_DIR"
 ENV_SWITCH = "ETADESIGN_CACHE"
+ENV_MAX_MB = "ETADESIGN_CACHE_MAX_MB"
+#: Default bound on the compiled models kept (MB); the least recently used go first.
+MAX_MB = 500.0
 _OFF = {"0", "off", "false", "no"}
 #: Source files whose text is part of every key (the encoder, the interpreter, the format).
 _STAMPED = ("compile.py", "kernels.py", "cache.py")
@@ -319,7 +324,42 @@ def load_entry(key: str) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
         # a damaged json is a ValueError, a damaged archive a BadZipFile or ValueError
         remove_entry(key)
         return None
+    try:
+        os.utime(meta_path)                  # recently used: the last to be pruned
+    except OSError:
+        pass
     return meta, arrays
+
+
+def _max_bytes() -> float:
+    try:
+        mb = float(os.environ.get(ENV_MAX_MB, MAX_MB))
+    except ValueError:
+        mb = MAX_MB
+    return max(mb, 0.0) * 1e6
+
+
+def prune(max_bytes: float | None = None) -> int:
+    """Remove the least recently used models until they take at most ``max_bytes``
+    (default ``$ETADESIGN_CACHE_MAX_MB`` MB, else ``MAX_MB``); returns how many."""
+    limit = _max_bytes() if max_bytes is None else max_bytes
+    d = tape_dir()
+    entries = []
+    for meta in d.glob("*.json"):
+        try:
+            size = meta.stat().st_size + (d / f"{meta.stem}.npz").stat().st_size
+            entries.append((meta.stat().st_mtime, size, meta.stem))
+        except OSError:
+            continue
+    total = sum(e[1] for e in entries)
+    removed = 0
+    for _, size, key in sorted(entries):
+        if total <= limit:
+            break
+        remove_entry(key)
+        total -= size
+        removed += 1
+    return removed
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -350,6 +390,7 @@ def store_entry(key: str, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarr
         _atomic_write(meta_path, (json.dumps(doc, indent=1, sort_keys=True) + "\n").encode())
     except OSError:
         return False
+    prune()
     return True
 
 

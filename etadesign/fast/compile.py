@@ -84,7 +84,6 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from blocks.core import Block
-from etadesign.fast import cache as disk
 
 __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
            "numba_available", "model_key", "check_tape", "OPS"]
@@ -1081,6 +1080,8 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     if cache is not None and not isinstance(cache, bool):
         raise TypeError(f"compile_system: parameter 'cache' = {cache!r}; accepted: True, False "
                         "or None (on unless ETADESIGN_CACHE=0)")
+    from etadesign.fast import cache as disk
+
     backend = _resolve_backend(backend)
     stats = CompileStats(backend=backend)
     lay = _layout(sys)
@@ -1377,6 +1378,8 @@ def model_key(sys: ct.InterconnectedSystem, *, backend: str = "auto",
 def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
                jacobian: bool) -> str:
     """Digest of everything the compiled programs depend on (:mod:`etadesign.fast.cache`)."""
+    from etadesign.fast import cache as disk
+
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
            sys.noutputs, len(lay.blocks))
@@ -1416,6 +1419,8 @@ def _pattern_arrays(name: str, p: sps.csc_matrix) -> dict[str, np.ndarray]:
 
 def _store_parts(key: str, parts: _Parts, sym: _Symbols, jacobian: bool,
                  stats: CompileStats) -> bool:
+    from etadesign.fast import cache as disk
+
     arrays: dict[str, np.ndarray] = {}
     for k, (code, consts) in parts.tapes.items():
         arrays[f"{k}.code"], arrays[f"{k}.consts"] = code, consts
@@ -1436,6 +1441,8 @@ def _load_parts(key: str, sym: _Symbols, jacobian: bool, stats: CompileStats) ->
 
     A damaged or inconsistent entry is removed (and then compiled and stored again).
     """
+    from etadesign.fast import cache as disk
+
     entry = disk.load_entry(key)
     if entry is None:
         return None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from functools import cache
@@ -349,7 +350,7 @@ def test_a_second_process_only_loads(tmp_path):
               "from etadesign.fast import compile_system\n"
               "fs = compile_system(build_closed_loop(thevenin_plant(), IBRConfig()).sys)\n"
               "print(fs.stats.cache, fs.stats.t_substitute, fs.stats.t_backend)\n")
-    env = {**__import__("os").environ, "ETADESIGN_CACHE_DIR": str(tmp_path)}
+    env = {**os.environ, "ETADESIGN_CACHE_DIR": str(tmp_path)}
     env.pop("NUMBA_CACHE_DIR", None)
     runs = [subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                            text=True, check=True).stdout.split() for _ in range(2)]
@@ -420,3 +421,16 @@ def test_network_plant_is_keyed_without_building_its_dae_form():
             assert (keys[i] == keys[j]) == (digests[i] == digests[j]), (i, j)
     assert keys[0] == keys[1] and keys[0] != keys[3]
     assert model_key(cl.sys) == k                                 # built or not: same key
+
+
+def test_prune_removes_the_least_recently_used_first(cache_dir):
+    sizes = []
+    for i, key in enumerate(("a" * 40, "b" * 40, "c" * 40)):
+        assert disk.store_entry(key, {"i": i}, {"v": np.arange(1000.0)})
+        meta, npz = _entry_files(cache_dir, key)
+        os.utime(meta, (1000.0 + i, 1000.0 + i))
+        sizes.append(meta.stat().st_size + npz.stat().st_size)
+    assert disk.load_entry("a" * 40) is not None          # a read makes "a" the most recent
+    assert disk.prune(max_bytes=sizes[0] + sizes[2] + 1) == 1
+    assert disk.load_entry("b" * 40) is None
+    assert disk.load_entry("a" * 40) is not None and disk.load_entry("c" * 40) is not None
