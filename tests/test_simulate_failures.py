@@ -11,6 +11,7 @@ called a "voltage collapse at the IBR bus", and a collapsed operating point
 from __future__ import annotations
 
 import math
+import pickle
 import signal
 import time
 import warnings
@@ -353,6 +354,10 @@ def test_normal_run_is_a_declared_time_response(eta):
     assert r.outputs.shape == (len(r.output_labels), r.time.size)
     assert r.states.shape == (len(r.state_labels), r.time.size)
     assert r.run_record()["status"] == "normal"
+    back = pickle.loads(pickle.dumps(r))               # sweep workers send results back
+    assert isinstance(back, SimulationResult) and back.stats.n_rhs == r.stats.n_rhs
+    again = r(squeeze=True)                             # python-control's re-view
+    assert isinstance(again, SimulationResult) and again.normal
     pd = pytest.importorskip("pandas")
     df = r.to_pandas()
     assert isinstance(df, pd.DataFrame) and "mu" in df.columns
