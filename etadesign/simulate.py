@@ -278,6 +278,20 @@ class SimulationResult(ct.TimeResponseData):
         self.step = float(step)
         self.message = self.status_text()
 
+    def output(self, name: str) -> np.ndarray:
+        """Samples of the output ``name`` (``ValueError`` naming the outputs if absent)."""
+        if name not in self.output_labels:
+            raise ValueError(f"SimulationResult: no output {name!r}; outputs: "
+                             f"{list(self.output_labels)}")
+        return self.outputs[list(self.output_labels).index(name)]
+
+    def state(self, name: str) -> np.ndarray:
+        """Samples of the state ``name`` (``ValueError`` naming the states if absent)."""
+        if name not in self.state_labels:
+            raise ValueError(f"SimulationResult: no state {name!r}; states: "
+                             f"{list(self.state_labels)}")
+        return self.states[list(self.state_labels).index(name)]
+
     @property
     def normal(self) -> bool:
         """True for a normal operating trajectory: not diverged, not linearly

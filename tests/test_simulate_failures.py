@@ -354,6 +354,11 @@ def test_normal_run_is_a_declared_time_response(eta):
     assert r.outputs.shape == (len(r.output_labels), r.time.size)
     assert r.states.shape == (len(r.state_labels), r.time.size)
     assert r.run_record()["status"] == "normal"
+    np.testing.assert_array_equal(r.output("mu"), r.outputs[r.output_labels.index("mu")])
+    np.testing.assert_array_equal(r.state("plant_delta"),
+                                  r.states[r.state_labels.index("plant_delta")])
+    with pytest.raises(ValueError, match="no output 'nope'"):
+        r.output("nope")
     back = pickle.loads(pickle.dumps(r))               # sweep workers send results back
     assert isinstance(back, SimulationResult) and back.stats.n_rhs == r.stats.n_rhs
     again = r(squeeze=True)                             # python-control's re-view
