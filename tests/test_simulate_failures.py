@@ -150,6 +150,20 @@ def test_integrate_reports_the_failure_and_keeps_only_solved_samples(standard):
     assert ok.stats.success and ok.stats.t_reached == 1.0 and ok.t.size == 101
 
 
+def test_fixed_step_newton_failure_keeps_no_extrapolated_samples(standard):
+    """A 3 pu load step with a 0.1 s trapezoidal step and at most two Newton iterations
+    fails at the first step: no output past the last converged step (they used to be
+    extrapolated from it)."""
+    from etadesign.scenario import LoadStep
+
+    u = LoadStep(0.0, 3.0).apply(standard, standard.u0)
+    tr = integrate(standard.fused(), standard.x0, u, (0.0, 1.0), np.linspace(0.0, 1.0, 11),
+                   method="trapezoid", dt=0.1, max_newton=2)
+    assert not tr.stats.success and "Newton" in tr.stats.message and "t = 0.1 s" in \
+        tr.stats.message
+    assert tr.stats.t_reached == 0.0 and tr.t.tolist() == [0.0]
+
+
 @pytest.mark.parametrize("engine,method", [("fast", "odeint"), ("fast", "RK45"),
                                            ("fast", "BDF"), ("python-control", "BDF")])
 def test_step_budget_ends_a_run_with_a_named_error(standard, engine, method):
