@@ -264,7 +264,8 @@ def test_unstable_pade_loop_is_flagged_and_stopped(eta_pade):
     """Rightmost eigenvalue +610 1/s; the run used to return |i_eta| = 81.5 pu, mu_h = 110."""
     with pytest.warns(DivergenceWarning, match="linearly unstable"):
         r = simulate(eta_pade, load_step_scenario(t_final=5.0), engine="fast")
-    lam_ref = rightmost_root(jacobians(eta_pade.sys, eta_pade.x0, eta_pade.u0)[0],
+    lam_ref = rightmost_root(jacobians(eta_pade.sys, eta_pade.x0, eta_pade.u0,
+                                       method="central-difference")[0],
                              np.zeros((eta_pade.x0.size,) * 2), 0.0)
     assert lam_ref.real > 600
     assert r.rightmost_eigenvalue == pytest.approx(lam_ref, rel=1e-5)  # analytic vs differences
