@@ -138,13 +138,57 @@ POWERFLOW_TOL = 1e-10
 def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     import json
 
-    from etadesign.cases import wscc9
-    from etadesign.network import power_flow_to_dict, solve_power_flow
+    from etadesign.cases import BUILTIN_CASES, load_case
+    from etadesign.network import PowerFlowError, power_flow_to_dict, solve_power_flow
 
-    result = solve_power_flow(wscc9(original=args.original), tol=POWERFLOW_TOL)
+    name = args.case
+    if name not in BUILTIN_CASES and not name.lower().endswith((".raw", ".m")):
+        parser.error(f"argument --case: invalid choice: {name!r} (choose a built-in case "
+                     f"{', '.join(BUILTIN_CASES)} or a .raw/.m file)")
+    if args.original and name != "wscc9":
+        parser.error(f"argument --original: only for --case wscc9 (got {name!r})")
+    if args.dyr is not None and name == "wscc9":
+        parser.error("argument --dyr: only for a case read from a file (not wscc9)")
+    if name not in BUILTIN_CASES and not Path(name).is_file():
+        parser.error(f"argument --case: {name!r}: no such file")
+    if args.dyr is not None and not Path(args.dyr).is_file():
+        parser.error(f"argument --dyr: {args.dyr!r}: no such file")
+    try:
+        loaded = load_case(name, original=args.original)
+    except ValueError as err:
+        parser.error(f"argument --case: {err}")
+    dynamic = None
+    if args.dyr is not None:
+        from etadesign.network.io_dyr import read_dyr
+        try:
+            dynamic = read_dyr(args.dyr, unsupported="ignore" if args.dyr_ignore_unsupported
+                               else "error")
+            dynamic.check_against(loaded.case_file)
+        except ValueError as err:
+            parser.error(f"argument --dyr: {err}")
+    try:
+        result = solve_power_flow(loaded.case, tol=POWERFLOW_TOL)
+    except PowerFlowError as err:
+        print(f"etadesign powerflow: {err}", file=sys.stderr)
+        return 1
     res = power_flow_to_dict(result)
     res["method"] = "newton-raphson"
     res["tolerance_pu"] = POWERFLOW_TOL
+    cf = loaded.case_file
+    if cf is not None:
+        res["source"] = {"path": cf.path, "format": cf.format, "notes": list(cf.notes)}
+        res["stored_solution"] = {
+            "max_abs_vm_diff_pu": max(abs(result.vm_by_bus[n] - v)
+                                      for n, v in cf.stored_vm.items()),
+            "max_abs_va_diff_deg": max(abs(result.va_deg_by_bus[n] - v)
+                                       for n, v in cf.stored_va_deg.items()),
+        }
+    if dynamic is not None:
+        models: dict[str, int] = {}
+        for r in dynamic.records:
+            models[r.model] = models.get(r.model, 0) + 1
+        res["dynamic"] = {"path": dynamic.path, "records": len(dynamic.records),
+                          "models": models, "ignored": [str(u) for u in dynamic.ignored]}
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -279,9 +323,16 @@ def build_parser() -> argparse.ArgumentParser:
     pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case", **fmt,
                         description="Newton-Raphson power flow: bus voltages, generator "
                                     "outputs, the iterations and the final mismatch.")
-    pf.add_argument("--case", default="wscc9", choices=["wscc9"], help="network case")
+    pf.add_argument("--case", default="wscc9", metavar="{wscc9,ieee39}|FILE",
+                    help="network case: a built-in name or a PSS/E RAW (.raw, revision 32/33) "
+                         "or MATPOWER (.m) file")
+    pf.add_argument("--dyr", metavar="FILE", default=None,
+                    help="PSS/E dynamic data of a case read from a file (records checked "
+                         "against its generators)")
+    pf.add_argument("--dyr-ignore-unsupported", action="store_true",
+                    help="list unsupported dynamic models in the JSON instead of refusing them")
     pf.add_argument("--original", action="store_true",
-                    help="the all-machine original system (G2 instead of the IBR)")
+                    help="wscc9 only: the all-machine original system (G2 instead of the IBR)")
     pf.add_argument("--json", action="store_true",
                     help="print JSON (buses, generators, branches, iterations, "
                          "max_mismatch_pu, tolerance_pu)")

@@ -1,13 +1,13 @@
 """Network data, bus admittance matrix and power flow.
 
 * :mod:`~etadesign.network.case` -- validated case data (:class:`Case`, :class:`Bus`,
-  :class:`Branch`, :class:`Load`, :class:`Generator`);
+  :class:`Branch`, :class:`Load`, :class:`Generator`, :class:`Shunt`);
 * :mod:`~etadesign.network.ybus` -- :func:`build_ybus` and the branch blocks ``Yf``, ``Yt``;
 * :mod:`~etadesign.network.powerflow` -- Newton–Raphson :func:`solve_power_flow`;
 * :mod:`~etadesign.network.rx` -- :func:`with_line_rx`, the lines' X/R changed at constant |Z|.
 """
 
-from .case import BUS_KINDS, Branch, Bus, BusKind, Case, Generator, Load
+from .case import BUS_KINDS, Branch, Bus, BusKind, Case, Generator, Load, Shunt
 from .powerflow import (
     PowerFlowError,
     PowerFlowResult,
@@ -30,6 +30,7 @@ __all__ = [
     "Load",
     "PowerFlowError",
     "PowerFlowResult",
+    "Shunt",
     "branch_admittances",
     "build_branch_ybus",
     "build_ybus",

@@ -1,10 +1,11 @@
 """Typed, validated power-system case data.
 
-A :class:`Case` is a set of buses, branches, constant-power loads and generators, all in per
-unit on the case's MVA base (``base_mva``, 100 MVA by default). Every item checks its own fields
-when it is constructed, and :meth:`Case.validate` (run by ``Case.__post_init__``) checks the
-references between items and the topology. Bad data raises :class:`ValueError` with a message
-that names the item, the field, its value and the accepted range, e.g.::
+A :class:`Case` is a set of buses, branches, constant-power loads, generators and fixed bus
+shunts, all in per unit on the case's MVA base (``base_mva``, 100 MVA by default). Every item
+checks its own fields when it is constructed, and :meth:`Case.validate` (run by
+``Case.__post_init__``) checks the references between items and the topology. Bad data
+raises :class:`ValueError` with a message that names the item, the field, its value and the
+accepted range, e.g.::
 
     Branch 'L4-5' (4->5): field 'tap' = -1.0; accepted: tap > 0
 
@@ -19,6 +20,8 @@ Conventions
 * Loads are constant power at the power-flow stage; a dynamic model may convert them to
   constant impedance with the solved voltages.
 * Generator and load powers are positive when produced / consumed, respectively.
+* A fixed shunt is an admittance ``g + j b`` from its bus to ground (``b > 0`` capacitive): it
+  consumes :math:`S = (g - j b)|V|^2` and enters the diagonal of the bus admittance matrix.
 
 Items are frozen dataclasses; use :func:`dataclasses.replace` to derive a modified copy, which
 is validated again.
@@ -36,7 +39,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["BUS_KINDS", "Branch", "Bus", "BusKind", "Case", "Generator", "Load"]
+__all__ = ["BUS_KINDS", "Branch", "Bus", "BusKind", "Case", "Generator", "Load", "Shunt"]
 
 BusKind = Literal["slack", "pv", "pq"]
 BUS_KINDS: tuple[str, ...] = ("slack", "pv", "pq")
@@ -291,6 +294,46 @@ class Generator:
             _fail(item, "q_max", self.q_max, f"q_max >= q_min = {self.q_min!r}")
 
 
+@dataclass(frozen=True)
+class Shunt:
+    """A fixed shunt admittance ``y = g + j b`` pu from ``bus`` to ground.
+
+    The current into the shunt is :math:`i = y v`, so it consumes :math:`S = (g - j b)|v|^2`:
+    ``g`` > 0 absorbs active power, ``b`` > 0 is a capacitor (reactive injection).
+
+    Parameters
+    ----------
+    bus : int
+        Bus number.
+    g, b : float
+        Conductance and susceptance in pu on the case base (finite, any sign).
+    name : str, default ''
+        Free-text label.
+    """
+
+    bus: int
+    g: float
+    b: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    @property
+    def label(self) -> str:
+        """Short description used in error messages."""
+        name = f" {self.name!r}" if self.name else ""
+        return f"Shunt{name} at bus {self.bus!r}"
+
+    def validate(self) -> None:
+        """Check the shunt's own fields; raise :class:`ValueError` on bad data."""
+        item = self.label
+        _check_int(item, "bus", self.bus)
+        _check_real(item, "g", self.g)
+        _check_real(item, "b", self.b)
+        _check_str(item, "name", self.name)
+
+
 def _as_tuple(items: Iterable[object], cls: type, what: str) -> tuple:
     out = tuple(items)
     for i, it in enumerate(out):
@@ -311,11 +354,13 @@ class Case:
         Case name.
     buses, branches, loads, generators : iterable
         The items (stored as tuples). Several loads may share a bus; each slack or PV bus has
-        exactly one generator.
+        at least one generator (several at one bus share its ``v_set``).
     base_mva : float, default 100.0
         Power base in MVA (> 0).
     f_hz : float, default 60.0
         Nominal frequency in Hz (> 0).
+    shunts : iterable of Shunt, default ()
+        Fixed bus shunts (several may share a bus; they add).
 
     Raises
     ------
@@ -330,6 +375,7 @@ class Case:
     generators: tuple[Generator, ...] = ()
     base_mva: float = 100.0
     f_hz: float = 60.0
+    shunts: tuple[Shunt, ...] = ()
     _index: dict[int, int] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -337,6 +383,7 @@ class Case:
         object.__setattr__(self, "branches", _as_tuple(self.branches, Branch, "branches"))
         object.__setattr__(self, "loads", _as_tuple(self.loads, Load, "loads"))
         object.__setattr__(self, "generators", _as_tuple(self.generators, Generator, "generators"))
+        object.__setattr__(self, "shunts", _as_tuple(self.shunts, Shunt, "shunts"))
         self.validate()
 
     # -- accessors ---------------------------------------------------------------------------
@@ -371,8 +418,8 @@ class Case:
         """Check the whole case; raise :class:`ValueError` naming the offending item and field.
 
         Checks, beyond each item's own fields: at least one bus; unique bus numbers; exactly one
-        slack bus; branches, loads and generators refer to existing buses; each slack / PV bus
-        has exactly one generator and no generator sits on a PQ bus; a generator's ``v_set``
+        slack bus; branches, loads, shunts and generators refer to existing buses; each slack / PV
+        bus has at least one generator and no generator sits on a PQ bus; a generator's ``v_set``
         agrees with its bus's; unique generator names; ``base_mva`` and ``f_hz`` finite and
         positive; the branch graph is connected (no islanded bus, no several islands).
         """
@@ -380,7 +427,7 @@ class Case:
         item = f"Case {self.name!r}"
         _check_positive(item, "base_mva", self.base_mva)
         _check_positive(item, "f_hz", self.f_hz)
-        for it in (*self.buses, *self.branches, *self.loads, *self.generators):
+        for it in (*self.buses, *self.branches, *self.loads, *self.generators, *self.shunts):
             it.validate()
         if not self.buses:
             _fail(item, "buses", self.buses, "at least one bus")
@@ -409,6 +456,8 @@ class Case:
             known(br.label, "to_bus", br.to_bus)
         for ld in self.loads:
             known(ld.label, "bus", ld.bus)
+        for sh in self.shunts:
+            known(sh.label, "bus", sh.bus)
 
         names: set[str] = set()
         gen_at: dict[int, Generator] = {}
@@ -420,10 +469,8 @@ class Case:
             bus = self.buses[index[g.bus]]
             if bus.kind == "pq":
                 _fail(g.label, "bus", g.bus, "a bus of kind 'slack' or 'pv' (this one is 'pq')")
-            if g.bus in gen_at:
-                _fail(g.label, "bus", g.bus,
-                      f"a bus without another generator (has {gen_at[g.bus].name!r})")
-            gen_at[g.bus] = g
+            # several units may share a bus (they hold the same voltage, see v_set below)
+            gen_at.setdefault(g.bus, g)
             if abs(g.v_set - bus.v_set) > _V_SET_AGREEMENT:
                 _fail(g.label, "v_set", g.v_set, f"the v_set of {bus.label}, {bus.v_set!r}")
         for b in self.buses:

@@ -33,7 +33,14 @@ and each iteration solves :math:`J\,\Delta x = -F` with the analytic sparse Jaco
 Optional Q-limit enforcement: after convergence, each PV generator whose reactive output lies
 outside ``[q_min, q_max]`` is fixed at the violated limit and its bus becomes PQ, and the power
 flow is solved again (one-way switching, as MATPOWER's ``ENFORCE_Q_LIMS``). The slack
-generator's limits are not enforced.
+generator's limits are not enforced. Where several generators share a bus, the bus's limits
+are the sums of theirs.
+
+Several generators at one bus: each PV unit produces its scheduled ``p``; at the slack bus the
+first listed unit takes the balance. The bus's reactive output is shared as MATPOWER does, in
+proportion to the units' Q ranges, :math:`Q_i = Q_{min,i} + (Q - \sum Q_{min})\,
+(Q_{max,i} - Q_{min,i}) / \sum (Q_{max} - Q_{min})`, when every range is finite and their
+sum positive, and in equal shares otherwise.
 """
 
 from __future__ import annotations
@@ -107,7 +114,7 @@ class PowerFlowResult:
     gen_p, gen_q : dict
         Active and reactive output of each generator, by generator name.
     slack_p, slack_q : float
-        Output of the slack-bus generator.
+        Total generation at the slack bus (its one generator's output, or the sum of several).
     branch_s_from, branch_s_to : numpy.ndarray of complex
         Power flowing into each branch at its from and to end,
         :math:`S_f = V_f (Y_f V)^*`, :math:`S_t = V_t (Y_t V)^*`; the branch loss is their sum.
@@ -258,6 +265,36 @@ def _newton(
         f"{norm:.3e} pu > tol {tol:.1e} pu", done + max_iter, norm)
 
 
+def _share_units(case: Case, index: dict[int, int], s_gen: np.ndarray
+                 ) -> tuple[dict[str, float], dict[str, float]]:
+    """Each generator's (P, Q) from its bus's total generation (module docstring)."""
+    at: dict[int, list] = {}
+    for g in case.generators:
+        at.setdefault(index[g.bus], []).append(g)
+    slack_row = index[case.slack_bus.number]
+    p_out: dict[str, float] = {}
+    q_out: dict[str, float] = {}
+    for row, units in at.items():
+        s = s_gen[row]
+        if len(units) == 1:
+            p_out[units[0].name] = float(s.real)
+            q_out[units[0].name] = float(s.imag)
+            continue
+        for g in units:
+            p_out[g.name] = float(g.p)
+        if row == slack_row:
+            p_out[units[0].name] = float(s.real - sum(g.p for g in units[1:]))
+        qmin = np.array([g.q_min for g in units])
+        rng = np.array([g.q_max - g.q_min for g in units])
+        if np.all(np.isfinite(rng)) and rng.sum() > 0:
+            q = qmin + (s.imag - qmin.sum()) * rng / rng.sum()
+        else:
+            q = np.full(len(units), s.imag / len(units))
+        for g, qi in zip(units, q, strict=True):
+            q_out[g.name] = float(qi)
+    return p_out, q_out
+
+
 def solve_power_flow(
     case: Case,
     tol: float = 1e-10,
@@ -326,15 +363,20 @@ def solve_power_flow(
         if not enforce_q_limits:
             break
         q_gen = (v * np.conj(ybus @ v)).imag + s_load.imag
-        violated = []
-        for g in case.generators:
+        q_hi: dict[int, float] = {}
+        q_lo: dict[int, float] = {}
+        for g in case.generators:       # a bus's limits: the sums over its units
             i = gen_row[g.name]
+            q_hi[i] = q_hi.get(i, 0.0) + g.q_max
+            q_lo[i] = q_lo.get(i, 0.0) + g.q_min
+        violated = []
+        for i in q_hi:
             if i not in pv:
                 continue
-            if q_gen[i] > g.q_max + tol:
-                violated.append((i, g.q_max))
-            elif q_gen[i] < g.q_min - tol:
-                violated.append((i, g.q_min))
+            if q_gen[i] > q_hi[i] + tol:
+                violated.append((i, q_hi[i]))
+            elif q_gen[i] < q_lo[i] - tol:
+                violated.append((i, q_lo[i]))
         if not violated:
             break
         for i, q_lim in violated:
@@ -355,6 +397,7 @@ def solve_power_flow(
     va_deg = np.rad2deg(np.angle(v))
     numbers = case.bus_numbers
     slack_row = index[case.slack_bus.number]
+    gen_p, gen_q = _share_units(case, index, s_gen)
     return PowerFlowResult(
         case=case,
         bus_numbers=numbers,
@@ -365,8 +408,8 @@ def solve_power_flow(
         vm_by_bus={n: float(vm[i]) for n, i in index.items()},
         va_deg_by_bus={n: float(va_deg[i]) for n, i in index.items()},
         s_bus=_frozen(s_bus),
-        gen_p={name: float(s_gen[i].real) for name, i in gen_row.items()},
-        gen_q={name: float(s_gen[i].imag) for name, i in gen_row.items()},
+        gen_p=gen_p,
+        gen_q=gen_q,
         slack_p=float(s_gen[slack_row].real),
         slack_q=float(s_gen[slack_row].imag),
         branch_s_from=_frozen(sf),

@@ -21,7 +21,8 @@ i.e. :math:`[i_f; i_t] = [[y_{ff}, y_{ft}]; [y_{tf}, y_{tt}]]\,[v_f; v_t]` with
 
 Stacking the branches, :math:`I_f = Y_f V`, :math:`I_t = Y_t V` and the bus injections are
 :math:`I = Y_{bus} V` with :math:`Y_{bus} = C_f^T Y_f + C_t^T Y_t`, where :math:`C_f, C_t` are
-the branch-bus incidence matrices of the from and to ends.
+the branch-bus incidence matrices of the from and to ends. A fixed bus shunt ``g + j b``
+(:class:`~etadesign.network.case.Shunt`) adds to its bus's diagonal entry.
 """
 
 from __future__ import annotations
@@ -116,10 +117,12 @@ def build_ybus(case: Case) -> tuple[sp.csr_matrix, dict[int, int]]:
 
         Y_{bus} = C_f^T Y_f + C_t^T Y_t,\qquad
         Y_{bus}[f,f] \mathrel{+}= y_{ff},\ Y_{bus}[f,t] \mathrel{+}= y_{ft},\
-        Y_{bus}[t,f] \mathrel{+}= y_{tf},\ Y_{bus}[t,t] \mathrel{+}= y_{tt}
+        Y_{bus}[t,f] \mathrel{+}= y_{tf},\ Y_{bus}[t,t] \mathrel{+}= y_{tt},\qquad
+        Y_{bus}[k,k] \mathrel{+}= g_s + j b_s
 
-    summed over branches (parallel branches add). Off-nominal taps and phase shifts are on the
-    from side; line charging ``b_half`` is placed at each end (module docstring).
+    summed over branches (parallel branches add) and fixed bus shunts ``case.shunts``.
+    Off-nominal taps and phase shifts are on the from side; line charging ``b_half`` is placed
+    at each end (module docstring).
 
     Parameters
     ----------
@@ -136,9 +139,11 @@ def build_ybus(case: Case) -> tuple[sp.csr_matrix, dict[int, int]]:
     index = case.bus_index
     ba = branch_admittances(case, index)
     nb = len(index)
-    rows = np.concatenate([ba.f, ba.f, ba.t, ba.t])
-    cols = np.concatenate([ba.f, ba.t, ba.f, ba.t])
-    vals = np.concatenate([ba.yff, ba.yft, ba.ytf, ba.ytt])
+    sh = np.array([index[s.bus] for s in case.shunts], dtype=np.int64)
+    ysh = np.array([complex(s.g, s.b) for s in case.shunts], dtype=complex)
+    rows = np.concatenate([ba.f, ba.f, ba.t, ba.t, sh])
+    cols = np.concatenate([ba.f, ba.t, ba.f, ba.t, sh])
+    vals = np.concatenate([ba.yff, ba.yft, ba.ytf, ba.ytt, ysh])
     # coo -> csr sums duplicate entries (parallel branches, several branches per bus)
     ybus = sp.coo_matrix((vals, (rows, cols)), shape=(nb, nb), dtype=complex).tocsr()
     ybus.sum_duplicates()

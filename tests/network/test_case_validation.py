@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from etadesign.cases import WSCC9_EXCITER, WSCC9_MACHINES, wscc9
-from etadesign.network import Branch, Bus, Case, Generator, Load
+from etadesign.network import Branch, Bus, Case, Generator, Load, Shunt
 
 BASE = wscc9(original=True)
 NAN, INF = math.nan, math.inf
@@ -64,9 +64,12 @@ BAD = {
     "generator on a pq bus": (
         lambda: replace(BASE, generators=[*BASE.generators, Generator(5, "G5", 0.1, 1.0)]),
         ["'G5'", "'bus'", "5", "'pq'"]),
-    "two generators on a bus": (
-        lambda: replace(BASE, generators=[*BASE.generators, Generator(3, "G3b", 0.1, 1.025)]),
-        ["'G3b'", "'bus'", "3", "'G3'"]),
+    "two generators on a bus holding different voltages": (
+        lambda: replace(BASE, generators=[*BASE.generators, Generator(3, "G3b", 0.1, 1.03)]),
+        ["'G3b'", "'v_set'", "1.03", "1.025"]),
+    "shunt at an unknown bus": (
+        lambda: replace(BASE, shunts=[Shunt(99, 0.0, 0.1)]),
+        ["Shunt at bus 99", "'bus'", "99", "existing bus"]),
     "duplicate generator name": (
         lambda: replace(BASE, generators=_swap(BASE.generators, _gen("G3"), name="G2")),
         ["'name'", "'G2'", "not used by another generator"]),
