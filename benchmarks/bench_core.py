@@ -16,10 +16,11 @@ compiling or loading the model, the run, writing ``result.csv``):
 * ``fast``, ``cache="warm"``: the same directory after that run: both are loaded;
 * ``python-control``: the reference engine (no compilation).
 
-Each row also gives the process's CPU time (user + system, from ``getrusage`` of the
-children; on a shared machine the wall time includes waiting for a core, the CPU time does
-not), the run's own ``wall_time_s`` from ``run.json`` (the ``simulate`` call, compilation
-included), the load average when it ran, and ``max_abs_diff``: the largest difference of
+Each row also gives the smallest wall time of the repeats, the process's CPU time (user +
+system, from ``getrusage`` of the children; on a shared machine the wall time includes
+waiting for a core, the CPU time does not), the run's own ``wall_time_s`` from
+``run.json`` (the ``simulate`` call, compilation included), the load average when it
+ran, and ``max_abs_diff``: the largest difference of
 any ``result.csv`` column from the python-control run of the same horizon, scaled by
 max(1, the column's peak).
 
@@ -132,8 +133,8 @@ def _row(engine: str, cache: str | None, tf: float, walls: list[float], cpus: li
          sim_walls: list[float]) -> dict[str, Any]:
     return {"case": CASE, "engine": engine, "cache": cache, "t_end": tf,
             "method": "odeint" if engine == "fast" else "BDF",
-            "wall_s_median": statistics.median(walls), "wall_s_all": walls,
-            "cpu_s_median": statistics.median(cpus), "cpu_s_all": cpus,
+            "wall_s_median": statistics.median(walls), "wall_s_min": min(walls),
+            "wall_s_all": walls, "cpu_s_median": statistics.median(cpus), "cpu_s_all": cpus,
             "simulate_wall_s": statistics.median(sim_walls), "rhs_evals": None,
             "jac_evals": None, "max_abs_diff": None, "load_avg": os.getloadavg()[0]}
 
