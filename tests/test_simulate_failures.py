@@ -201,8 +201,9 @@ def test_wall_budget_and_non_finite_state():
 
 
 # --------------------------------------------------------------------------- 2. bolted fault
-@pytest.mark.parametrize("z", [1e-9, 1e-6, 3e-3])
-def test_near_bolted_fault_ends_in_seconds_with_the_cause(wscc9_eta, z):
+@pytest.mark.parametrize("z,engine", [(1e-9, "fast"), (1e-6, "fast"), (3e-3, "fast"),
+                                      (1e-9, "python-control")])
+def test_near_bolted_fault_ends_in_seconds_with_the_cause(wscc9_eta, z, engine):
     """The ideal-PLL (voltage-aligned) current source has no network solution behind it.
 
     With bus 7 shorted, bus 2 sees only the transformer, v_2 = j X_T i e^{j theta(v_2)}:
@@ -213,10 +214,10 @@ def test_near_bolted_fault_ends_in_seconds_with_the_cause(wscc9_eta, z):
     sc = Scenario(events=parse_event(f"fault:bus=7,r={z},x={z},t=0.1,clear=0.2"), t_final=0.5)
     t0 = time.perf_counter()
     with deadline(60), pytest.raises(SimulationError) as err:
-        simulate(wscc9_eta, sc, engine="fast")
+        simulate(wscc9_eta, sc, engine=engine)
     assert time.perf_counter() - t0 < 10.0
     e = err.value
-    assert e.cause == "no network solution" and e.t == pytest.approx(0.1)
+    assert e.cause == "no network solution" and e.t == pytest.approx(0.1) and e.engine == engine
     assert "bus 2" in str(e) and "voltage-aligned" in str(e)
 
 
