@@ -464,6 +464,9 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     if not isinstance(bounds, RunBounds):
         raise TypeError(f"simulate_delayed: parameter 'bounds' = {bounds!r} is not a RunBounds")
 
+    from etadesign.fast.integrate import check_tolerances
+
+    rtol, atol = check_tolerances("simulate_delayed", rtol, atol)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.01):
         raise ValueError(f"simulate_delayed: parameter 'dt' = {dt!r} is outside the accepted "
                          "range (0, 0.01] s")

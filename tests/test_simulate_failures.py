@@ -99,6 +99,11 @@ def test_bad_tolerances_are_refused_before_any_work(standard, kw, name):
         assert time.perf_counter() - t0 < 0.5           # before any integration
 
 
+def test_bad_tolerances_of_the_delayed_runs_are_refused(eta):
+    with pytest.raises(ValueError, match=r"simulate_delayed: parameter 'atol' = 0"):
+        simulate_delayed(eta, Scenario(t_final=0.1), {"remote": 0.05}, atol=0)
+
+
 @pytest.mark.parametrize("kw,name", [
     (dict(fine=0), "fine"), (dict(coarse=-1.0), "coarse"), (dict(medium=float("nan")), "medium"),
     (dict(fine_span=-0.1), "fine_span"), (dict(medium_span=float("inf")), "medium_span"),
