@@ -556,6 +556,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             A = jacobians(sys, x, u, method="central-difference")[0]   # no compiler here
         lam = rightmost_mode(A)
     unstable = bool(lam.real > UNSTABLE_REAL_PART)
+    if fused is not None:       # the checks moved the algebraic solve's warm start
+        fused.refresh_parameters(reseed=True)
 
     bnds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
     T, X, U, Y, DY = [], [], [], [], []

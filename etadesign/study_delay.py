@@ -512,6 +512,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         check_stability = x.size <= STABILITY_CHECK_MAX_STATES
     lam = _initial_rightmost(opened, x, u_full0) if check_stability \
         else complex(math.nan, math.nan)
+    fused.refresh_parameters(reseed=True)   # the checks moved the algebraic warm start
     stop_bounds = _Bounds((lo, hi), [(labels_cl.index(f"v_{b}_d"), labels_cl.index(f"v_{b}_q"))
                                      for b in cl.buses if f"v_{b}_d" in labels_cl],
                           labels_cl.index("solvable") if "solvable" in labels_cl else None,
