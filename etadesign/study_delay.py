@@ -415,8 +415,9 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         :func:`etadesign.analysis.delay.delay_eigenvalues`).  Default: for
         loops of at most :data:`STABILITY_CHECK_MAX_STATES` states (the
         discretised generator's eigenproblem grows as the cube of the states:
-        1-2 s for the 19-state Thevenin eta loop, minutes for the 9-bus one,
-        whose delay studies take the verdict from the delay-gain map instead).
+        0.5 s for the 19-state Thevenin eta loop with one BLAS thread, 7 s with
+        the BLAS threads competing on a loaded 2-core machine; far more for the
+        9-bus loop, whose delay studies take the verdict from the delay-gain map).
 
     Returns
     -------
