@@ -183,7 +183,7 @@ class ClosedLoop:
         if sys is None:
             return f"{type(self).__name__}(control={self.config.control!r}, not built)"
         return (f"{type(self).__name__}(control={self.config.control!r}, "
-                f"plant={type(self.plant).__name__}, buses={list(self.buses)}, "
+                f"buses={list(self.buses)}, ibr_bus={self.ibr_bus!r}, "
                 f"{sys.nstates} states, inputs={list(sys.input_labels)}, "
                 f"{sys.noutputs} outputs, residual={self.residual:.1e})")
 
