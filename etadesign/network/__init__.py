@@ -4,10 +4,17 @@
   :class:`Branch`, :class:`Load`, :class:`Generator`, :class:`Shunt`);
 * :mod:`~etadesign.network.ybus` -- :func:`build_ybus` and the branch blocks ``Yf``, ``Yt``;
 * :mod:`~etadesign.network.powerflow` -- Newton–Raphson :func:`solve_power_flow`;
-* :mod:`~etadesign.network.rx` -- :func:`with_line_rx`, the lines' X/R changed at constant |Z|.
+* :mod:`~etadesign.network.rx` -- :func:`with_line_rx`, the lines' X/R changed at constant |Z|;
+* :mod:`~etadesign.network.io_psse`, :mod:`~etadesign.network.io_matpower`,
+  :mod:`~etadesign.network.io_dyr` -- :func:`read_raw` (PSS/E RAW 32/33), :func:`read_matpower`
+  (MATPOWER ``.m``) into a :class:`CaseFile`, and :func:`read_dyr` (PSS/E dynamic data).
 """
 
 from .case import BUS_KINDS, Branch, Bus, BusKind, Case, Generator, Load, Shunt
+from .io_common import CaseFile
+from .io_dyr import DynamicData, read_dyr
+from .io_matpower import read_matpower
+from .io_psse import read_raw
 from .powerflow import (
     PowerFlowError,
     PowerFlowResult,
@@ -26,6 +33,8 @@ __all__ = [
     "Bus",
     "BusKind",
     "Case",
+    "CaseFile",
+    "DynamicData",
     "Generator",
     "Load",
     "PowerFlowError",
@@ -39,6 +48,9 @@ __all__ = [
     "power_flow_jacobian",
     "power_flow_to_dict",
     "power_mismatch",
+    "read_dyr",
+    "read_matpower",
+    "read_raw",
     "solve_power_flow",
     "with_line_rx",
 ]

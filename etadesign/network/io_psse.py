@@ -246,8 +246,11 @@ def read_raw(path: str | Path) -> CaseFile:
     if rev not in RAW_REVISIONS:
         raise rd.error(no, "REV", vals[2], f"one of {list(RAW_REVISIONS)}",
                        "case identification")
-    f_hz = parse_real(vals[5], path, no, "BASFRQ", "case identification") \
-        if vals[5] not in (None, "") and float(vals[5].replace("D", "E")) != 0 else 60.0
+    f_hz = parse_real(vals[5] or "0", path, no, "BASFRQ", "case identification")
+    if f_hz < 0:
+        raise rd.error(no, "BASFRQ", vals[5], "a frequency > 0 Hz (0 or none: 60 Hz)",
+                       "case identification")
+    f_hz = f_hz or 60.0     # PSS/E: BASFRQ 0 or absent means the default 60 Hz
     del names
     titles = [rd.lines[rd.pos] if rd.pos < len(rd.lines) else "",
               rd.lines[rd.pos + 1] if rd.pos + 1 < len(rd.lines) else ""]

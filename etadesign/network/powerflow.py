@@ -112,7 +112,8 @@ class PowerFlowResult:
     s_bus : numpy.ndarray of complex
         Net injection :math:`S = V (Y_{bus} V)^*` at each bus (generation minus load).
     gen_p, gen_q : dict
-        Active and reactive output of each generator, by generator name.
+        Active and reactive output of each generator, by generator name (units sharing a bus:
+        see the module docstring).
     slack_p, slack_q : float
         Total generation at the slack bus (its one generator's output, or the sum of several).
     branch_s_from, branch_s_to : numpy.ndarray of complex
