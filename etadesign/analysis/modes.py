@@ -45,9 +45,9 @@ clusters and reports for each member the participation factors of the
 projector :math:`P = X Y^H` (ordered Schur form and a Sylvester equation,
 no inversion of :math:`V`); the cluster's eigenvalue is replaced by the
 cluster mean, which is well-conditioned even when the individual computed
-eigenvalues are not. A ``UserWarning`` names the affected eigenvalues.
-For a simple eigenvalue the projector reduces to :math:`v_i w_i`, i.e. the
-definition above.
+eigenvalues are not. A ``UserWarning`` names the affected eigenvalues, one
+warning per cluster. For a simple eigenvalue the projector reduces to
+:math:`v_i w_i`, i.e. the definition above.
 """
 
 from __future__ import annotations
@@ -514,8 +514,8 @@ def mode_table(
         raise ValueError(f"sort must be one of {_SORT_KEYS}, got {sort!r}")
 
     lam, part, sizes, defective, cond, notes = _modal_decomposition(A_mat)
-    if notes:
-        warnings.warn("mode_table: " + "; ".join(notes), UserWarning, stacklevel=2)
+    for note in notes:      # one warning per cluster, so that a caller can filter by cluster
+        warnings.warn("mode_table: " + note, UserWarning, stacklevel=2)
 
     real_matrix = A_mat.dtype.kind != "c"
     k_dom = min(int(n_dominant), n)

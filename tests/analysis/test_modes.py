@@ -220,6 +220,18 @@ def test_repeated_blocks_share_the_participation_of_their_subspace():
         np.testing.assert_allclose(m.participation, [0.25] * 4, atol=1e-12)
 
 
+def test_one_warning_per_cluster():
+    """Two repeated eigenvalues, 0 and -5: two warnings, each naming its own cluster."""
+    A = scipy.linalg.block_diag(np.zeros((2, 2)), -5.0 * np.eye(2), [[-1.0]])
+    with pytest.warns(UserWarning) as record:
+        modes = mode_table(A)
+    texts = sorted(str(w.message) for w in record)
+    assert len(texts) == 2
+    assert "near -5 " in texts[0] and "near 0 " in texts[1]
+    assert all("2 numerically coincident" in t and "semisimple" in t for t in texts)
+    assert sorted(m.multiplicity for m in modes) == [1, 2, 2, 2, 2]
+
+
 def test_no_warning_for_well_conditioned_matrix(block_system):
     A, labels = block_system
     with warnings.catch_warnings():
