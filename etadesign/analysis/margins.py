@@ -22,24 +22,42 @@ Definitions (each per crossing, then the critical one is reported):
   :math:`PM = \angle L(j\omega_c) + 180^\circ`, wrapped to
   :math:`[-180^\circ, 180^\circ)`. The reported PM is the one of smallest
   magnitude; ``inf`` without gain crossover.
-* delay margin: the smallest additional delay that makes the plot pass
-  through :math:`-1`, :math:`DM = \min_c \phi_c/\omega_c` over the gain
-  crossovers with :math:`\omega_c > 0`, where :math:`\phi_c \in [0, 2\pi)`
-  is the phase margin in radians taken modulo :math:`2\pi`; ``inf``
+* delay margin at a gain crossover :math:`\omega_c > 0`: the smallest
+  additional delay that makes the plot pass through :math:`-1` there,
+  :math:`\phi_c/\omega_c`, with :math:`\phi_c \in [0, 2\pi)` the phase
+  margin of that crossover in radians taken modulo :math:`2\pi`. The
+  (critical) delay margin is :math:`DM = \min_c \phi_c/\omega_c`; ``inf``
   without gain crossover. It is additional to any ``delay`` already
-  included in the loop.
+  included in the loop. The critical DM need not be at the crossover of
+  the critical PM (a larger phase margin at a much higher frequency can
+  give a smaller delay margin): both crossovers are reported, each with its
+  own PM and DM.
 * stability margin (modulus margin): :math:`\min_\omega |1 + L(j\omega)|`,
   for MIMO loops :math:`\min_\omega \sigma_{\min}(I + G(j\omega))
   = 1/\|S\|_\infty`.
 
-These margins describe distances of a nominally stable loop to
-instability; the nominal closed-loop stability itself (the encirclement
-count) is not checked here.
+These margins are distances of a *stable* closed loop to instability; for an
+unstable closed loop they mean nothing (a negative phase margin taken modulo
+:math:`2\pi` would read as a large "delay margin"). Every margin is therefore
+gated on the closed loop's stability, decided from its exact rightmost
+characteristic root (:func:`closed_loop_rightmost_root`: the delayed closed
+loop :math:`\dot x = A x - B C x(t - \tau)` of a state-space realisation of
+:math:`L`, by :func:`etadesign.analysis.delay.delay_eigenvalues`). For an
+unstable closed loop the margins, their frequencies and the per-crossing
+margins are ``nan`` (``None`` in JSON); the crossing frequencies themselves
+(geometry of the Nyquist plot) are kept. Where the closed loop cannot be
+formed (frequency-response data, a callable, a discrete-time loop with a
+delay, a delayed loop with direct feedthrough, which is of neutral type)
+the verdict is ``None`` (not checked) unless the caller passes
+``rightmost_root``, and the margins are those of the plot, valid only if the
+closed loop is stable.
 
 Functions
 ---------
 siso_margins
     Margins of a SISO loop, with an optional exact delay.
+closed_loop_rightmost_root
+    Rightmost root of the (delayed) closed loop of a return ratio.
 characteristic_loci
     Eigenvalues of the return ratio over frequency, tracked continuously.
 mimo_margins
@@ -54,6 +72,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -62,12 +81,13 @@ import control
 import numpy as np
 import scipy.optimize
 
-from etadesign.analysis.delay import _as_delay, delay_frequency_response
+from etadesign.analysis.delay import _as_delay, delay_eigenvalues, delay_frequency_response
 
 __all__ = [
     "CharacteristicLoci",
     "Margins",
     "characteristic_loci",
+    "closed_loop_rightmost_root",
     "json_safe",
     "mimo_margins",
     "plot_loci",
@@ -143,14 +163,16 @@ class Margins:
     Attributes
     ----------
     gain_margin : float
-        Critical gain margin (absolute); ``inf`` without phase crossover.
+        Critical gain margin (absolute); ``inf`` without phase crossover,
+        ``nan`` for an unstable closed loop (as every margin below).
     gain_margin_db : float
         ``20 log10(gain_margin)``.
     phase_margin_deg : float
         Critical phase margin in degrees; ``inf`` without gain crossover.
     delay_margin : float
-        Delay margin in s (additional to ``delay``); ``inf`` without gain
-        crossover at a positive frequency.
+        Critical delay margin in s (additional to ``delay``), the minimum over
+        the gain crossovers, attained at ``delay_margin_frequency``; ``inf``
+        without gain crossover at a positive frequency.
     stability_margin : float
         Minimum distance of the Nyquist plot to -1 (MIMO:
         :math:`\\min_\\omega \\sigma_{\\min}(I+G)`).
@@ -172,6 +194,21 @@ class Margins:
         Index of the characteristic locus of each crossing (all 0 for SISO).
     method : str
         ``"siso"`` or ``"characteristic loci"``.
+    closed_loop_stable : bool or None
+        Verdict on the closed loop (with ``delay``) from its rightmost root:
+        ``True`` if every root (those with ``|s| < zero_tol`` left out) has a
+        negative real part (discrete time: modulus below 1); ``None`` if it
+        could not be formed and was not given (see the module docstring).
+    rightmost_root : complex or None
+        The root that decides the verdict (rightmost in s; discrete time:
+        largest modulus in z); ``None`` if not known.
+    delay_margin_at_crossover : float
+        Delay margin (s) at ``gain_crossover_frequency``, the crossover of
+        the reported phase margin: the phase margin taken modulo 2 pi over
+        ``gain_crossover_frequency``.
+    delay_margin_phase_margin_deg : float
+        Phase margin (deg) at ``delay_margin_frequency``, the crossover of the
+        critical delay margin.
     """
 
     gain_margin: float
@@ -192,6 +229,10 @@ class Margins:
     phase_crossover_loci: tuple[int, ...] = ()
     gain_crossover_loci: tuple[int, ...] = ()
     method: str = "siso"
+    closed_loop_stable: bool | None = None
+    rightmost_root: complex | None = None
+    delay_margin_at_crossover: float = math.nan
+    delay_margin_phase_margin_deg: float = math.nan
 
     @property
     def phase_margin(self) -> float:
@@ -375,6 +416,123 @@ def _default_omega(sys: control.LTI, tau: float, gain: Callable[[float], float])
     return w
 
 
+# ---------------------------------------------------------------------------
+# closed-loop verdict
+# ---------------------------------------------------------------------------
+
+
+def closed_loop_rightmost_root(L: Any, delay: float = 0.0, *,
+                               zero_tol: float = 0.0) -> complex | None:
+    r"""Rightmost characteristic root of the closed loop of a return ratio.
+
+    The loop is :math:`L(s) e^{-s\tau}` in *negative* feedback (return
+    difference :math:`I + L e^{-s\tau}`). With a state-space realisation
+    :math:`(A, B, C, D)` of :math:`L` the closed loop is
+
+    .. math::
+
+        \dot x = A x - B C\, x(t - \tau) \quad (D = 0), \qquad
+        \dot x = (A - B (I + D)^{-1} C)\, x \quad (\tau = 0),
+
+    whose roots are computed exactly (:func:`etadesign.analysis.delay.
+    delay_eigenvalues`; eigenvalues without delay). Discrete-time loops
+    without delay give the closed-loop eigenvalue of largest modulus.
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        Square return ratio. Frequency-response data and other objects give
+        ``None`` (the closed loop cannot be formed from them).
+    delay : float, default 0.0
+        Loop delay :math:`\tau` (s, finite, >= 0).
+    zero_tol : float, default 0.0
+        Roots with :math:`|s| <` ``zero_tol`` (discrete time: :math:`|z - 1|
+        <` ``zero_tol``) are left out: structural zero roots of an invariance,
+        which no feedback moves.
+
+    Returns
+    -------
+    complex or None
+        The root of largest real part (discrete time: largest modulus);
+        ``None`` if the closed loop cannot be formed here (FRD data, a
+        discrete-time loop with a delay, a delayed loop with direct
+        feedthrough -- a neutral system --, an ill-posed loop with
+        :math:`\det(I + D) = 0`) or has no root left.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a non-square loop or a bad ``delay`` / ``zero_tol``.
+    """
+    tau = _as_delay(delay, "delay")
+    zt = _as_delay(zero_tol, "zero_tol")
+    if isinstance(L, control.FrequencyResponseData) or not isinstance(L, control.LTI):
+        return None
+    if L.ninputs != L.noutputs:
+        raise ValueError(f"L must be square, got {L.noutputs} outputs x {L.ninputs} inputs")
+    ss = L if isinstance(L, control.StateSpace) else control.ss(L)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C, ss.D))
+    n, m = A.shape[0], ss.ninputs
+    if n == 0:
+        return None
+    dtime = ss.isdtime(strict=True)
+    if tau == 0.0 or not np.any(D):
+        IpD = np.eye(m) + D
+        if tau == 0.0 and abs(np.linalg.det(IpD)) < 1e-12 * max(1.0, np.abs(D).max()):
+            return None
+    else:
+        return None  # a delayed direct feedthrough: neutral type, not handled here
+    if tau == 0.0:
+        roots = np.linalg.eigvals(A - B @ np.linalg.solve(IpD, C))
+        keep = np.abs(roots - (1.0 if dtime else 0.0)) >= zt
+        roots = roots[keep]
+        if not roots.size:
+            return None
+        return complex(roots[np.argmax(np.abs(roots) if dtime else roots.real)])
+    if dtime:
+        return None
+    # fixed collocation grids, checked against a finer one: the automatic node growth of
+    # delay_eigenvalues can chase far-left roots for long; only the rightmost one matters
+    A1 = -B @ C
+    best = None
+    for nodes in (24, 36, 60, 100):
+        for k in (8, 16, 32):
+            with warnings.catch_warnings():   # fewer roots than asked: only the first counts
+                warnings.filterwarnings("ignore", message="delay_eigenvalues found")
+                roots = delay_eigenvalues(A, [(A1, tau)], n_roots=k, n_nodes=nodes)
+            roots = roots[np.abs(roots) >= zt]
+            if roots.size:
+                break
+        if not roots.size:
+            return None
+        r = complex(roots[np.argmax(roots.real)])
+        if best is not None and abs(r - best) <= 1e-8 * max(1.0, abs(r)):
+            return r
+        best = r
+    return best
+
+
+def _verdict(L: Any, tau: float, zero_tol: float,
+             given: complex | None) -> tuple[bool | None, complex | None]:
+    """(stable, rightmost root) of the closed loop; ``given`` overrides the computation."""
+    dtime = isinstance(L, control.LTI) and L.isdtime(strict=True)
+    if given is not None:
+        if isinstance(given, (bool, np.bool_)) or not isinstance(given, numbers.Number):
+            raise TypeError(f"rightmost_root must be a complex number, got {given!r}")
+        root = complex(given)
+        if not (math.isfinite(root.real) and math.isfinite(root.imag)):
+            raise ValueError(f"rightmost_root must be finite, got {given!r}")
+    else:
+        if isinstance(L, control.LTI):
+            root = closed_loop_rightmost_root(L, tau, zero_tol=zero_tol)
+        else:
+            _as_delay(zero_tol, "zero_tol")
+            root = None
+        if root is None:
+            return None, None
+    return (bool(abs(root) < 1.0) if dtime else bool(root.real < 0.0)), root
+
+
 def _check_lti(sys: Any, name: str) -> None:
     if not isinstance(sys, control.LTI):
         raise TypeError(
@@ -432,10 +590,12 @@ def _summarise(
     sm: tuple[float, float],
     tau: float,
     method: str,
+    verdict: tuple[bool | None, complex | None] = (None, None),
 ) -> Margins:
     """Assemble a Margins from phase crossings ``(w, value, locus)`` (value real
-    negative), gain crossings ``(w, value, locus)`` (|value| = 1) and the
-    stability margin ``(value, w)``."""
+    negative), gain crossings ``(w, value, locus)`` (|value| = 1), the
+    stability margin ``(value, w)`` and the closed-loop verdict
+    ``(stable, rightmost root)``; an unstable verdict blanks every margin."""
     pc = sorted(pc, key=lambda t: (t[0], t[2]))
     gc = sorted(gc, key=lambda t: (t[0], t[2]))
     with np.errstate(divide="ignore"):
@@ -458,12 +618,24 @@ def _summarise(
     if pms:
         i = min(range(len(pms)), key=lambda j: abs(pms[j]))
         pm, w_gc = math.degrees(pms[i]), gc[i][0]
-    dm, w_dm = math.inf, math.nan
+    dm_at_pc = math.inf
+    if pms:
+        dm_at_pc = dms[min(range(len(pms)), key=lambda j: abs(pms[j]))]
+    dm, w_dm, pm_at_dm = math.inf, math.nan, math.nan
     if dms and min(dms) < math.inf:
         i = min(range(len(dms)), key=lambda j: dms[j])
-        dm, w_dm = dms[i], gc[i][0]
+        dm, w_dm, pm_at_dm = dms[i], gc[i][0], math.degrees(pms[i])
     with np.errstate(divide="ignore"):
         gm_db = 20.0 * math.log10(gm) if gm > 0 else -math.inf
+    stable, root = verdict
+    if stable is False:  # margins of an unstable loop mean nothing: blank every one
+        nan = math.nan
+        gm = gm_db = pm = dm = dm_at_pc = pm_at_dm = nan
+        w_pc = w_gc = w_dm = nan
+        sm = (nan, nan)
+        gms = [nan] * len(gms)
+        pms = [nan] * len(pms)
+        dms = [nan] * len(dms)
     return Margins(
         gain_margin=gm,
         gain_margin_db=gm_db,
@@ -483,6 +655,10 @@ def _summarise(
         phase_crossover_loci=tuple(int(i) for _, _, i in pc),
         gain_crossover_loci=tuple(int(i) for _, _, i in gc),
         method=method,
+        closed_loop_stable=stable,
+        rightmost_root=root,
+        delay_margin_at_crossover=float(dm_at_pc),
+        delay_margin_phase_margin_deg=float(pm_at_dm),
     )
 
 
@@ -491,7 +667,8 @@ def _summarise(
 # ---------------------------------------------------------------------------
 
 
-def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
+def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None, zero_tol: float = 0.0,
+                 rightmost_root: complex | None = None) -> Margins:
     r"""Gain, phase, delay and stability margins of a SISO loop.
 
     The loop is :math:`L(s) e^{-s\tau}` in unity *negative* feedback
@@ -518,10 +695,19 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
         crossovers with gain margins above 40 dB beyond the system's own
         frequencies can therefore be missed; pass ``omega`` to control the
         search range.
+    zero_tol : float, default 0.0
+        Closed-loop roots with :math:`|s| <` ``zero_tol`` are left out of the
+        stability verdict (see :func:`closed_loop_rightmost_root`).
+    rightmost_root : complex, optional
+        The closed loop's rightmost root computed by the caller (for FRD data,
+        or a closed loop known better than from ``L``); it decides the
+        verdict instead of :func:`closed_loop_rightmost_root`.
 
     Returns
     -------
     Margins
+        With ``closed_loop_stable`` and ``rightmost_root``; every margin
+        ``nan`` if the closed loop is unstable.
 
     Notes
     -----
@@ -555,6 +741,7 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
             f"{L.ninputs} inputs; use mimo_margins for square MIMO loops"
         )
     tau = _as_delay(delay, "delay")
+    verdict = _verdict(L, tau, zero_tol, rightmost_root)
     is_frd = isinstance(L, control.FrequencyResponseData)
     w_grid = None if omega is None else _as_omega(omega)
 
@@ -577,7 +764,7 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
             sm = (float(sms[i]), float(np.atleast_1d(wms)[i]))
         else:
             sm = (math.nan, math.nan)
-        return _summarise(pc, gc, sm, tau, "siso")
+        return _summarise(pc, gc, sm, tau, "siso", verdict)
 
     if w_grid is None and not is_frd:
         with np.errstate(all="ignore"):
@@ -634,7 +821,7 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
     else:
         i = int(np.argmin(np.abs(1.0 + F.frdata[0, 0])))
         sm = (float(abs(1.0 + F.frdata[0, 0, i])), float(grid[i]))
-    return _summarise(pc, gc, sm, tau, "siso")
+    return _summarise(pc, gc, sm, tau, "siso", verdict)
 
 
 # ---------------------------------------------------------------------------
@@ -768,7 +955,8 @@ def _loci_on_grid(on_grid: Callable, w: np.ndarray, tau: float) -> Characteristi
     return CharacteristicLoci(omega=w, loci=_track(eigs).T.copy(), delay=tau)
 
 
-def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
+def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None, zero_tol: float = 0.0,
+                 rightmost_root: complex | None = None) -> Margins:
     r"""Stability margins from the characteristic loci of a square loop.
 
     Each characteristic locus :math:`\lambda_i(j\omega)` of
@@ -793,12 +981,19 @@ def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
         Frequency grid (rad/s). Required for a callable ``G``; an FRD uses
         its own frequencies by default; for an LTI system the default grid
         is built as in :func:`siso_margins` from its poles and zeros.
+    zero_tol : float, default 0.0
+        Closed-loop roots with :math:`|s| <` ``zero_tol`` are left out of the
+        stability verdict (structural zero roots).
+    rightmost_root : complex, optional
+        The closed loop's rightmost root computed by the caller; it decides
+        the verdict (required for one on FRD data or a callable ``G``).
 
     Returns
     -------
     Margins
-        With ``method="characteristic loci"`` and the locus index of every
-        crossing.
+        With ``method="characteristic loci"``, the locus index of every
+        crossing and the closed-loop verdict; every margin ``nan`` if the
+        closed loop is unstable.
 
     Notes
     -----
@@ -830,6 +1025,7 @@ def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
     """
     tau = _as_delay(delay, "delay")
     on_grid, point, m = _mimo_evaluators(G)
+    verdict = _verdict(G, tau, zero_tol, rightmost_root)
     if omega is None:
         if isinstance(G, control.FrequencyResponseData):
             w = np.asarray(G.omega, dtype=float)
@@ -892,7 +1088,7 @@ def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None) -> Margins:
 
         w_sm = _refine_minimum(sigma, w_sm, grid)
         sm = min(sm, sigma(w_sm))
-    return _summarise(pc, gc, (sm, w_sm), tau, "characteristic loci")
+    return _summarise(pc, gc, (sm, w_sm), tau, "characteristic loci", verdict)
 
 
 def _brackets(fa: float, fb: float, last: bool) -> bool:
