@@ -157,7 +157,7 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
         loaded = load_case(name, original=args.original)
     except ValueError as err:
         parser.error(f"argument --case: {err}")
-    dynamic = None
+    dynamic = loaded.dynamic          # a built-in case's shipped dynamic data, if any
     if args.dyr is not None:
         from etadesign.network.io_dyr import read_dyr
         try:
@@ -327,8 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="network case: a built-in name or a PSS/E RAW (.raw, revision 32/33) "
                          "or MATPOWER (.m) file")
     pf.add_argument("--dyr", metavar="FILE", default=None,
-                    help="PSS/E dynamic data of a case read from a file (records checked "
-                         "against its generators)")
+                    help="PSS/E dynamic data of a case read from a file, or in place of a "
+                         "built-in case's own (records checked against its generators)")
     pf.add_argument("--dyr-ignore-unsupported", action="store_true",
                     help="list unsupported dynamic models in the JSON instead of refusing them")
     pf.add_argument("--original", action="store_true",

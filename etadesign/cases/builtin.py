@@ -1,11 +1,12 @@
 """Built-in cases shipped as data files, and loading a case by name or path.
 
-=========  ==========================================  ========================================
-name        case                                        file (``etadesign/cases/data``)
-=========  ==========================================  ========================================
-``wscc9``   WSCC 3-machine 9-bus (:func:`wscc9`)        built in Python
-``ieee39``  New England 39-bus, 10 machines             ``case39.m`` (MATPOWER), see ``README.md``
-=========  ==========================================  ========================================
+=========  ======================================  ============================================
+name        case                                    files (``etadesign/cases/data``, ``README.md``)
+=========  ======================================  ============================================
+``wscc9``   WSCC 3-machine 9-bus (:func:`wscc9`)    built in Python
+``ieee39``  New England 39-bus, 10 machines         ``case39.m`` (MATPOWER), ``ieee39.dyr``
+                                                    (GENROU data of the 10 machines, 100 MVA)
+=========  ======================================  ============================================
 
 :func:`load_case` accepts these names or a path to a PSS/E RAW (``.raw``) or MATPOWER (``.m``)
 file, optionally with a PSS/E dynamic-data file (``.dyr``).
@@ -25,10 +26,13 @@ from ..network.io_matpower import read_matpower
 from ..network.io_psse import read_raw
 from .wscc9 import wscc9
 
-__all__ = ["BUILTIN_CASES", "CASE_SUFFIXES", "LoadedCase", "builtin_path", "load_case"]
+__all__ = ["BUILTIN_CASES", "BUILTIN_DYR", "CASE_SUFFIXES", "LoadedCase", "builtin_path",
+           "load_case"]
 
 #: Built-in case name -> data file in ``etadesign/cases/data`` (None: built in Python).
 BUILTIN_CASES: dict[str, str | None] = {"wscc9": None, "ieee39": "case39.m"}
+#: Built-in case name -> its shipped dynamic data (read by :func:`load_case` unless ``dyr``).
+BUILTIN_DYR: dict[str, str] = {"ieee39": "ieee39.dyr"}
 #: File suffixes :func:`load_case` reads, and their reader.
 CASE_SUFFIXES = {".raw": read_raw, ".m": read_matpower}
 
@@ -55,12 +59,19 @@ class LoadedCase:
     dynamic: DynamicData | None = None
 
 
-def builtin_path(name: str) -> Path:
-    """Path of a built-in case's data file (``ValueError`` for an unknown or Python case)."""
-    file = BUILTIN_CASES.get(name)
+def builtin_path(name: str, kind: Literal["case", "dyr"] = "case") -> Path:
+    """Path of a built-in case's data file, or of its dynamic data (``kind="dyr"``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, a case built in Python, or a case without shipped dynamic data.
+    """
+    table = BUILTIN_CASES if kind == "case" else BUILTIN_DYR
+    file = table.get(name) if kind in ("case", "dyr") else None
     if file is None:
-        raise ValueError(f"builtin_path: field 'name' = {name!r}; accepted: one of "
-                         f"{[k for k, v in BUILTIN_CASES.items() if v]}")
+        raise ValueError(f"builtin_path: field 'name' = {name!r} (kind {kind!r}); accepted: "
+                         f"one of {[k for k, v in table.items() if v]}")
     return Path(str(resources.files("etadesign.cases") / "data" / file))
 
 
@@ -73,7 +84,8 @@ def load_case(case: str, dyr: str | Path | None = None, *, original: bool = Fals
     case : str
         A name of :data:`BUILTIN_CASES` or a path ending in ``.raw`` or ``.m``.
     dyr : str or Path, optional
-        PSS/E dynamic data; every record must name an in-service generator of the case.
+        PSS/E dynamic data; every record must name an in-service generator of the case. A
+        built-in case with shipped dynamic data (:data:`BUILTIN_DYR`) reads them by default.
     original : bool, default False
         ``wscc9`` only: the all-machine system (see :func:`wscc9`).
     unsupported : {'error', 'ignore'}, default 'error'
@@ -110,6 +122,8 @@ def load_case(case: str, dyr: str | Path | None = None, *, original: bool = Fals
             raise ValueError(f"load_case: field 'case' = {case!r}: no such file")
         cf = reader(path)
     dyn = None
+    if dyr is None and case in BUILTIN_DYR:
+        dyr = builtin_path(case, "dyr")
     if dyr is not None:
         dyn = read_dyr(dyr, unsupported=unsupported)
         dyn.check_against(cf)

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from etadesign.cases import BUILTIN_CASES, builtin_path, load_case
+from etadesign.cases.builtin import BUILTIN_DYR
 from etadesign.cli import main
 
 if sys.version_info >= (3, 11):
@@ -41,7 +42,7 @@ def _refused(argv: list[str], capsys) -> str:
 # --------------------------------------------------------------------------- data files
 def test_every_data_file_is_package_data_and_documented():
     files = sorted(p.name for p in DATA.iterdir() if p.is_file())
-    assert "README.md" in files and "case39.m" in files
+    assert {"README.md", "case39.m", "ieee39.dyr"} <= set(files)
     if tomllib is not None:
         cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
         patterns = cfg["tool"]["setuptools"]["package-data"]["etadesign"]
@@ -52,13 +53,39 @@ def test_every_data_file_is_package_data_and_documented():
         if file is not None:
             assert f"`{file}`" in readme and f"`{name}`" in readme
             assert builtin_path(name).is_file()
+    for name, file in BUILTIN_DYR.items():
+        assert f"`{file}`" in readme and builtin_path(name, "dyr").name == file
     assert "licence" in readme.lower()
+
+
+#: The 39-bus machine data as published on the 100 MVA base (Pai 1989, from Athay et al. 1979):
+#: bus -> (H s, x_d, x'_d), rounded to the digits printed.
+PUBLISHED_39 = {30: (42.0, 0.1, 0.031), 31: (30.3, 0.295, 0.0697), 32: (35.8, 0.2495, 0.0531),
+                33: (28.6, 0.262, 0.0436), 34: (26.0, 0.67, 0.132), 35: (34.8, 0.254, 0.05),
+                36: (26.4, 0.295, 0.049), 37: (24.3, 0.29, 0.057), 38: (34.5, 0.2106, 0.057),
+                39: (500.0, 0.02, 0.006)}
+
+
+def test_ieee39_dyr_on_the_system_base_matches_the_published_table():
+    """The shipped GENROU data, converted from machine bases, against the printed table
+    (H to 0.05 s, reactances to 5e-5 pu: half the last printed digit)."""
+    lc = load_case("ieee39")
+    by_gen = lc.dynamic.check_against(lc.case_file)
+    assert sorted(by_gen) == sorted(f"G{n}" for n in PUBLISHED_39)
+    for bus, (h, xd, xpd) in PUBLISHED_39.items():
+        (rec,) = by_gen[f"G{bus}"]
+        assert rec.model == "GENROU"
+        assert rec.h == pytest.approx(h, abs=0.05)
+        assert rec.xd == pytest.approx(xd, abs=5e-5)
+        assert rec.xpd == pytest.approx(xpd, abs=5e-5)
+        assert rec.xppd < rec.xpd < rec.xd
 
 
 def test_load_case_by_name_and_path(tmp_path):
     a = load_case("ieee39")
     b = load_case(str(builtin_path("ieee39")))
     assert a.case == b.case and len(a.case.buses) == 39
+    assert len(a.dynamic) == 10 and b.dynamic is None
     assert load_case("wscc9").case_file is None
     raw, dyr = _small_files(tmp_path)
     lc = load_case(str(raw), dyr)
@@ -89,6 +116,7 @@ def test_cli_powerflow_ieee39_matches_stored_solution(capsys):
     assert res["stored_solution"]["max_abs_va_diff_deg"] < 1e-5
     assert res["source"]["format"] == "matpower-2"
     assert {g["name"] for g in res["generators"]} == {f"G{n}" for n in range(30, 40)}
+    assert res["dynamic"]["models"] == {"GENROU": 10}
 
 
 def test_cli_powerflow_file_with_dyr(tmp_path, capsys):
