@@ -15,6 +15,7 @@ import subprocess
 import sys
 import textwrap
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -77,7 +78,8 @@ def test_figures_are_written_without_a_display(tmp_path):
     fig.savefig({str(tmp_path / "f.png")!r})
     print(matplotlib.get_backend().lower())
     """
-    assert _run(code, _env()) == "agg"
+    # a configuration folder of its own, so that no user matplotlibrc names a backend
+    assert _run(code, _env(MPLCONFIGDIR=str(tmp_path / "mpl"))) == "agg"
     assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -89,6 +91,7 @@ def eta_run():
 
 def test_outputs_indexed_by_name(eta_run):
     cl, resp = eta_run
+    assert isinstance(resp, ct.TimeResponseData)
     labels = list(resp.output_labels)
     for name in ("mu_h", "i_mag", "v_h_mag"):
         np.testing.assert_array_equal(resp.outputs[name], resp.outputs[labels.index(name)])
