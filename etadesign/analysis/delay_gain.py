@@ -97,8 +97,6 @@ def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
     def unstable(K: float) -> bool:
         return rightmost_root(*fam.at(K), tau, **root_kw).real > 0
 
-    if unstable(0.0):
-        return 0.0
     grid = np.geomspace(k_max / 10 ** 3, k_max, n_scan)
     lo = 0.0
     hi = None
@@ -109,13 +107,18 @@ def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
         lo = K
     if hi is None:
         return float("inf")
-    while hi - lo > rtol * hi:
+    # K = 0 is looked at only when the smallest scanned gain is unstable: there the eta
+    # integrators' zero roots coincide with the structural ones, a multiple root that the
+    # collocation can split beyond zero_tol
+    if lo == 0.0 and unstable(0.0):
+        return 0.0
+    while hi - lo > rtol * hi and hi > 1e-9 * k_max:
         mid = 0.5 * (lo + hi)
         if unstable(mid):
             hi = mid
         else:
             lo = mid
-    return 0.5 * (lo + hi)
+    return 0.5 * (lo + hi) if lo > 0 else 0.0
 
 
 @dataclass
