@@ -20,7 +20,7 @@ switched shunt              a :class:`Shunt` ``j BINIT/SBASE`` held at its initi
 generator (``STAT`` 1)      :class:`Generator` ``PG/SBASE``, ``VS``, ``QB``/``QT`` per unit;
                             ``IREG`` must be 0 or the unit's own bus (no remote regulation);
                             the step-up data ``ZR ... GTAP`` are not used (as in PSS/E's power
-                            flow)
+                            flow); a renewable control mode ``WMOD`` != 0 is noted, not applied
 non-transformer branch      :class:`Branch` ``R``, ``X``, ``b_half = B/2``; the line-end shunts
 (``ST`` 1)                  ``GI + j BI``, ``GJ + j BJ`` are :class:`Shunt` at the end buses
 two-winding transformer     :class:`Branch` (below); three-winding transformers (``K`` != 0) are
@@ -77,7 +77,8 @@ _BUS = ("I", "NAME", "BASKV", "IDE", "AREA", "ZONE", "OWNER", "VM", "VA")
 _LOAD = ("I", "ID", "STATUS", "AREA", "ZONE", "PL", "QL", "IP", "IQ", "YP", "YQ")
 _SHUNT = ("I", "ID", "STATUS", "GL", "BL")
 _GEN = ("I", "ID", "PG", "QG", "QT", "QB", "VS", "IREG", "MBASE", "ZR", "ZX", "RT", "XT",
-        "GTAP", "STAT")
+        "GTAP", "STAT", "RMPCT", "PT", "PB", "O1", "F1", "O2", "F2", "O3", "F3", "O4", "F4",
+        "WMOD", "WPF")
 _BRANCH = ("I", "J", "CKT", "R", "X", "B", "RATEA", "RATEB", "RATEC", "GI", "BI", "GJ", "BJ",
            "ST")
 _XF1 = ("I", "J", "K", "CKT", "CW", "CZ", "CM", "MAG1", "MAG2", "NMETR", "NAME", "STAT")
@@ -103,10 +104,11 @@ _DEFAULTS = {"BASKV": "0", "IDE": "1", "AREA": "1", "ZONE": "1", "OWNER": "1", "
              "MAG2": "0", "NMETR": "2", "NAME": "", "R1-2": "0", "SBASE1-2": "0",
              "NOMV1": "0", "ANG1": "0", "NOMV2": "0", "MODSW": "1", "ADJM": "0",
              "VSWHI": "1", "VSWLO": "1", "SWREM": "0", "RMPCT": "100", "RMIDNT": "",
-             "BINIT": "0"}
+             "BINIT": "0", "PT": "9999", "PB": "-9999", "O1": "1", "F1": "1", "O2": "0",
+             "F2": "1", "O3": "0", "F3": "1", "O4": "0", "F4": "1", "WMOD": "0", "WPF": "1"}
 _TEXT = {"NAME", "ID", "CKT", "RMIDNT"}
 _INTS = {"I", "J", "K", "IDE", "AREA", "ZONE", "OWNER", "STATUS", "IREG", "STAT", "ST", "CW",
-         "CZ", "CM", "NMETR", "MODSW", "ADJM", "SWREM"}
+         "CZ", "CM", "NMETR", "MODSW", "ADJM", "SWREM", "O1", "O2", "O3", "O4", "WMOD"}
 
 
 _TOKEN = re.compile(r"""'[^']*'|"[^"]*"|,|/|[^,\s'"/]+""")
@@ -400,6 +402,9 @@ def read_raw(path: str | Path) -> CaseFile:
             raise rd.error(rec.no, "VS", v["VS"], "a set point > 0 pu", where)
         if v["QB"] > v["QT"]:
             raise rd.error(rec.no, "QB", v["QB"], f"QB <= QT = {v['QT']!r}", where)
+        if v["WMOD"] != 0:
+            notes.append(f"{where} (line {rec.no}) has WMOD = {v['WMOD']} (renewable reactive "
+                         "control, not applied): its QT, QB used as given")
         units.append((n, v["ID"]))
         gens.append(rec)
     gnames = generator_names(units)

@@ -443,3 +443,12 @@ def test_npcc140_reads_and_matches_stored_solution():
     assert {m: len(d.of_model(m)) for m in ("GENCLS", "GENROU", "IEEEX1", "TGOV1")} == \
         {"GENCLS": 21, "GENROU": 27, "IEEEX1": 24, "TGOV1": 29}
     assert len(d.check_against(cf)) == 48
+
+
+def test_raw_renewable_control_mode_is_noted(tmp_path):
+    old = " 3,'2 ', 10.000, 2.0, 20.0, -20.0,1.01000, 0, 100.0, 0, 0.2, 0, 0, 1,1,100, 60, 0,1,1"
+    assert old in RAW33
+    text = RAW33.replace(old, old + ",0,1,0,1,0,1,2,0.9")
+    cf = read_raw(_write(tmp_path, "wmod.raw", text))
+    assert any("'2' at bus 3" in n and "WMOD = 2" in n for n in cf.notes), cf.notes
+    assert cf.case.generator("G3_2").q_max == pytest.approx(20 / 50)
