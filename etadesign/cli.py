@@ -198,6 +198,16 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             print(f"bus {b['bus']}: |V| = {b['vm_pu']:.4f} pu, angle = {b['va_deg']:8.3f} deg")
         for g in res["generators"]:
             print(f"{g['name']}: P = {g['p_pu']:.4f} pu, Q = {g['q_pu']:.4f} pu")
+        if "stored_solution" in res:
+            st = res["stored_solution"]
+            print(f"against the file's stored solution: max |dV| = "
+                  f"{st['max_abs_vm_diff_pu']:.2e} pu, max |d angle| = "
+                  f"{st['max_abs_va_diff_deg']:.2e} deg")
+        if "dynamic" in res:
+            dyn = res["dynamic"]
+            models = ", ".join(f"{m} x{k}" for m, k in dyn["models"].items())
+            print(f"dynamic data: {dyn['records']} record(s) ({models})"
+                  + (f"; ignored: {'; '.join(dyn['ignored'])}" if dyn["ignored"] else ""))
     return 0
 
 

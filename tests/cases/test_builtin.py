@@ -126,8 +126,10 @@ def test_cli_powerflow_file_with_dyr(tmp_path, capsys):
     assert res["source"]["format"] == "psse-raw-33"
     assert [g["name"] for g in res["generators"]] == ["G3_1", "G3_2", "G1"]
     assert res["dynamic"]["records"] == 8 and res["dynamic"]["models"]["GENROU"] == 1
-    assert main(["powerflow", "--case", str(raw)]) == 0
-    assert "converged" in capsys.readouterr().out
+    assert main(["powerflow", "--case", str(raw), "--dyr", str(dyr)]) == 0
+    out = capsys.readouterr().out
+    assert "converged" in out and "against the file's stored solution" in out
+    assert "dynamic data: 8 record(s) (GENROU x1," in out
 
 
 def test_cli_unsupported_dyr_models(tmp_path, capsys):
