@@ -33,7 +33,8 @@ Usage::
     python benchmarks/bench_core.py [--repeats N] [--tfs 1,5,30] [--json OUT.json]
 
 ``OUT.json`` is a list of rows ``{case, engine, cache, t_end, wall_s_median, wall_s_all,
-cpu_s_median, simulate_wall_s, max_abs_diff, load_avg, ...}`` like
+cpu_s_median, simulate_wall_s, max_abs_diff, load_avg, ...}`` (compile rows: ``cache`` the
+state of the directory, ``lookup`` what ``compile_system`` found, and its phase times) like
 ``benchmarks/bench_engines.py``'s (``case`` is ``wscc9_eta_load_step_cli`` or
 ``wscc9_eta_compile``).
 """
@@ -196,12 +197,13 @@ def bench_compile(work: Path) -> list[dict[str, Any]]:
                      "wall_s_median": st["compile_s"], "wall_s_all": [st["compile_s"]],
                      "process_wall_s": w, "process_cpu_s": c, "rhs_evals": None,
                      "jac_evals": None, "max_abs_diff": None, "load_avg": os.getloadavg()[0],
-                     **{k: v for k, v in st.items() if k != "compile_s"}})
-    print(f"\n{'compile_system (9-bus eta loop)':<34}{'total s':>9}{'sympy s':>9}"
+                     "lookup": st["cache"],
+                     **{k: v for k, v in st.items() if k not in ("compile_s", "cache")}})
+    print(f"\n{'compile_system (9-bus eta loop)':<34}{'lookup':<8}{'total s':>9}{'sympy s':>9}"
           f"{'numba s':>9}{'key s':>8}{'load s':>8}")
     for r in rows:
         sympy_s = r["t_substitute"] + r["t_cse"] + r["t_jacobian"] + r["t_codegen"]
-        print(f"{r['cache']:<34}{r['wall_s_median']:>9.2f}{sympy_s:>9.2f}"
+        print(f"{r['cache']:<34}{r['lookup']:<8}{r['wall_s_median']:>9.2f}{sympy_s:>9.2f}"
               f"{r['t_backend']:>9.2f}{r['t_key']:>8.3f}{r['t_load']:>8.3f}")
     return rows
 
