@@ -17,9 +17,10 @@ from etadesign.network.io_psse import read_raw, split_record
 from etadesign.network.ybus import branch_admittances
 
 CASE39 = builtin_path("ieee39")
-#: NPCC 140-bus files (not shipped, see etadesign/cases/data/README.md): a local copy if any.
-NPCC_DIR = Path(os.environ.get("ETADESIGN_NPCC_DIR",
-                               "/work/andes-venv/lib/python3.11/site-packages/andes/cases/npcc"))
+#: NPCC 140-bus files (not shipped, see etadesign/cases/data/README.md): a local folder holding
+#: npcc.raw and npcc_full.dyr (e.g. andes/cases/npcc of an ANDES installation), if any.
+NPCC_DIR = Path(os.environ["ETADESIGN_NPCC_DIR"]) if os.environ.get("ETADESIGN_NPCC_DIR") \
+    else None
 
 # A small RAW v33 file exercising every record the reader converts. SBASE = 50 MVA.
 RAW33 = """\
@@ -426,7 +427,7 @@ def test_dyr_option_checked():
 
 
 # --------------------------------------------------------------------------- NPCC (local)
-@pytest.mark.skipif(not (NPCC_DIR / "npcc.raw").is_file(),
+@pytest.mark.skipif(NPCC_DIR is None or not (NPCC_DIR / "npcc.raw").is_file(),
                     reason="no local NPCC 140-bus files (set ETADESIGN_NPCC_DIR)")
 def test_npcc140_reads_and_matches_stored_solution():
     """The file stores |V| to 1e-5 pu and angles to 1e-4 deg, and its own solution leaves a
