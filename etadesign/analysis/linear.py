@@ -305,6 +305,9 @@ def linearise(sys: Any, x0: np.ndarray | None = None, u0: np.ndarray | None = No
     """
     _check_method("linearise", method)
     sys, x0, u0 = _resolve("linearise", sys, x0, u0)
+    if sys.ninputs == 0:     # control.ss cannot hold a D of shape (ny, 0)
+        raise ValueError(f"linearise: parameter 'sys' = {sys.name!r} has no inputs, which a "
+                         "control.StateSpace cannot represent; jacobians() returns its A, C")
     A, B, C, D = jacobians(sys, x0, u0, eps, method=method)
     return ct.ss(A, B, C, D, states=list(sys.state_labels), inputs=list(sys.input_labels),
                  outputs=list(sys.output_labels), name=f"{sys.name}_lin")

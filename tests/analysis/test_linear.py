@@ -232,6 +232,16 @@ def test_bad_input_names_the_parameter(eta_loop, call, exc, name):
     assert METHODS == ("exact", "central-difference")
 
 
+def test_system_without_inputs():
+    """control.ss cannot hold a system without inputs: linearise says so, jacobians works."""
+    sys = ct.interconnect([lag(name="p", T=0.5)], inplist=[], outlist=["p.y"], outputs=["y"],
+                          check_unused=False)
+    with pytest.raises(ValueError, match="no inputs"):
+        linearise(sys, [1.0], [])
+    A, B, C, D = jacobians(sys, [1.0], [])
+    assert A[0, 0] == -2.0 and C[0, 0] == 1.0 and B.shape == (1, 0) and D.shape == (1, 0)
+
+
 def test_discrete_time_system_refused_by_the_exact_method():
     sys = ct.nlsys(lambda t, x, u, p: 0.5 * x, lambda t, x, u, p: x, states=1, inputs=1,
                    outputs=1, dt=0.1, name="d")
