@@ -8,7 +8,14 @@ Subprocesses started by tests inherit the setting.
 
 from __future__ import annotations
 
-import pytest
+import os
+
+# One BLAS/OpenMP thread per test process: the suite runs one process per core, and
+# OpenBLAS threads spinning on shared cores made single eigenvalue problems 50x slower.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
 
 
 @pytest.fixture(scope="session", autouse=True)
