@@ -496,8 +496,8 @@ def _enable_cache() -> str | None:
     ``numba.config.CACHE_DIR`` if set, else beside the source file): the directory is set
     for that moment only, so other numba users in the process keep their own setting.
     """
-    if numba is None:
-        return None
+    if numba is None or not all(hasattr(d, "enable_caching") for d in KERNELS.values()):
+        return None                     # no numba, or NUMBA_DISABLE_JIT: plain functions
     from etadesign.fast.cache import cache_enabled, numba_cache_dir
 
     if not cache_enabled():
