@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
@@ -94,6 +94,9 @@ class CaseFile:
         The bus voltage magnitudes (pu) and angles (deg) stored in the file, by bus number.
     units : Mapping[str, tuple[int, str]]
         Generator name -> (bus, machine id as in the file).
+    mbase_mva : Mapping[str, float]
+        Generator name -> machine base in MVA (RAW ``MBASE``, MATPOWER ``mBase``): the base of
+        the machine's dynamic parameters in a ``.dyr`` file (0 when the file gives none).
     notes : tuple of str
         What the reader left out or converted, one sentence each (out-of-service items, buses
         of type 4, PV buses without a unit made PQ, constant-admittance loads made shunts).
@@ -106,9 +109,10 @@ class CaseFile:
     stored_va_deg: Mapping[int, float]
     units: Mapping[str, tuple[int, str]]
     notes: tuple[str, ...] = ()
+    mbase_mva: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("stored_vm", "stored_va_deg", "units"):
+        for name in ("stored_vm", "stored_va_deg", "units", "mbase_mva"):
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
 
     def flat_start(self) -> Case:

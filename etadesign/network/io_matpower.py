@@ -265,4 +265,5 @@ def read_matpower(path: str | Path) -> CaseFile:
                     stored_vm={n: r["Vm"] for n, (_, r) in info.items() if n in live},
                     stored_va_deg={n: r["Va"] for n, (_, r) in info.items() if n in live},
                     units={nm: u for nm, u in zip(names, units, strict=True)},
-                    notes=tuple(notes))
+                    notes=tuple(notes),
+                    mbase_mva={nm: r["mBase"] for nm, (_, r) in zip(names, gens, strict=True)})

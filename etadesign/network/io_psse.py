@@ -520,4 +520,6 @@ def read_raw(path: str | Path) -> CaseFile:
                     stored_vm={n: info[n].vals["VM"] for n in live},
                     stored_va_deg={n: info[n].vals["VA"] for n in live},
                     units={nm: u for nm, u in zip(gnames, units, strict=True)},
-                    notes=tuple(notes))
+                    notes=tuple(notes),
+                    mbase_mva={nm: rec.vals["MBASE"] for nm, rec in zip(gnames, gens,
+                                                                        strict=True)})

@@ -121,6 +121,7 @@ def test_raw_counts_and_per_unit(raw33):
     g = c.generator("G3_1")
     assert (g.p, g.q_min, g.q_max, g.v_set) == pytest.approx((0.6, -0.8, 0.8, 1.01))
     assert raw33.stored_vm[2] == 1.0 and raw33.stored_va_deg[3] == 1.0
+    assert raw33.mbase_mva["G3_1"] == 100.0
     assert any("out of service" in n for n in raw33.notes)
 
 
@@ -228,6 +229,7 @@ def test_matpower_ieee39_counts_and_stored_solution():
     assert c.slack_bus.number == 31 and c.base_mva == 100.0
     assert c.generator("G39").p == pytest.approx(10.0)             # Pg 1000 MW / 100 MVA
     assert c.generator("G34").q_max == pytest.approx(1.67)
+    assert set(cf.mbase_mva.values()) == {100.0}
     br = next(b for b in c.branches if (b.from_bus, b.to_bus) == (12, 11))
     assert (br.tap, br.r, br.x, br.b_half) == (1.006, 0.0016, 0.0435, 0.0)
     line = next(b for b in c.branches if (b.from_bus, b.to_bus) == (1, 2))
