@@ -19,13 +19,19 @@ import control as ct
 import numpy as np
 
 from etadesign import __version__
-from etadesign.comparison import CONTROL_LABELS, METER_SETTLE_S, compare_controls
+from etadesign.comparison import (
+    CONTROL_LABELS,
+    METER_SETTLE_S,
+    STATUS_WORDS,
+    compare_controls,
+)
 from etadesign.metrics import mu_split, value_at
 from etadesign.plotting import plot_comparison
 from etadesign.scenario import load_step_scenario
 
 __all__ = ["write_report", "TABLE_COLUMNS", "SCHEMA_VERSION", "schema_path", "markdown_table",
-           "escape_cell", "report_verdict", "verdict_markdown", "mu_variant_gap"]
+           "escape_cell", "report_verdict", "verdict_markdown", "mu_variant_gap",
+           "status_cell", "number_cell", "abnormal_runs", "STATUS_COLUMNS"]
 
 #: Version of the report.json layout described by ``report_schema.json``.
 SCHEMA_VERSION = 1
@@ -37,11 +43,14 @@ def schema_path() -> Path:
 
 #: Columns of the comparison table (CSV header and JSON keys).  ``nadir_deviation_hz`` and
 #: ``rocof_signed_hz_s`` are negative for a falling frequency; ``nadir_hz`` (the same
-#: number) and ``rocof_hz_s`` (its magnitude) are kept for earlier readers.
+#: number) and ``rocof_hz_s`` (its magnitude) are kept for earlier readers.  ``status``,
+#: ``normal``, ``status_note``: the run's status (:func:`etadesign.comparison.run_status`);
+#: the numbers of an abnormal run are withheld (empty in the CSV, null in the JSON).
+STATUS_COLUMNS = ("status", "normal", "status_note")
 TABLE_COLUMNS = ("control", "mu_h", "mu", "mu_meas_h", "mu_meas", "mu_h_ratio", "mu_ratio",
                  "mu_meas_h_ratio", "mu_meas_ratio", "nadir_deviation_hz", "rocof_signed_hz_s",
                  "nadir_hz", "rocof_hz_s", "peak_current_pu", "max_eta_deviation",
-                 "rms_eta_deviation")
+                 "rms_eta_deviation", *STATUS_COLUMNS)
 
 
 def _rows(summaries) -> list[dict[str, Any]]:
@@ -74,7 +83,8 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=TABLE_COLUMNS)
         w.writeheader()
-        w.writerows(rows)
+        w.writerows([{k: "" if isinstance(v, float) and not np.isfinite(v) else v
+                      for k, v in r.items()} for r in rows])
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -82,6 +92,30 @@ def _fmt(v: Any, spec: str) -> str:
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
         return "–"
     return format(v, spec)
+
+
+def status_cell(row: Any) -> str:
+    """The status column of a table row: ``"normal"`` or the short account of the status.
+
+    ``row``: a dict or an object with ``status`` (and ``status_note``); a row without
+    one counts as normal.
+    """
+    get = row.get if isinstance(row, dict) else lambda k, d=None: getattr(row, k, d)
+    status = get("status", "normal") or "normal"
+    return "normal" if status == "normal" else (get("status_note", "") or status)
+
+
+def number_cell(row: Any, v: Any, spec: str) -> str:
+    """A number of a table row, or the row's status word when its run is not normal.
+
+    Never a plain number under the normal columns for a diverged, unstable or
+    out-of-bounds run (:data:`etadesign.comparison.STATUS_WORDS`).
+    """
+    get = row.get if isinstance(row, dict) else lambda k, d=None: getattr(row, k, d)
+    status = get("status", "normal") or "normal"
+    if status != "normal":
+        return STATUS_WORDS.get(status, status)
+    return _fmt(v, spec)
 
 
 def escape_cell(text: Any) -> str:
@@ -109,14 +143,16 @@ def _markdown(rows, t_mu: float) -> str:
     t = f"{t_mu:g}s"
     head = ["control", f"μ_h@{t} (exact)", f"μ@{t} (exact)", f"μ_h@{t} (meas.)",
             f"μ@{t} (meas.)", "μ_h / Std", "μ / Std", "μ_h / Std (meas.)",
-            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)"]
+            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)", "run status"]
     body = []
     for r in rows:
         cells = [CONTROL_LABELS.get(r["control"], r["control"])]
-        cells += [_fmt(r[k], ".4g") for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")]
-        cells += [_fmt(r[k], ".3g") for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio")]
-        cells += [_fmt(r["nadir_deviation_hz"], "+.4f"), _fmt(r["rocof_signed_hz_s"], "+.4f"),
-                  _fmt(r["peak_current_pu"], ".3f")]
+        cells += [number_cell(r, r[k], ".4g") for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")]
+        cells += [number_cell(r, r[k], ".3g")
+                  for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio")]
+        cells += [number_cell(r, r["nadir_deviation_hz"], "+.4f"),
+                  number_cell(r, r["rocof_signed_hz_s"], "+.4f"),
+                  number_cell(r, r["peak_current_pu"], ".3f"), status_cell(r)]
         body.append(cells)
     return "\n".join(markdown_table(head, body))
 
@@ -183,11 +219,62 @@ def _delay_limit(maps: dict[str, Any], k: float) -> dict[str, Any]:
     return out
 
 
-def _ratio_block(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
+def _ratio_block(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     by = {r["control"]: r for r in rows}
-    return {c: {k: by[c][k] for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio",
-                                       "mu_meas_ratio")}
-            for c in ("regfm_a1", "eta") if c in by}
+    std = by.get("standard", {})
+    out = {}
+    for c in ("regfm_a1", "eta"):
+        if c not in by:
+            continue
+        out[c] = {k: by[c][k] for k in ("mu_h_ratio", "mu_ratio", "mu_meas_h_ratio",
+                                         "mu_meas_ratio")}
+        bad = by[c] if by[c].get("status", "normal") != "normal" else \
+            std if std.get("status", "normal") != "normal" else None
+        out[c]["status"] = "normal" if bad is None else bad["status"]
+        out[c]["status_note"] = "" if bad is None else (
+            ("" if bad is by[c] else "Standard: ") + (bad.get("status_note") or bad["status"]))
+    return out
+
+
+def abnormal_runs(data: dict[str, Any]) -> tuple[int, list[dict[str, Any]]]:
+    """The runs of a report that are not normal operating trajectories.
+
+    Reads the per-run rows of ``data`` (as written to ``report.json``): the comparison
+    (or, for the 9-bus case, its load step and fault), the sensitivities, the R/X,
+    current-limit and delay studies.  Returns the number of runs read and a list of
+    ``{"where", "run", "status", "status_note"}`` for the abnormal ones.  A sensitivity
+    row stands for its pair of runs and counts as one.
+    """
+    groups: list[tuple[str, list[dict[str, Any]], Any]] = []
+    w9 = data.get("wscc9") or {}
+
+    def label(r):
+        return CONTROL_LABELS.get(r.get("control"), r.get("control", "?"))
+    if w9:
+        groups += [("load step", w9.get("load_step") or [], label),
+                   ("fault", w9.get("fault") or [], label),
+                   ("REGFM_A1 m_p sensitivity", w9.get("regfm_a1_m_p_sensitivity") or [],
+                    lambda r: f"m_p = {r['m_p']:g}"),
+                   ("η estimator sensitivity", w9.get("eta_estimator_sensitivity") or [],
+                    lambda r: f"{r['estimator']} estimator"),
+                   ("R/X", (w9.get("rx") or {}).get("rows") or [],
+                    lambda r: f"X/R {r['x_over_r']}, {label(r)}"),
+                   ("current limits", (w9.get("current_limits") or {}).get("rows") or [],
+                    lambda r: f"i_max = {r['i_max_pu']:g} pu"),
+                   ("delay", (w9.get("delay") or {}).get("rows") or [],
+                    lambda r: f"τ = {1e3 * r['tau_s']:g} ms ({r['placement']}), "
+                              f"K_η = {r['k_eta']:g}")]
+    else:
+        groups.append(("load step", data.get("comparison") or [], label))
+    n, bad = 0, []
+    for where, rows, name in groups:
+        for r in rows:
+            n += 1
+            st = r.get("status", "normal") or "normal"
+            if st != "normal":
+                bad.append({"where": where, "run": name(r), "status": st,
+                            "status_note": r.get("status_note") or st})
+    return n, bad
 
 
 def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
@@ -207,25 +294,43 @@ def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
         parts = [f"{CONTROL_LABELS[c]} {r['mu_meas_h_ratio']:.3g} measured / "
                  f"{r['mu_h_ratio']:.3g} exact at the IBR bus (whole network "
                  f"{r['mu_meas_ratio']:.3g} / {r['mu_ratio']:.3g})"
+                 if r.get("status", "normal") == "normal" else
+                 f"{CONTROL_LABELS[c]} not compared ({r['status_note']})"
                  for c, r in block.items()]
         return f"**μ@{t_mu:g}s relative to Standard, {what}:** " + "; ".join(parts) + "."
 
+    n_runs, bad = abnormal_runs(data)
+    v["runs_read"], v["abnormal_runs"] = n_runs, bad
+    if bad:
+        lines.append(f"**Runs that are not normal: {len(bad)} of {n_runs}** (their numbers are "
+                     "withheld from the tables, their ratios not computed): " + "; ".join(
+                         f"{b['where']}, {b['run']}: {b['status_note']}" for b in bad) + ".")
+    else:
+        lines.append(f"**Every run is normal** ({n_runs} runs: none diverged, none linearly "
+                     "unstable at t = 0, none out of the operating bounds at the end).")
     lines.append(ratios_text(v["load_step_ratios"], "load step"))
     w9 = data.get("wscc9")
     if w9:
-        fault = [{"control": s["control"], **{f"{k}_ratio": s["ratios"][k]
-                                              for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}}
+        fault = [{"control": s["control"], **{f"{k}_ratio": s["ratios"].get(k, float("nan"))
+                                              for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")},
+                  "status": s.get("status", "normal"), "status_note": s.get("status_note", "")}
                  for s in w9["fault"]]
         v["fault_ratios"] = _ratio_block(fault)
         lines.append(ratios_text(v["fault_ratios"], "fault"))
         paper = [r for r in data.get("paper_comparison", []) if r["variant"] == "measured"]
+        held = [r for r in paper if not r.get("normal", True)]
+        paper = [r for r in paper if r.get("normal", True)]
         off = [r for r in paper if not 0.5 <= r["ratio"] <= 2]
         v["paper_rows_outside_half_to_double"] = len(off)
+        v["paper_rows_withheld"] = len(held)
         lines.append(f"**Against the published ratios** (measured variant): "
                      f"{len(paper) - len(off)} of {len(paper)} within a factor 2"
                      + (": outside, " + "; ".join(
                          f"{r['study']} {r['quantity']} {CONTROL_LABELS[r['control']]} "
                          f"{r['toolkit']:.3g} vs {r['paper']:g}" for r in off) if off else "")
+                     + (f"; {len(held)} withheld (abnormal run: " + "; ".join(
+                         f"{r['study']} {r['quantity']} {CONTROL_LABELS[r['control']]} "
+                         f"{r['status']}" for r in held) + ")" if held else "")
                      + " (table and notes below).")
         lim = w9.get("regfm_a1_current_limit")
         if lim:
@@ -235,11 +340,14 @@ def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
                          + ("inactive." if lim["active"] is False else "ACTIVE."))
         dly = (w9.get("delay") or {}).get("rows") or []
         if dly:
-            v["delay_time_domain"] = [{k: r[k] for k in ("placement", "tau_s", "k_eta",
-                                                         "verdict", "agrees")} for r in dly]
+            v["delay_time_domain"] = [{k: r.get(k) for k in ("placement", "tau_s", "k_eta",
+                                                             "verdict", "agrees", "status")}
+                                      for r in dly]
             lines.append("**Exact delay in the time domain** (load step): " + "; ".join(
                 f"τ = {1e3 * r['tau_s']:g} ms ({r['placement']}), K_η = {r['k_eta']:g}: "
-                f"{r['verdict']}" for r in dly) + (
+                f"{r['verdict']}" + ("" if r.get("status", "normal") == "normal"
+                                     else f" (run {r.get('status_note') or r['status']})")
+                for r in dly) + (
                 "; the delay–gain map's verdict agrees at every point." if all(
                     r["agrees"] for r in dly) else "; the map DISAGREES at some point."))
     if not analysis:
