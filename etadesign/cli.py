@@ -6,7 +6,11 @@ Commands: ``report`` (the design report), ``simulate`` (a network case through e
 A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
 generator the case does not have, an output folder that cannot be written) is reported on
 one line, ``etadesign <command>: error: ...``, with exit code 2, before any model is built;
-a run that fails (the network loses its solution) exits with code 1 and one line.
+a run that fails (the network loses its solution) exits with code 1 and one line.  A run
+that is computed but not a normal operating trajectory (``simulate``: diverged, linearly
+unstable at t = 0, or out of the operating bounds at the end) is written as any other and
+exits with code 0: its files are the record of what happened, and its status is in
+``run.json`` (``status``, ``status_text``, ``run_record``) and ends the printed line.
 """
 
 from __future__ import annotations
@@ -245,6 +249,7 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         _user_error(parser, err, "argument --event/--tf: ")
     out = _prepare_out(parser, args.out, "result.csv, run.json")
 
+    from etadesign.comparison import status_note
     from etadesign.export import column_units, result_columns, write_columns_csv
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.plants import wscc9_plant
@@ -287,6 +292,10 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         "equilibrium_residual": cl.residual,
         "columns": column_units(cols),
         "mu_time_s": t_end, "mu_exact": mu_exact, "mu_measured": mu_meas,
+        # the run's status: a flagged run (diverged, linearly unstable at t = 0, out of the
+        # operating bounds at the end) is written and exits 0, its status said here
+        "status": resp.status, "status_text": resp.status_text(),
+        "run_record": resp.run_record(),
     }
     figure = None
     if args.plot:
@@ -299,7 +308,8 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     measured = f", {mu_meas:.4g} (measured)" if mu_meas is not None else ""
     print(f"{control} on wscc9 ({args.machine}), {len(events)} event(s), {t_end:g} s: "
           f"mu = {mu_exact:.4g} (exact){measured}; {resp.wall_time:.1f} s wall; written "
-          f"{csv_path}" + (f", {figure}" if figure else ""))
+          f"{csv_path}" + (f", {figure}" if figure else "")
+          + ("" if resp.normal else f"; status: {status_note(resp)}"))
     return 0
 
 
@@ -351,7 +361,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="simulate a network case through events", **fmt,
                          description="Simulate a network case through events; writes "
                                      "DIR/result.csv, DIR/run.json (and DIR/result.png with "
-                                     "--plot).")
+                                     "--plot). A run that diverges, is linearly unstable at "
+                                     "t = 0 or ends out of the operating bounds is written "
+                                     "too and exits 0; run.json 'status' says which (and the "
+                                     "printed line ends with it).")
     sim.add_argument("--case", default="wscc9", choices=["wscc9"], help="network case")
     sim.add_argument("--original", action="store_true",
                      help="the all-machine original system (no IBR)")

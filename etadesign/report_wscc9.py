@@ -11,7 +11,7 @@ import numpy as np
 
 from etadesign.comparison import CONTROL_LABELS
 from etadesign.plotting import Panel, plot_time_panels
-from etadesign.report import markdown_table, tick
+from etadesign.report import markdown_table, number_cell, status_cell, tick
 from etadesign.studies import (
     REGFM_I_MAX,
     eta_estimator_sensitivity,
@@ -82,20 +82,32 @@ def _ibr(fn):
 
 
 def study_table(rows: list, title: str, t_mu: float = 5.0) -> list[str]:
-    """Markdown of one study's summaries: mu ratios (both variants), nadir deviation, |i|."""
+    """Markdown of one study's summaries: mu ratios (both variants), nadir deviation, |i|,
+    and the run status.
+
+    An abnormal run (diverged, linearly unstable, out of bounds) shows its status in
+    place of its numbers; no ratio is shown against an abnormal Standard run ("–").
+    """
     t = f"{t_mu:g}s"
     head = ["control", f"μ_2@{t} meas.", f"μ@{t} meas.", f"μ_2@{t} exact", f"μ@{t} exact",
-            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)"]
+            "nadir deviation (Hz)", "RoCoF (Hz/s, signed)", "peak |i| (pu)", "run status"]
     body = []
     for s in rows:
         r = s.ratios
-        peak = "–" if not np.isfinite(s.peak_current_pu) else f"{s.peak_current_pu:.3f}"
-        body.append([_LABELS[s.control], f"{r['mu_meas_h']:.4g}", f"{r['mu_meas']:.4g}",
-                     f"{r['mu_h']:.4g}", f"{r['mu']:.4g}", f"{s.nadir_deviation_hz:+.4f}",
-                     f"{s.rocof_signed_hz_s:+.4f}", peak])
+        body.append([_LABELS[s.control],
+                     *(number_cell(s, r.get(k, float("nan")), ".4g")
+                       for k in ("mu_meas_h", "mu_meas", "mu_h", "mu")),
+                     number_cell(s, s.nadir_deviation_hz, "+.4f"),
+                     number_cell(s, s.rocof_signed_hz_s, "+.4f"),
+                     number_cell(s, s.peak_current_pu, ".3f"), status_cell(s)])
+    std = next((s for s in rows if s.control == "standard"), None)
+    foot = ("" if std is None or std.normal else
+            f" The Standard run is {std.status} ({std.status_note}): no ratio is computed.")
     return [f"### {title}", "", *markdown_table(head, body), "",
             "μ normalised to the Standard control; nadir deviation (lowest CoI frequency "
-            "minus 60 Hz) and RoCoF (100 ms window) negative for a falling frequency."]
+            "minus 60 Hz) and RoCoF (100 ms window) negative for a falling frequency. A run "
+            "that diverged, is linearly unstable at t = 0 or ends out of the operating bounds "
+            "shows its status in place of its numbers." + foot]
 
 
 def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
@@ -134,7 +146,6 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
                 ibr_only=(True, True)).savefig(out / "wscc9_fault_i.png")
     plt.close("all")
     figs += ["wscc9_load_step_P.png", "wscc9_fault_i.png"]
-    rows = paper_comparison([load, fault])
     ev0 = fault.scenario.events[0]
     currents = {c: fault_current_response(r, t_on=ev0.t, t_off=ev0.clear)
                 for c, r in fault.responses.items() if c != "original"}
@@ -142,11 +153,13 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
     tick(overall, "REGFM_A1 m_p sensitivity")
     est = eta_estimator_sensitivity()
     tick(overall, "η estimator sensitivity")
+    rows = paper_comparison([load, fault], est)
     peak = {st: next(s.peak_current_pu for s in res.summaries if s.control == "regfm_a1")
             for st, res in (("load_step", load), ("fault", fault))}
+    known = [v for v in peak.values() if np.isfinite(v)]   # NaN: the run is not normal
     regfm_lim = {"i_max_pu": REGFM_I_MAX, "peak_load_step_pu": peak["load_step"],
                  "peak_fault_pu": peak["fault"],
-                 "active": bool(max(peak.values()) >= REGFM_I_MAX * (1 - 1e-6))}
+                 "active": bool(max(known) >= REGFM_I_MAX * (1 - 1e-6)) if known else None}
     data = {
         "wscc9": {
             "load_step": [s.as_dict() for s in load.summaries],
@@ -165,22 +178,22 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
           *markdown_table(
               ["study", "quantity", "control", "variant", "paper", "toolkit", "ratio", "note"],
               [[r["study"], r["quantity"], _LABELS[r["control"]], r["variant"],
-                f"{r['paper']:g}", f"{r['toolkit']:.4g}", f"{r['ratio']:.3g}", r["note"]]
+                f"{r['paper']:g}", number_cell(r, r["toolkit"], ".4g"),
+                number_cell(r, r["ratio"], ".3g"), r["note"]]
                for r in rows]), "",
           f"REGFM_A1 current limit: {REGFM_I_MAX:g} pu in these studies (peak |i| "
-          f"{peak['load_step']:.3f} pu in the load step, {peak['fault']:.3f} pu in the fault: "
-          + ("inactive" if not regfm_lim["active"] else "ACTIVE")
+          f"{_peak_text(peak['load_step'])} in the load step, {_peak_text(peak['fault'])} in "
+          "the fault: " + {False: "inactive", True: "ACTIVE", None: "not assessed"}[
+              regfm_lim["active"]]
           + "). The plant's default of 2.4 pu saturates it during the fault and lowers its "
           "fault ratios; the published runs state no REGFM_A1 limit.", "",
           *_fault_current_lines(currents), "",
           "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
               f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
-              f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" for s in sens)
+              + (f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" if s["normal"]
+                 else f"{s['status']} ({s['status_note']}), ratio withheld") for s in sens)
           + ".", "",
-          "η-control sensitivity to the controls' CF estimator (load step, 5 s, measured "
-          "μ@5s / Standard with the same estimator): " + "; ".join(
-              f"{s['estimator']}: μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}"
-              for s in est) + ".", ""]
+          *_estimator_lines(est), ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
     from etadesign.study_rx import rx_section  # the R/X study (reuses the base load step)
     data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,
@@ -198,6 +211,32 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
     md, figs = md + md_lim + md_dly, figs + figs_lim + figs_dly
     json.dumps(data)  # fail early if not serialisable
     return data, md, figs, load
+
+
+def _peak_text(v: float) -> str:
+    return f"{v:.3f} pu" if np.isfinite(v) else "withheld (the run is not normal)"
+
+
+_ESTIMATOR_LABELS = {"filter": "derivative filter (1 ms)", "pll": "SRF-PLL"}
+
+
+def _estimator_lines(est: list[dict[str, Any]]) -> list[str]:
+    """The estimator sensitivity: a table with the run status, and what it shows."""
+    body = [[_ESTIMATOR_LABELS.get(r["estimator"], r["estimator"]),
+             *(number_cell(r, r[k], ".3g") for k in ("mu_2_ratio_meas", "mu_ratio_meas",
+                                                      "mu_2_ratio_exact", "mu_ratio_exact")),
+             status_cell(r)] for r in est]
+    bad = [r for r in est if not r["normal"]]
+    text = ("The ratio of an unstable run read at 5 s is not a result: "
+            + "; ".join(f"with the {_ESTIMATOR_LABELS.get(r['estimator'], r['estimator'])} "
+                        f"estimator and the default gains the 9-bus loop is {r['status']} "
+                        f"({r['status_note']}), its ratios are withheld" for r in bad)
+            + "." if bad else "Every run of the estimator sensitivity is normal.")
+    return ["η-control sensitivity to the controls' CF estimator (load step, 5 s, μ@5s / "
+            "Standard with the same estimator):", "",
+            *markdown_table(["estimator", "μ_2 meas. / Std", "μ meas. / Std",
+                             "μ_2 exact / Std", "μ exact / Std", "run status"], body),
+            "", text]
 
 
 def _fault_current_lines(currents: dict[str, dict[str, float]]) -> list[str]:

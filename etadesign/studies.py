@@ -16,7 +16,13 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from etadesign.comparison import ControlSummary, summarise
+from etadesign.comparison import (
+    ControlSummary,
+    normalise_to_standard,
+    run_status,
+    summarise,
+    with_status,
+)
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import wscc9_plant
 from etadesign.scenario import Fault, LoadStep, Scenario
@@ -25,7 +31,8 @@ from etadesign.simulate import simulate
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
            "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
            "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
-           "current_limit_study", "REGFM_I_MAX", "governor_droop_sum"]
+           "current_limit_study", "REGFM_I_MAX", "governor_droop_sum", "estimator_note",
+           "pair_status"]
 
 #: Published mu@5s, normalised to Standard: (study, quantity) -> control -> value.
 PAPER_TABLES: dict[tuple[str, str], dict[str, float]] = {
@@ -81,8 +88,7 @@ def _likely_causes() -> dict[tuple[str, str], str]:
             "not set the fault ratio).",
         ("load_step", "eta"):
             gov + "; loads constant impedance and the controls' CF estimator an ideal 1 ms "
-            "filter (the estimator sensitivity run shows how the eta ratios move with an "
-            "SRF-PLL estimator).",
+            "filter.",
         ("fault", "eta"):
             gov + "; loads constant impedance and the controls' CF estimator an ideal 1 ms "
             "filter.",
@@ -134,7 +140,10 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
     engine; ``"python-control"`` for the reference, which agrees within the solver
     tolerances and is 30-100x slower here).  Returns the
     responses and summaries; ``summary.ratios`` normalise mu to the Standard
-    control (when it ran).
+    control (when it ran; NaN against an abnormal run,
+    :func:`~etadesign.comparison.normalise_to_standard`).  Each summary carries its
+    run's ``status``; an abnormal run's figures are withheld (NaN) and its warning is
+    issued as usual.
     """
     scenario = _scenario(study, t_final)
     it: Any = list(controls)
@@ -152,11 +161,7 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
         resp = simulate(cl, scenario, engine=engine)
         responses[c] = resp
         summaries.append(_summary(c, resp, min(t_mu, scenario.t_final), scenario.events[0].t))
-    ref = next((s for s in summaries if s.control == "standard"), None)
-    if ref is not None:
-        for s in summaries:
-            s.ratios = {k: getattr(s, k) / getattr(ref, k)
-                        for k in ("mu_h", "mu", "mu_meas_h", "mu_meas")}
+    normalise_to_standard(summaries)
     return StudyResult(study, scenario, responses, summaries)
 
 
@@ -206,20 +211,27 @@ def _summary(control: str, resp, t_mu: float, t_event: float) -> ControlSummary:
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
     from etadesign.metrics import frequency_nadir, signed_rocof, value_at
     t = resp.time
-    return ControlSummary(
+    return with_status(ControlSummary(
         control=control, mu_h=value_at(t, y["mu_2"], t_mu), mu=value_at(t, y["mu"], t_mu),
         mu_meas_h=value_at(t, y["mu_meas_2"], t_mu), mu_meas=value_at(t, y["mu_meas"], t_mu),
         nadir_deviation_hz=frequency_nadir(t, y["omega_coi"], t_from=t_event),
         rocof_signed_hz_s=signed_rocof(t, y["omega_coi"]), peak_current_pu=float("nan"),
         max_eta_deviation=float("nan"), rms_eta_deviation=float("nan"), t_mu=t_mu,
-        wall_time_s=resp.wall_time)
+        wall_time_s=resp.wall_time), resp)
 
 
-def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
-    """Rows {study, quantity, control, variant, paper, toolkit, ratio, note}.
+def paper_comparison(results: Sequence[StudyResult],
+                     estimator_rows: Sequence[dict[str, Any]] | None = None
+                     ) -> list[dict[str, Any]]:
+    """Rows {study, quantity, control, variant, paper, toolkit, ratio, note, status, normal}.
 
     One row per published number and mu variant; ``ratio`` = toolkit / paper;
     ``note`` explains the likely cause wherever the ratio lies outside 0.5-2.
+    ``status``: that of the control's run, or of the Standard run the ratio is
+    normalised to when that one is not normal; an abnormal row has ``toolkit`` and
+    ``ratio`` NaN and its note says why.  ``estimator_rows``
+    (:func:`eta_estimator_sensitivity`): the load-step eta notes also say what the
+    estimator sensitivity found (:func:`estimator_note`).
     """
     rows = []
     causes = LIKELY_CAUSES
@@ -232,17 +244,28 @@ def paper_comparison(results: Sequence[StudyResult]) -> list[dict[str, Any]]:
                 if control not in by:
                     continue
                 s = by[control]
+                ref = by.get("standard")
+                bad = s if not s.normal else ref if ref is not None and not ref.normal \
+                    else None
                 for variant in ("measured", "exact"):
                     tk = s.ratios.get(_ATTR[quantity, variant], float("nan"))
                     ratio = tk / p
                     note = ""
-                    if not 0.5 <= ratio <= 2:
+                    if bad is not None:
+                        what = "its run" if bad is s else "the Standard run"
+                        note = (f"not compared: {what} is {bad.status} "
+                                f"({bad.status_note}); the ratio is withheld.")
+                    elif not 0.5 <= ratio <= 2:
                         note = JUMP_CAUSE if (study == "fault" and variant == "exact"
                                               and control == "eta") \
                             else causes.get((study, control), "")
+                        if study == "load_step" and control == "eta" and estimator_rows:
+                            note = f"{note} {estimator_note(estimator_rows)}".strip()
                     rows.append({"study": study, "quantity": quantity, "control": control,
                                  "variant": variant, "paper": p, "toolkit": tk,
-                                 "ratio": ratio, "note": note})
+                                 "ratio": ratio, "note": note,
+                                 "status": "normal" if bad is None else bad.status,
+                                 "normal": bad is None})
     return rows
 
 
@@ -301,6 +324,8 @@ def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
 
     Normalised to a Standard run of the same scenario.  Supports (or refutes)
     the reading that the literal m_p = 0.001 makes REGFM_A1 an infinite bus.
+    Each row carries the status of the pair (:func:`pair_status`); the ratios are NaN
+    when either run is not normal.
     """
     std = wscc9_study("load_step", ("standard",), t_final=t_final,
                       engine=engine).summaries[0]
@@ -310,8 +335,37 @@ def regfm_sensitivity(m_p_values: Sequence[float] = (0.001, 0.01, 0.05), *,
                         configs={"regfm_a1": {"regfm": {"m_p": mp}}}).summaries[0]
         rows.append({"m_p": mp, "inertia_M_s": 20.0 / mp, "damping_D_pu": 1 / mp,
                      "mu_2_ratio_meas": s.mu_meas_h / std.mu_meas_h,
-                     "mu_ratio_meas": s.mu_meas / std.mu_meas})
+                     "mu_ratio_meas": s.mu_meas / std.mu_meas, **pair_status(std, s)})
     return rows
+
+
+def pair_status(std: ControlSummary, other: ControlSummary) -> dict[str, Any]:
+    """Status of a ratio ``other / std`` (two summaries).
+
+    ``status``, ``normal``, ``status_note`` of the first abnormal run (``other``
+    first; the note names the control), ``status_standard`` and ``status_<control>``.
+    The summaries' figures of an abnormal run are NaN already, so is the ratio.
+    """
+    bad = next((x for x in (other, std) if not x.normal), None)
+    label = "Standard" if bad is std else other.control
+    return {"status": "normal" if bad is None else bad.status, "normal": bad is None,
+            "status_note": "" if bad is None else f"{label}: {bad.status_note}",
+            "status_standard": std.status, f"status_{other.control}": other.status}
+
+
+def estimator_note(rows: Sequence[dict[str, Any]]) -> str:
+    """What :func:`eta_estimator_sensitivity` found, for the notes: every abnormal row
+    named with its status (its ratio withheld), every normal one with its ratio."""
+    parts = []
+    for r in rows:
+        if r["normal"]:
+            parts.append(f"with the {r['estimator']} estimator the measured μ_2 ratio is "
+                         f"{r['mu_2_ratio_meas']:.3g}")
+        else:
+            parts.append(f"with the {r['estimator']} estimator the 9-bus loop is "
+                         f"{r['status']} with the default gains ({r['status_note']}) and its "
+                         "ratio is withheld")
+    return ("Estimator sensitivity (load step): " + "; ".join(parts) + ".") if parts else ""
 
 
 def eta_estimator_sensitivity(estimators: Sequence[str] = ("filter", "pll"), *,
@@ -323,6 +377,12 @@ def eta_estimator_sensitivity(estimators: Sequence[str] = ("filter", "pll"), *,
     SRF-PLL-based estimator, :class:`~etadesign.ibr.IBRConfig` ``estimator``), and
     eta's mu is normalised to that Standard run.  The published runs do not state
     their estimator; this shows how much the eta ratios depend on it.
+
+    Each row carries the pair's status (:func:`pair_status`: ``status``, ``normal``,
+    ``status_note``, ``status_standard``, ``status_eta``) and, for a linearly unstable
+    run, ``rightmost_eigenvalue`` [re, im] (1/s) and ``mode_hz``; its ratios are NaN
+    (withheld): the ratio an unstable run gives at 5 s is not a result.  With the
+    default gains the SRF-PLL estimator makes the 9-bus eta loop linearly unstable.
     """
     rows = []
     for est in estimators:
@@ -330,9 +390,18 @@ def eta_estimator_sensitivity(estimators: Sequence[str] = ("filter", "pll"), *,
         res = wscc9_study("load_step", ("standard", "eta"), t_final=t_final, engine=engine,
                           configs={"standard": cfg, "eta": cfg})
         std, eta = res.summaries
-        rows.append({"estimator": est, "mu_2_ratio_meas": eta.mu_meas_h / std.mu_meas_h,
-                     "mu_ratio_meas": eta.mu_meas / std.mu_meas,
-                     "mu_2_ratio_exact": eta.mu_h / std.mu_h, "mu_ratio_exact": eta.mu / std.mu})
+        row = {"estimator": est, "mu_2_ratio_meas": eta.mu_meas_h / std.mu_meas_h,
+               "mu_ratio_meas": eta.mu_meas / std.mu_meas,
+               "mu_2_ratio_exact": eta.mu_h / std.mu_h, "mu_ratio_exact": eta.mu / std.mu,
+               **pair_status(std, eta), "rightmost_eigenvalue": None, "mode_hz": None}
+        bad = next((r for r in (res.responses["eta"], res.responses["standard"])
+                    if getattr(r, "linearly_unstable", False)), None)
+        if bad is not None:
+            lam = complex(bad.rightmost_eigenvalue)
+            row["rightmost_eigenvalue"] = [lam.real, lam.imag]
+            row["mode_hz"] = abs(lam.imag) / (2 * np.pi)
+            row["status_note"] += f", a {row['mode_hz']:.2g} Hz mode"
+        rows.append(row)
     return rows
 
 
@@ -357,7 +426,9 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
     """eta-control through the load step for a range of current limits (back-calculation K_wu).
 
     Returns per limit: the reserve, mu@5s (both variants), the largest |i|, the
-    largest |i_eta| and the time with the limit active; and the responses.
+    largest |i_eta| and the time with the limit active, and the run's ``status``,
+    ``normal``, ``status_note`` (:func:`~etadesign.comparison.run_status`; the figures
+    of an abnormal run are NaN, withheld); and the responses.
     """
     out, responses = [], {}
     it: Any = list(i_max_values)
@@ -372,10 +443,14 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
         s = res.summaries[0]
         active = y["sigma"] < 1 - 1e-9
         dt = np.diff(r.time)
+        st = run_status(r)
+        nan = float("nan")
+        ok = st["normal"]
         out.append({**reserve_of_limit(i_max), "K_wu": K_wu, "mu_2": s.mu_h, "mu": s.mu,
                     "mu_meas_2": s.mu_meas_h, "mu_meas": s.mu_meas,
-                    "max_current_pu": float(np.max(y["i_mag"])),
-                    "max_i_eta_pu": float(np.max(np.hypot(y["i_eta_d"], y["i_eta_q"]))),
-                    "time_limited_s": float(np.sum(dt[active[:-1]]))})
+                    "max_current_pu": float(np.max(y["i_mag"])) if ok else nan,
+                    "max_i_eta_pu": float(np.max(np.hypot(y["i_eta_d"], y["i_eta_q"])))
+                    if ok else nan,
+                    "time_limited_s": float(np.sum(dt[active[:-1]])) if ok else nan, **st})
         responses[i_max] = r
     return {"rows": out, "responses": responses}

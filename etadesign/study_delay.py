@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,7 +77,8 @@ from etadesign.scenario import Scenario
 __all__ = ["DelayedLink", "delayed_links", "simulate_delayed", "oscillation_envelope",
            "envelope_growth_rate", "delay_study", "DELAY_METHODS",
            "INTERPOLATIONS", "network_plant_supported", "time_domain_verdict",
-           "GROWTH_TOL", "PLANTS", "delay_section", "delay_table", "plot_delay_runs"]
+           "GROWTH_TOL", "PLANTS", "delay_section", "delay_table", "plot_delay_runs",
+           "point_label"]
 
 DELAY_METHODS = ("trapezoid", "bdf2")
 INTERPOLATIONS = ("hermite", "linear")
@@ -933,6 +935,18 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         style summary ``mu_meas@5s``, ``wall_time_s``) and ``responses``
         (``(tau, K) -> TimeResponseData``).
 
+        Each row also carries the run's status (``status``, ``normal``,
+        ``status_note``, :func:`etadesign.comparison.run_status`; ``bound_violations``)
+        and ``simulation_warnings``, the messages of the
+        :class:`~etadesign.simulate.SimulationWarning` s the run issued: the study
+        runs unstable points on purpose, so they are recorded, not shown.  The
+        time-domain ``verdict`` is the run status where the run is not normal
+        ("unstable" for a run that diverged, "out of bounds" for one that ended
+        outside the operating bounds) and the growth-rate verdict otherwise; the
+        latter is kept as ``growth_verdict``.  ``agrees``: the map's verdict and the
+        time domain's are the same (an out-of-bounds run counts as unstable);
+        ``mu@5s`` and ``mu_meas@5s`` are None for an abnormal run.
+
     Raises
     ------
     ValueError
@@ -942,10 +956,12 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         supports it).
     """
     from etadesign.analysis.delay_gain import gain_family, rightmost_root, stable_gain_limit
+    from etadesign.comparison import run_status
     from etadesign.design_study import eta_loop_factory
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.metrics import value_at
     from etadesign.scenario import LoadStep
+    from etadesign.simulate import SimulationWarning
 
     if placement not in DELAY_PLACEMENTS:
         raise ValueError(f"delay_study: parameter 'placement' = {placement!r} is not one of "
@@ -981,15 +997,28 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         root = rightmost_root(*fam.at(K), tau)
         k_lim = stable_gain_limit(fam, tau, k_max=k_max, rtol=1e-2) if limits else None
         cl = build_closed_loop(factory(), IBRConfig(control="eta", eta={"K_eta": K}))
-        resp = simulate_delayed(cl, scenario, {placement: tau}, dt=dt, check_stability=False)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            resp = simulate_delayed(cl, scenario, {placement: tau}, dt=dt,
+                                    check_stability=False)
+        flagged = [w for w in caught if issubclass(w.category, SimulationWarning)]
+        for w in caught:              # anything else reaches the user as it came
+            if not issubclass(w.category, SimulationWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         v = time_domain_verdict(resp, t_ev)
+        st = run_status(resp)
+        verdict = v["verdict"] if st["normal"] or resp.diverged else st["status"]
         y = dict(zip(resp.output_labels, resp.outputs, strict=True))
-        t5 = 5.0 if resp.time[-1] >= 5.0 else None
+        t5 = 5.0 if resp.time[-1] >= 5.0 and st["normal"] else None
+        map_stable = bool(root.real < 0)
         row = {"tau_s": tau, "k_eta": K, "placement": placement, "plant": name,
-               "map_rightmost_root": [root.real, root.imag], "map_stable": bool(root.real < 0),
+               "map_rightmost_root": [root.real, root.imag], "map_stable": map_stable,
                "k_eta_limit": None if k_lim is None or not np.isfinite(k_lim) else float(k_lim),
-               **v,
-               "agrees": v["verdict"] == ("stable" if root.real < 0 else "unstable"),
+               **v, "growth_verdict": v["verdict"], "verdict": verdict,
+               "agrees": verdict == "stable" if map_stable else verdict in ("unstable",
+                                                                          "out of bounds"),
+               **st, "bound_violations": list(resp.bound_violations),
+               "simulation_warnings": [str(w.message) for w in flagged],
                "mu@5s": None if t5 is None else value_at(resp.time, y["mu"], t5),
                "mu_meas@5s": None if t5 is None or "mu_meas" not in y
                else value_at(resp.time, y["mu_meas"], t5),
@@ -1006,7 +1035,7 @@ _PLANT_TITLES = {"wscc9": "WSCC 9-bus", "thevenin": "Thevenin plant"}
 
 def _instability_note(row: dict[str, Any], t_event: float) -> str:
     """One sentence on how an unstable run behaved."""
-    what = f"At {_point_label(row)}"
+    what = f"At {point_label(row)}"
     lim = row.get("limiter_active_from_s")
     if row["diverged"]:
         early = lim is not None and lim < t_event
@@ -1019,7 +1048,8 @@ def _instability_note(row: dict[str, Any], t_event: float) -> str:
                if lim is not None else "."))
 
 
-def _point_label(row: dict[str, Any]) -> str:
+def point_label(row: dict[str, Any]) -> str:
+    """``"τ = 50 ms (remote), K_η = 0.2"``: the label of a :func:`delay_study` row."""
     tau_ms = 1e3 * row["tau_s"]
     where = "" if tau_ms == 0 else f" ({row['placement']})"
     return f"τ = {tau_ms:g} ms{where}, K_η = {row['k_eta']:g}"
@@ -1030,9 +1060,10 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
     """IBR-bus frequency (10 ms meter) and IBR current magnitude of each run.
 
     Two panels in the method's layout (:func:`etadesign.report_wscc9.plot_panels`);
-    a run that diverged ends with a cross at its stop time, and the axes
-    are scaled to the runs that did not (the diverging ones leave them within
-    a few tens of ms).
+    a run that diverged ends with a cross at its stop time (at the axis edge when
+    off scale), and the axes are scaled to the runs that did not (the diverging ones
+    leave them within a few tens of ms).  Above each whole-run panel, the runs that
+    leave its final y range and their extremes there.
 
     Parameters
     ----------
@@ -1052,34 +1083,60 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
 
     by_label = {}
     for row in rows:
-        by_label[_point_label(row)] = responses[row["placement"], row["tau_s"], row["k_eta"]]
+        by_label[point_label(row)] = responses[row["placement"], row["tau_s"], row["k_eta"]]
     first = next(iter(by_label.values()))
     bus = first.ibr_bus
     t_ev = 1.0
     fig = plot_panels(by_label, (signal(f"omega_meas_{bus}", 1 / (2 * np.pi)),
-                                 f"$f_{{{bus}}}$ (Hz, 10 ms meter)"),
-                      (signal("i_mag"), "IBR $|\\bar\\imath|$ (pu)"), title,
+                                 f"$f_{{{bus}}}$ (Hz)"),
+                      (signal("i_mag"), "IBR $|\\bar\\imath|$ (pu)"),
+                      f"{title}\nbus-{bus} frequency through the 10 ms CF meter",
                       t_event=t_ev, t_mu=None)
     calm = [r for r in by_label.values() if not getattr(r, "diverged", False)]
     n_cols = len(fig.axes) // 2
-    for k, (name, scale) in enumerate(((f"omega_meas_{bus}", 1 / (2 * np.pi)),
-                                       ("i_mag", 1.0))):
+    for k, (name, scale, unit) in enumerate(((f"omega_meas_{bus}", 1 / (2 * np.pi), "Hz"),
+                                             ("i_mag", 1.0, "pu"))):
         for ax in fig.axes[k * n_cols:(k + 1) * n_cols]:
-            for line, r in zip(ax.get_lines(), by_label.values(), strict=False):
-                if getattr(r, "diverged", False):
-                    y = r.outputs[r.output_labels.index(name)] * scale
-                    ax.plot(r.time[-1], y[-1], "x", color=line.get_color(), ms=8)
             if calm:          # the diverging runs leave the axes within a few tens of ms
                 lim = robust_limits([(r.time, r.outputs[r.output_labels.index(name)] * scale)
                                      for r in calm], [t_ev], t_range=ax.get_xlim())
                 if lim is not None:
                     ax.set_ylim(*lim)
+            # the off-scale marks and note of the first y range no longer hold: redo them
+            for line in list(ax.get_lines()):
+                if line.get_marker() in ("^", "v") and len(line.get_xdata()) == 1:
+                    line.remove()
+            ax.set_title("")
+            lo, hi = ax.get_ylim()
+            t0, t1 = ax.get_xlim()
+            parts = []
+            for line, (label, r) in zip(list(ax.get_lines()), by_label.items(), strict=False):
+                y = r.outputs[r.output_labels.index(name)] * scale
+                diverged = getattr(r, "diverged", False)
+                if diverged:
+                    ax.plot(r.time[-1], np.clip(y[-1], lo, hi), "x", color=line.get_color(),
+                            ms=8, clip_on=False, zorder=5)
+                sel = (r.time >= t0) & (r.time <= t1) & np.isfinite(y)
+                if not sel.any() or (y[sel].min() >= lo and y[sel].max() <= hi):
+                    continue
+                y_lo, y_hi = float(y[sel].min()), float(y[sel].max())
+                ext = (f"{y_lo:.4g} to {y_hi:.4g}" if y_lo < lo and y_hi > hi else
+                       f"min {y_lo:.4g}" if y_lo < lo else f"max {y_hi:.4g}")
+                parts.append(f"{label}: {ext} {unit}"
+                             + (f" (diverges, × at {r.time[-1]:.3g} s)" if diverged else ""))
+            if parts and ax in fig.axes[(k + 1) * n_cols - 1:(k + 1) * n_cols]:
+                ax.set_title("off scale: " + "; ".join(parts), fontsize=6.5, loc="left",
+                             wrap=True)
     return fig
 
 
 def delay_table(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """Markdown table of :func:`delay_study` rows (one line per point), as a list of lines."""
-    from etadesign.report import markdown_table
+    """Markdown table of :func:`delay_study` rows (one line per point), as a list of lines.
+
+    The time-domain column is the run status where the run is not normal, the
+    growth-rate verdict otherwise (:func:`delay_study`); the run status is shown.
+    """
+    from etadesign.report import markdown_table, status_cell
 
     body = []
     for r in rows:
@@ -1091,10 +1148,10 @@ def delay_table(rows: Sequence[dict[str, Any]]) -> list[str]:
         body.append([r["placement"], f"{1e3 * r['tau_s']:g}", f"{r['k_eta']:g}",
                      f"{re_:+.4g} {im_:+.4g}j", "stable" if r["map_stable"] else "unstable",
                      k_lim, r["verdict"], "–" if not np.isfinite(g) else f"{g:+.4g}", stop,
-                     "yes" if r["agrees"] else "NO"])
+                     status_cell(r), "yes" if r["agrees"] else "NO"])
     return markdown_table(["placement", "τ (ms)", "K_η", "map: rightmost root (1/s)", "map",
                            "K*(τ)", "time domain", "growth rate (1/s)", "diverged at (s)",
-                           "agrees"], body)
+                           "run status", "map and time domain agree"], body)
 
 
 def delay_section(out: Path | str, *, plant: str | Callable[..., Any] = "wscc9",
@@ -1162,6 +1219,19 @@ def delay_section(out: Path | str, *, plant: str | Callable[..., Any] = "wscc9",
     plt.close(fig)
     agree = all(r["agrees"] for r in rows)
     notes = [_instability_note(r, t_event=1.0) for r in rows if r["verdict"] == "unstable"]
+    notes += [f"At {point_label(r)} the run ends out of the operating bounds "
+              f"({r['status_note']}) although the envelope of |i| "
+              + ("decays" if r["growth_verdict"] == "stable" else
+                 "neither grows nor decays" if r["growth_verdict"] == "marginal" else
+                 "has no fitted growth rate")
+              + f" (growth rate {r['growth_rate_1_s']:+.3g} 1/s): the status sets the verdict."
+              for r in rows
+              if r["verdict"] == "out of bounds" and r["growth_verdict"] != "unstable"]
+    n_warn = sum(len(r["simulation_warnings"]) for r in rows)
+    if n_warn:
+        notes.append(f"The runs issued {n_warn} simulation warning(s) (recorded in the rows of "
+                     "report.json, not shown while the study ran): the unstable points are run "
+                     "on purpose.")
     md += [f"The load step with the remote bus voltage delayed by an exact τ (history buffer, "
            f"trapezoidal rule, {dt * 1e3:g} ms steps, {t_final:g} s), beside the delay–gain "
            "map's verdict (the rightmost root of the linearised delayed model). *remote*: "
@@ -1172,7 +1242,9 @@ def delay_section(out: Path | str, *, plant: str | Callable[..., Any] = "wscc9",
            "reported with its growth over the linear phase.", "",
            *delay_table(rows), "",
            ("The time domain agrees with the map at every point." if agree else
-            "The time domain and the map DISAGREE at some point (see the table).")
+            "The time domain and the map DISAGREE at " + "; ".join(
+                f"{point_label(r)} (map {'stable' if r['map_stable'] else 'unstable'}, "
+                f"time domain {r['verdict']})" for r in rows if not r["agrees"]) + ".")
            + "".join(" " + n for n in notes), ""]
     md += [f"![{n}]({n})" for n in figs] + [""]
     data = {"plant": name, "supported": True, "t_final_s": float(t_final), "dt_s": dt,

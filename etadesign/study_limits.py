@@ -87,19 +87,22 @@ def plot_limits(responses: dict[float, Any], out: Path, *, prefix: str = "wscc9_
 def limits_table(rows: list[dict[str, Any]], t_mu: float = 5.0) -> list[str]:
     """Markdown table of :func:`etadesign.studies.current_limit_study` rows, one per limit.
 
-    ``t_mu``: the time mu was read at (s), for the headers.
+    ``t_mu``: the time mu was read at (s), for the headers.  A run that is not normal
+    shows its status in place of its numbers (run status column).
     """
-    from etadesign.report import markdown_table
+    from etadesign.report import markdown_table, number_cell, status_cell
 
     t = f"{t_mu:g}"
     head = ["i_max (pu)", "reserve 1 − P0/i_max", "reserve 1 − P0/(v0 i_max)", f"μ@{t}s meas.",
             f"μ@{t}s exact", f"μ_2@{t}s meas.", "max |i| (pu)", "max |i| − i_max (pu)",
-            "max |i_η| (pu)", "limit active (s)"]
+            "max |i_η| (pu)", "limit active (s)", "run status"]
     body = [[f"{r['i_max_pu']:g}", f"{100 * r['reserve_paper']:.1f} %",
-             f"{100 * r['reserve_at_v0']:.1f} %", f"{r['mu_meas']:.4g}", f"{r['mu']:.4g}",
-             f"{r['mu_meas_2']:.4g}", f"{r['max_current_pu']:.4f}",
-             f"{r['max_current_pu'] - r['i_max_pu']:+.2e}", f"{r['max_i_eta_pu']:.4f}",
-             f"{r['time_limited_s']:.3f}"] for r in rows]
+             f"{100 * r['reserve_at_v0']:.1f} %", number_cell(r, r["mu_meas"], ".4g"),
+             number_cell(r, r["mu"], ".4g"), number_cell(r, r["mu_meas_2"], ".4g"),
+             number_cell(r, r["max_current_pu"], ".4f"),
+             number_cell(r, r["max_current_pu"] - r["i_max_pu"], "+.2e"),
+             number_cell(r, r["max_i_eta_pu"], ".4f"),
+             number_cell(r, r["time_limited_s"], ".3f"), status_cell(r)] for r in rows]
     return markdown_table(head, body)
 
 
@@ -157,9 +160,10 @@ def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",
                                 progress=progress, engine=engine)
     rows = study["rows"]
     figs = plot_limits(study["responses"], out)
-    excess = max(r["max_current_pu"] - r["i_max_pu"] for r in rows)
-    worst = max(rows, key=lambda r: r["max_current_pu"] - r["i_max_pu"])
-    never = [r["i_max_pu"] for r in rows if r["time_limited_s"] == 0.0]
+    ok = [r for r in rows if r.get("normal", True)]     # the bound is read on normal runs
+    bad = [r for r in rows if not r.get("normal", True)]
+    excess = max((r["max_current_pu"] - r["i_max_pu"] for r in ok), default=float("nan"))
+    never = [r["i_max_pu"] for r in ok if r["time_limited_s"] == 0.0]
     data = {"K_wu": K_wu, "t_final_s": float(t_final), "engine": engine, "rows": rows,
             "max_excess_pu": float(excess),
             "bound": "|i| <= i_max: the inner loop (T_d = T_q) averages the limited reference"}
@@ -169,12 +173,22 @@ def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",
           f"{t_final:g} s runs ({engine} engine). Reserve: the method's reading 1 − P0/i_max "
           f"(it reports {paper}) and the apparent-power reading at the operating voltage "
           "1 − P0/(v0 i_max), P0 = 1.63 pu, v0 = 1.025 pu.", "",
-          *limits_table(rows, min(5.0, float(t_final))), "",
-          f"Bound: with equal inner-loop time constants the current is an average of limited "
-          f"references, so |i| ≤ i_max exactly; the largest excess over all runs is "
-          f"{excess:+.2e} pu (i_max = {worst['i_max_pu']:g} pu), the integration error. "
-          f"No wind-up: |i_η| stays at most {max(r['max_i_eta_pu'] for r in rows):.3f} pu."
-          + (f" The limit is never reached for i_max = {', '.join(f'{v:g}' for v in never)} pu."
-             if never else ""), ""]
+          *limits_table(rows, min(5.0, float(t_final))), ""]
+    if ok:
+        worst = max(ok, key=lambda r: r["max_current_pu"] - r["i_max_pu"])
+        md += [f"Bound: with equal inner-loop time constants the current is an average of "
+               f"limited references, so |i| ≤ i_max exactly; the largest excess over "
+               f"{'all' if not bad else 'the normal'} runs is {excess:+.2e} pu (i_max = "
+               f"{worst['i_max_pu']:g} pu), the integration error. No wind-up: |i_η| stays at "
+               f"most {max(r['max_i_eta_pu'] for r in ok):.3f} pu."
+               + (f" The limit is never reached for i_max = "
+                  f"{', '.join(f'{v:g}' for v in never)} pu." if never else "")
+               + ("" if not bad else " Not normal, so not read: " + "; ".join(
+                   f"i_max = {r['i_max_pu']:g} pu ({r['status_note']})" for r in bad) + "."),
+               ""]
+    else:
+        md += ["No run of the study is normal: " + "; ".join(
+            f"i_max = {r['i_max_pu']:g} pu ({r['status_note']})" for r in bad)
+            + "; the bound is not read.", ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
     return data, md, figs

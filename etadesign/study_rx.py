@@ -118,7 +118,10 @@ class RXStudyResult:
         ``mu_meas_2``, ``mu_meas``), the same normalised to the Standard control of the same
         ratio (``*_ratio``, NaN without a Standard run), ``nadir_hz`` (CoI), and the largest
         deviations from the pre-step values of the bus-2 voltage magnitude ``max_dv_2_pu`` and
-        of its 10 ms-meter frequency ``max_df_2_hz``, from :data:`SETTLE_S` after the step.
+        of its 10 ms-meter frequency ``max_df_2_hz``, from :data:`SETTLE_S` after the step;
+        ``status``, ``normal``, ``status_note`` of the run
+        (:func:`etadesign.comparison.run_status`): an abnormal run's figures are NaN
+        (withheld), and so are the ratios against an abnormal Standard run.
     power_flow : dict
         Ratio key (``"base"``, ``"2"``, ...) -> :func:`power_flow_summary`.
     t_mu : float
@@ -235,10 +238,13 @@ def rx_study(ratios: Sequence[float | str] = RX_RATIOS,
             row: dict[str, Any] = {"x_over_r": ratio, "control": c}
             row.update({k: float(getattr(s, a)) for k, a in _FIELDS.items()})
             row.update({f"{k}_ratio": (float(getattr(s, a) / getattr(ref, a))
-                                       if ref is not None else float("nan"))
+                                       if ref is not None and ref.normal and s.normal
+                                       else float("nan"))
                         for k, a in _FIELDS.items()})
             row["nadir_hz"] = float(s.nadir_hz)
-            row["max_dv_2_pu"], row["max_df_2_hz"] = _deviations(res.responses[c], t_event)
+            row["max_dv_2_pu"], row["max_df_2_hz"] = _deviations(res.responses[c], t_event) \
+                if s.normal else (math.nan, math.nan)
+            row.update(status=s.status, normal=s.normal, status_note=s.status_note)
             rows.append(row)
     return RXStudyResult(checked, results, rows, pf, min(t_mu, t_final))
 
@@ -307,27 +313,37 @@ def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
 
 
 def _finding(study: RXStudyResult, controls: Sequence[str]) -> str:
+    from etadesign.report import number_cell
+
     first, last = study.ratios[0], study.ratios[-1]
     parts = []
     for c in controls:
         a, b = study.row(first, c), study.row(last, c)
+        if not (a["normal"] and b["normal"]):
+            bad = "; ".join(f"{rx_label(r['x_over_r'])} {r['status_note']}"
+                            for r in (a, b) if not r["normal"])
+            parts.append(f"{_label(c)} not compared ({bad})")
+            continue
         change = (b["mu_meas_2"] / a["mu_meas_2"] - 1) * 100
         parts.append(f"{_label(c)} μ_2 {a['mu_meas_2']:.4g} → {b['mu_meas_2']:.4g} "
                      f"({change:+.1f} %)")
     text = (f"From {rx_label(first)} to {rx_label(last)} (measured μ_2@{study.t_mu:g}s): "
             + "; ".join(parts) + ".")
     if "eta" in controls and "standard" in controls:
-        ratios = ", ".join(f"{study.row(r, 'eta')['mu_meas_2_ratio']:.3g} ({rx_label(r)})"
-                           for r in study.ratios)
+        ratios = ", ".join(
+            f"{number_cell(study.row(r, 'eta'), study.row(r, 'eta')['mu_meas_2_ratio'], '.3g')}"
+            f" ({rx_label(r)})" for r in study.ratios)
         text += f" η-control / Standard, measured μ_2: {ratios}."
     if "eta" in controls:
-        dv = ", ".join(f"{study.row(r, 'eta')['max_dv_2_pu'] * 1e3:.3g}" for r in study.ratios)
-        df = ", ".join(f"{study.row(r, 'eta')['max_df_2_hz'] * 1e3:.3g}" for r in study.ratios)
+        etas = [study.row(r, "eta") for r in study.ratios]
+        dv = ", ".join(number_cell(e, e["max_dv_2_pu"] * 1e3, ".3g") for e in etas)
+        df = ", ".join(number_cell(e, e["max_df_2_hz"] * 1e3, ".3g") for e in etas)
         text += (f" Under η-control the largest bus-2 voltage deviation after the step "
                  f"(from {SETTLE_S * 1e3:g} ms on) is {dv} mpu and the largest bus-2 frequency "
                  f"deviation {df} mHz for " + ", ".join(rx_label(r) for r in study.ratios)
                  + ".")
         a, b = study.row(first, "eta"), study.row(last, "eta")
+    if "eta" in controls and a["normal"] and b["normal"]:
         v_better = b["max_dv_2_pu"] < a["max_dv_2_pu"]
         f_same = abs(b["max_df_2_hz"] / a["max_df_2_hz"] - 1) < 0.5
         text += (" The method reports an almost unchanged frequency and a better voltage "
@@ -392,18 +408,19 @@ def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
     data = {"ratios": [_key(r) for r in study.ratios], "t_final_s": t_final,
             "t_mu_s": study.t_mu, "transformers": "unchanged (pure reactances)",
             "charging": "unchanged", "rows": rows, "power_flow": study.power_flow}
-    from etadesign.report import markdown_table
+    from etadesign.report import markdown_table, number_cell, status_cell
 
     md = ["### R/X of the lines (load step; |R + jX| and charging kept, transformers "
           "unchanged)", "",
           *markdown_table(
               ["X/R", "control", "μ_2 meas.", "μ meas.", "μ_2 exact", "μ exact",
                "μ_2 meas. / Std", "μ meas. / Std", "μ_2 exact / Std", "μ exact / Std",
-               "nadir deviation (Hz)"],
-              [[rx_label(r["x_over_r"]), _label(r["control"]), f"{r['mu_meas_2']:.4g}",
-                f"{r['mu_meas']:.4g}", f"{r['mu_2']:.4g}", f"{r['mu']:.4g}",
-                f"{r['mu_meas_2_ratio']:.4g}", f"{r['mu_meas_ratio']:.4g}",
-                f"{r['mu_2_ratio']:.4g}", f"{r['mu_ratio']:.4g}", f"{r['nadir_hz']:+.4f}"]
+               "nadir deviation (Hz)", "run status"],
+              [[rx_label(r["x_over_r"]), _label(r["control"]),
+                *(number_cell(r, r[k], ".4g") for k in (
+                    "mu_meas_2", "mu_meas", "mu_2", "mu", "mu_meas_2_ratio", "mu_meas_ratio",
+                    "mu_2_ratio", "mu_ratio")),
+                number_cell(r, r["nadir_hz"], "+.4f"), status_cell(r)]
                for r in study.rows])]
     case = wscc9()
     base_rx = [br.x / br.r for br in case.branches if not is_transformer(case, br)]

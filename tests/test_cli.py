@@ -6,7 +6,7 @@ import jsonschema
 import pytest
 
 from etadesign.cli import main
-from etadesign.report import TABLE_COLUMNS, schema_path
+from etadesign.report import STATUS_COLUMNS, TABLE_COLUMNS, schema_path
 
 
 def test_report_writes_figures_tables_and_valid_json(tmp_path, capsys):
@@ -47,8 +47,20 @@ def test_schema_rejects_a_broken_report(tmp_path):
             "scenario": {"name": "s", "events": [], "t_final_s": 1.0},
             "synchronisation_frame": "voltage", "mu_time_s": 1.0,
             "mu_variants": {"exact": "", "measured": ""}, "figures": [],
-            "comparison": [{k: 0.0 for k in TABLE_COLUMNS if k != "control"} | {"control": "eta"}]}
+            "comparison": [{k: 0.0 for k in TABLE_COLUMNS
+                            if k not in ("control", *STATUS_COLUMNS)}
+                           | {"control": "eta", "status": "normal", "normal": True,
+                              "status_note": ""}]}
     jsonschema.validate(good, schema)
+    for key, value in (("status", "fine"), ("normal", "yes")):   # the status is checked
+        wrong = json.loads(json.dumps(good))
+        wrong["comparison"][0][key] = value
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(wrong, schema)
+    withheld = json.loads(json.dumps(good))                     # withheld numbers are null
+    withheld["comparison"][0] |= {"mu_h": None, "status": "diverged", "normal": False,
+                                  "status_note": "diverged at 1.02 s"}
+    jsonschema.validate(withheld, schema)
     bad = json.loads(json.dumps(good))
     bad["comparison"][0]["mu_h"] = -1.0
     with pytest.raises(jsonschema.ValidationError):

@@ -130,3 +130,51 @@ def test_machine_rotor_frame_currents(machine):
         s = abs(complex(y[f"P_{g}"], y[f"Q_{g}"]))
         v = abs(complex(y[f"v_{bus}_d"], y[f"v_{bus}_q"]))
         assert np.hypot(y[f"i_d_{g}"], y[f"i_q_{g}"]) == pytest.approx(s / v, rel=1e-10)
+
+
+def test_a_flagged_run_is_written_with_its_status(tmp_path, capsys, monkeypatch):
+    """A computed run that is not normal: the files are written, run.json carries its status
+    and the whole run record, the printed line ends with the status, the exit code is 0."""
+    import etadesign.simulate as sim
+
+    real = sim.simulate
+
+    def diverging(*args, **kwargs):        # the record a diverged run comes back with
+        r = real(*args, **kwargs)
+        r.diverged, r.t_stop, r.stop_reason = True, float(r.time[-1]), "state bound"
+        return r
+
+    monkeypatch.setattr(sim, "simulate", diverging)
+    assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
+                 "--no-governors", "--tf", "0.3", "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["status"] == "diverged" and meta["run_record"]["normal"] is False
+    assert meta["run_record"]["t_stop_s"] == pytest.approx(0.3)
+    assert set(meta["run_record"]) >= {"status", "normal", "diverged", "linearly_unstable",
+                                       "rightmost_eigenvalue", "out_of_bounds",
+                                       "bound_violations", "t_stop_s", "stop_reason"}
+    assert meta["status_text"].startswith("diverged at t = 0.3 s")
+    assert (tmp_path / "result.csv").stat().st_size > 0
+    assert capsys.readouterr().out.rstrip().endswith("; status: diverged at 0.3 s")
+
+
+def test_a_normal_run_says_normal_in_run_json(tmp_path, capsys):
+    assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
+                 "--no-governors", "--tf", "0.3", "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["status"] == "normal" and meta["run_record"]["normal"] is True
+    assert meta["run_record"]["rightmost_eigenvalue"][0] <= 1e-6     # the record's own check
+    assert "status:" not in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_a_run_out_of_the_frequency_band_exits_0_with_its_status(tmp_path, capsys):
+    """No governor, no AGC, no exciter, 2.5 pu more load: the frequency ends about 4.6 Hz
+    low, outside the 3 Hz band (about 20 s)."""
+    assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
+                 "--no-governors", "--no-agc", "--no-exciters", "--event",
+                 "load:bus=5,dp=2.5,t=0.1", "--tf", "3", "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["status"] == "out of bounds"
+    assert all("outside 60 +- 3 Hz" in v for v in meta["run_record"]["bound_violations"])
+    assert "; status: out of bounds: f_1 = " in capsys.readouterr().out

@@ -95,7 +95,7 @@ def test_report_tables_of_every_section_render(tmp_path):
                                                                  analysis=True)))])
     tables = _md_tables(text)
     assert len(tables) == _pipe_tables_in_source(text) == 3
-    assert [h for h, _ in tables] == [11, 10, 10]
+    assert [h for h, _ in tables] == [12, 11, 11]     # each with its run status column
     for head, rows in tables:
         assert rows and all(n == head for n in rows)
     assert _html_tables(_html(text, tmp_path)) == tables

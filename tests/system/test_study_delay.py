@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import warnings
 
 import control as ct
 import numpy as np
@@ -190,11 +191,23 @@ def test_growth_rate_of_a_known_envelope():
 
 # --------------------------------------------------------------------------- verdicts
 @pytest.fixture(scope="module")
-def thevenin_verdicts():
-    remote = delay_study(((0.0, 1.0), (0.05, 0.2)), placement="remote", t_final=8.0,
-                         limits=False)
-    aligned = delay_study(((0.05, 0.2),), placement="aligned", t_final=8.0, limits=False)
-    return remote["rows"] + aligned["rows"]
+def thevenin_delay():
+    """The method's points on the Thevenin plant, 8 s; the warnings that reach the caller."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        remote = delay_study(((0.0, 1.0), (0.05, 0.2)), placement="remote", t_final=8.0,
+                             limits=False)
+        aligned = delay_study(((0.05, 0.2),), placement="aligned", t_final=8.0,
+                              limits=False)
+    responses = {("remote", *k): r for k, r in remote["responses"].items()}
+    responses |= {("aligned", *k): r for k, r in aligned["responses"].items()}
+    return {"rows": remote["rows"] + aligned["rows"], "responses": responses,
+            "caught": list(caught)}
+
+
+@pytest.fixture(scope="module")
+def thevenin_verdicts(thevenin_delay):
+    return thevenin_delay["rows"]
 
 
 def test_time_domain_agrees_with_the_delay_gain_map(thevenin_verdicts):
@@ -220,6 +233,61 @@ def test_time_domain_agrees_with_the_delay_gain_map(thevenin_verdicts):
     # the remote placement at 50 ms diverges, and is reported rather than raised
     assert by["remote", 0.05]["diverged"] and np.isfinite(by["remote", 0.05]["t_stop_s"])
     assert by["remote", 0.05]["stop_reason"]
+
+
+def test_unstable_points_are_recorded_not_shown(thevenin_delay):
+    """The study runs unstable points on purpose: their SimulationWarnings are captured
+    into the rows, none reaches the caller; each row carries the run's status, the
+    time-domain verdict follows it and no mu is given for an abnormal run."""
+    from etadesign.simulate import SimulationWarning
+
+    assert not [w for w in thevenin_delay["caught"]
+                if issubclass(w.category, SimulationWarning)]
+    by = {(r["placement"], r["tau_s"]): r for r in thevenin_delay["rows"]}
+    ok, bad = by["remote", 0.0], by["remote", 0.05]
+    assert ok["status"] == "normal" and ok["normal"] and not ok["simulation_warnings"]
+    assert ok["mu@5s"] > 0
+    assert bad["status"] == "diverged" and not bad["normal"]
+    assert bad["status_note"] == f"diverged at {bad['t_stop_s']:.3g} s"
+    assert bad["verdict"] == "unstable" and bad["mu@5s"] is None and bad["mu_meas@5s"] is None
+    assert any("diverged" in m for m in bad["simulation_warnings"])
+    for r in thevenin_delay["rows"]:
+        assert r["agrees"] == (r["verdict"] == ("stable" if r["map_stable"] else "unstable")
+                               or (not r["map_stable"] and r["verdict"] == "out of bounds"))
+        assert (r["verdict"] == r["growth_verdict"]) or not r["normal"]
+
+
+def test_delay_figure_off_scale_note_matches_its_final_y_range(thevenin_delay):
+    """The note above each whole-run panel names exactly the runs that leave the panel's
+    final y range, with their extremes there, and the y label of the frequency is short."""
+    import matplotlib.pyplot as plt
+
+    from etadesign.study_delay import plot_delay_runs, point_label
+
+    rows, responses = thevenin_delay["rows"], thevenin_delay["responses"]
+    fig = plot_delay_runs(rows, responses, "Thevenin plant")
+    n_cols = len(fig.axes) // 2
+    bus = responses["remote", 0.0, 1.0].ibr_bus
+    assert fig.axes[0].get_ylabel() == f"$f_{{{bus}}}$ (Hz)"
+    for k, (name, scale) in enumerate(((f"omega_meas_{bus}", 1 / (2 * np.pi)),
+                                       ("i_mag", 1.0))):
+        ax = fig.axes[(k + 1) * n_cols - 1]
+        lo, hi = ax.get_ylim()
+        t0, t1 = ax.get_xlim()
+        note = ax.get_title(loc="left")
+        for row in rows:
+            r = responses[row["placement"], row["tau_s"], row["k_eta"]]
+            y = r.outputs[r.output_labels.index(name)] * scale
+            sel = (r.time >= t0) & (r.time <= t1)
+            off = y[sel].min() < lo or y[sel].max() > hi
+            label = point_label(row)
+            assert (label + ":" in note) == off, (label, note, lo, hi)
+            if y[sel].max() > hi:
+                assert f"{y[sel].max():.4g}" in note
+            if y[sel].min() < lo:
+                assert f"{y[sel].min():.4g}" in note
+        assert "(diverges, × at " in note          # the diverging run leaves every panel
+    plt.close(fig)
 
 
 # --------------------------------------------------------------------------- 9-bus

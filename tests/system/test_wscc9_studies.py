@@ -80,13 +80,23 @@ def test_current_limit_holds_and_eta_integrator_does_not_wind_up():
 
 
 def test_eta_estimator_sensitivity(load_step):
-    """The filter row is the base study; a slower (SRF-PLL) estimator tracks eta less
-    exactly, so eta's measured mu at its own bus rises against Standard's."""
+    """The filter row is the base study.  With the SRF-PLL estimator and the default gains
+    the 9-bus eta loop is linearly unstable at its equilibrium (rightmost eigenvalue
+    +0.0697 +- 4.812j 1/s, a 0.77 Hz mode; the eigenvalue of the loop's Jacobian, to 1e-3):
+    the row says so and withholds its ratios."""
     from etadesign.studies import eta_estimator_sensitivity
 
     rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
     base = {x.control: x for x in load_step.summaries}["eta"].ratios
-    assert rows["filter"]["mu_2_ratio_meas"] == pytest.approx(base["mu_meas_h"], rel=1e-6)
-    assert rows["filter"]["mu_ratio_meas"] == pytest.approx(base["mu_meas"], rel=1e-6)
-    assert rows["pll"]["mu_2_ratio_meas"] > 2 * rows["filter"]["mu_2_ratio_meas"]
-    assert all(0 < r[k] < 1 for r in rows.values() for k in r if k != "estimator")
+    f, p = rows["filter"], rows["pll"]
+    assert f["normal"] and f["status"] == "normal" and f["rightmost_eigenvalue"] is None
+    assert f["mu_2_ratio_meas"] == pytest.approx(base["mu_meas_h"], rel=1e-6)
+    assert f["mu_ratio_meas"] == pytest.approx(base["mu_meas"], rel=1e-6)
+    assert all(0 < f[k] < 1 for k in f if k.startswith("mu_"))
+    assert not p["normal"] and p["status"] == "linearly unstable"
+    assert (p["status_standard"], p["status_eta"]) == ("normal", "linearly unstable")
+    re_, im_ = p["rightmost_eigenvalue"]
+    assert re_ == pytest.approx(0.0697, abs=1e-3) and abs(im_) == pytest.approx(4.812, abs=1e-3)
+    assert p["mode_hz"] == pytest.approx(0.766, abs=1e-3)
+    assert all(np.isnan(p[k]) for k in p if k.startswith("mu_"))          # withheld
+    assert "unstable: +0.0697±4.812j 1/s" in p["status_note"]
