@@ -161,6 +161,32 @@ def eta_control():
     reduces to :math:`-Y_{hk}\bar v_k(\bar\eta_k - \jmath\omega_o)`, the remote
     CF deviation times the branch admittance.
 
+    A delay on the remote measurement v_k alone breaks the cancellation
+    :math:`Y v_h \eta^{ref} - \jmath\omega_o\bar\imath_{hk} = \jmath\omega_o Y v_k` only
+    for the known admittance with a fresh measured :math:`\bar\imath_{hk}`: with the
+    estimated admittance (built from the same delayed v_k), or with
+    :math:`\bar\imath_{hk}` computed from the two voltages, the law stays
+    :math:`-\hat Y\bar v_k(\eta_k - \jmath\omega_o)` of the delayed voltage, to first
+    order the law with every input delayed together.
+
+    Remote variant (``target=1``): with the same branch current the law reduces to
+    :math:`Y\bar v_h(\eta_h - \jmath\omega_o) = Y\,d\bar v_h/dt`, so
+    :math:`\bar\imath_\eta = +K_\eta Y\,s T_{wo}/(1 + sT_{wo})\,\Delta\bar v_h`: positive
+    feedback on a current-source IBR through the grid's driving-point impedance
+    :math:`Z_{hh} = Z_t + Z_k` at h.  Its static loop gain :math:`K_\eta Y Z_{hh}` must stay
+    below one:
+
+    .. math::
+
+        K_\eta < \frac{1}{\Re(Y Z_{hh})} = \frac{X_t}{X_t + X_k}
+
+    (:math:`X_t` the transformer reactance, :math:`X_k` the grid's Thevenin reactance seen
+    from bus k; 0.335 on the Thevenin plant, 0.2545 on the 9-bus network).  The bound is
+    necessary, not sufficient: a resistive :math:`Z_k` lowers it through the current-loop
+    and CF-filter lags, and on a grid of finite inertia the same law is a negative
+    synchronising coefficient (unstable for every :math:`K_\eta > 0`).  See
+    :mod:`etadesign.analysis.remote_eta`; ``build_closed_loop`` warns above the bound.
+
     ::
 
         v_h, v_k, i_hk, eta_k --> [ L ] --> [ sT_wo/(1+sT_wo) ] --> [ K_eta ] --(+)--+

@@ -360,13 +360,31 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
             # the known admittance is the plant's transformer h-k unless overridden
             y_t = 1 / complex(plant.values["R_t"], plant.values["X_t"])
             eta = eta_control(name="eta", **cfg.eta_options, **{"Y": y_t, **cfg.eta})
-            if eta.spec.inputs.count("rho_k") != 1:
-                raise ValueError("build_closed_loop: the Thevenin assembly takes the "
-                                 "single-branch local eta-control (n_branches=1, target=0)")
+            cf_in = {n for n in eta.spec.inputs if n.startswith(("rho_", "omega_"))}
+            # local variant (target=0) measures eta_k; remote (1) holds eta_k, measures eta_h
+            remote = cf_in == {"rho_h", "omega_h"}
+            if "v_k_d" not in eta.spec.inputs or not (remote or cf_in == {"rho_k", "omega_k"}):
+                raise ValueError("build_closed_loop: the assembly takes the single-branch "
+                                 "eta-control (n_branches=1, target=0 local or 1 remote)")
+            if remote:  # i_eta = +K_eta Y dv_h: positive feedback through the network
+                import warnings
+
+                from etadesign.analysis.remote_eta import (
+                    RemoteEtaGainWarning,
+                    remote_eta_gain_bound,
+                )
+                k_eta, bound = float(eta.values["K_eta"]), remote_eta_gain_bound(
+                    plant, eta.values["Y"])
+                if k_eta >= bound:
+                    warnings.warn(RemoteEtaGainWarning(
+                        f"build_closed_loop: remote eta-control parameter 'K_eta' = {k_eta:g} "
+                        f"is at or above this plant's bound 1/Re(Y Z_hh) = {bound:.4g} "
+                        "(X_t/(X_t + X_k) for a reactive path): the closed loop is unstable"),
+                        stacklevel=2)
             est_k = _estimator(cfg.estimator, "est_k", cfg.estimator_params)
             rot = rotation(name="rot_eta", direction="to_frame")
             add = complex_sum(name="iref_sum", n_terms=2)
-            systems += [eta, est_k, rot, add]
+            systems += [eta, rot, add] if remote else [eta, est_k, rot, add]
             vk = ("plant.v_k_d", "plant.v_k_q")
             if cfg.delay > 0:
                 dly = pade_delay(tau=cfg.delay, order=cfg.delay_order, n_signals=2,
@@ -375,8 +393,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
                 link("delay.v_d", "plant.v_k_d")
                 link("delay.v_q", "plant.v_k_q")
                 vk = ("delay.v_d_del", "delay.v_q_del")
-            link("est_k.v_d", vk[0])
-            link("est_k.v_q", vk[1])
+            if not remote:
+                link("est_k.v_d", vk[0])
+                link("est_k.v_q", vk[1])
             link("eta.v_k_d", vk[0])
             link("eta.v_k_q", vk[1])
             for a in ("d", "q"):
@@ -388,8 +407,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
                 link(f"limiter.i_ref_{a}", f"iref_sum.y_{a}")
                 if cfg.backcalc == "eta":
                     link(f"limiter.i_eta_{a}", f"eta.i_eta_{a}")
-            link("eta.rho_k", "est_k.rho")
-            link("eta.omega_k", "est_k.omega")
+            cf_src, cf_bus = ("est_h", "h") if remote else ("est_k", "k")
+            link(f"eta.rho_{cf_bus}", f"{cf_src}.rho")
+            link(f"eta.omega_{cf_bus}", f"{cf_src}.omega")
             link("rot_eta.cos", "plant.cos")
             link("rot_eta.sin", "plant.sin")
             link("iref_sum.x1_d", "droop.i_d_ref")
