@@ -611,15 +611,31 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
             "mode is barely damped; the delay–gain boundary below is set by it at larger delays."]
     lines += ["", "## Margins of the loop opened at the η current reference", "",
               "Characteristic loci of the 2×2 return ratio, τ an exact delay (e^{-sτ}) on the "
-              "η current path, ω from 0.1 rad/s. The gain margin is K*/K_η for that loop.", "",
-              "| K_η | τ (ms) | GM (dB) | PM (°) | delay margin (ms) | ω_c (rad/s) |",
-              "|---|---|---|---|---|---|"]
+              "η current path (the delay–gain map's *aligned* placement), ω from 0.1 rad/s. "
+              "Every margin is gated on the delayed closed loop's stability (its exact "
+              "rightmost root): an unstable loop has none. The gain margin is K*/K_η for that "
+              "loop. PM, ω_c and DM(ω_c) belong to one crossover (the smallest |PM|); the "
+              "critical delay margin (smallest over the crossovers) is given with its own "
+              "crossover.", "",
+              "| K_η | τ (ms) | placement | closed loop | rightmost root (1/s) | GM (dB) | "
+              "PM (°) | ω_c (rad/s) | DM at ω_c (ms) | critical DM (ms) | at ω (rad/s) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in study["margins"]:
-        def f(v, scale=1.0, fmt=".3g"):
+        stable = r.get("closed_loop_stable")
+
+        def f(v, scale=1.0, fmt=".3g", stable=stable):
+            if stable is False:
+                return "unstable"
             return "∞" if v is None else format(v * scale, fmt)
-        lines.append(f"| {r['k_eta']:g} | {r['tau_s'] * 1e3:g} | {f(r['gain_margin_db'])} | "
-                     f"{f(r['phase_margin_deg'])} | {f(r['delay_margin_s'], 1e3)} | "
-                     f"{f(r['gain_crossover_rad_s'])} |")
+        root = r.get("rightmost_root")
+        root_txt = "–" if root is None else f"{root[0]:.3g} {root[1]:+.3g}j"
+        verdict = {True: "stable", False: "**unstable**"}.get(stable, "not checked")
+        lines.append(f"| {r['k_eta']:g} | {r['tau_s'] * 1e3:g} | {r['placement']} | {verdict} | "
+                     f"{root_txt} | {f(r['gain_margin_db'])} | {f(r['phase_margin_deg'])} | "
+                     f"{f(r['gain_crossover_rad_s'])} | "
+                     f"{f(r.get('delay_margin_at_crossover_s'), 1e3)} | "
+                     f"{f(r['delay_margin_s'], 1e3)} | "
+                     f"{f(r.get('delay_margin_crossover_rad_s'))} |")
     lines += ["", "![loop](loop_eta.png)", "", "## Delay–gain map", "",
               "Largest stable K_η for each delay (bisection on the rightmost exact root).", "",
               "| τ (ms) | " + " | ".join(f"K* ({k})" for k in study["delay_gain_map"]) + " |",
@@ -637,9 +653,9 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
         f"{'stable' if p['stable'] else 'unstable'} (rightmost root "
         f"{p['rightmost_root'][0]:.3g}{p['rightmost_root'][1]:+.3g}j)"
         for name, d in maps.items() for p in d["points"]) + ".", "",
-        "*remote*: only v_k (and its CF estimate) delayed: the η law mixes delayed and "
-        "undelayed signals and gains a term ω_o τ times the intended one. *aligned*: all inputs "
-        "of the η law delayed together.", "", "![delay-gain](delay_gain.png)", ""]
+        " ".join(f"*{name}* ({d.get('law', 'known')} law): {d['description']}."
+                 if "description" in d else f"*{name}*." for name, d in maps.items()),
+        "", "![delay-gain](delay_gain.png)", ""]
     return lines
 
 
