@@ -496,12 +496,14 @@ def plot_delay_gain(maps: dict[str, Any]):
 
     with plt.rc_context(PAPER_STYLE):
         fig, ax = plt.subplots(figsize=(5.0, 3.4), constrained_layout=True)
-        for name, d in maps.items():
+        styles = [("o", "-"), ("s", "--"), ("^", ":"), ("x", "-.")]
+        for i, (name, d) in enumerate(maps.items()):
             tau = np.array(d["tau_s"]) * 1e3
             k = np.array([np.nan if v is None else v for v in d["k_eta_limit"]], float)
             none = ~np.isfinite(k)
-            line, = ax.semilogy(tau[~none], k[~none], "o-",
-                                label=f"stability limit, delay on {name} inputs")
+            marker, ls = styles[i % len(styles)]   # coinciding placements stay visible
+            line, = ax.semilogy(tau[~none], k[~none], marker=marker, linestyle=ls,
+                                mfc="none", label=f"stability limit, placement {name}")
             if np.any(none):
                 ax.semilogy(tau[none], np.full(none.sum(), d["k_max_searched"]), "^",
                             color=line.get_color(), label=f"stable up to K = "

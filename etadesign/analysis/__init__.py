@@ -9,6 +9,7 @@ from etadesign.analysis.delay import stability_boundary_scalar as stability_boun
 from etadesign.analysis.margins import CharacteristicLoci as CharacteristicLoci
 from etadesign.analysis.margins import Margins as Margins
 from etadesign.analysis.margins import characteristic_loci as characteristic_loci
+from etadesign.analysis.margins import closed_loop_rightmost_root as closed_loop_rightmost_root
 from etadesign.analysis.margins import json_safe as json_safe
 from etadesign.analysis.margins import mimo_margins as mimo_margins
 from etadesign.analysis.margins import plot_loci as plot_loci
