@@ -495,24 +495,26 @@ def plot_delay_gain(maps: dict[str, Any]):
     from etadesign.plotting import PAPER_STYLE
 
     with plt.rc_context(PAPER_STYLE):
-        fig, ax = plt.subplots(figsize=(5.0, 3.4), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
         styles = [("o", "-"), ("s", "--"), ("^", ":"), ("x", "-.")]
+        searched = False
         for i, (name, d) in enumerate(maps.items()):
             tau = np.array(d["tau_s"]) * 1e3
             k = np.array([np.nan if v is None else v for v in d["k_eta_limit"]], float)
             none = ~np.isfinite(k)
             marker, ls = styles[i % len(styles)]   # coinciding placements stay visible
             line, = ax.semilogy(tau[~none], k[~none], marker=marker, linestyle=ls,
-                                mfc="none", label=f"stability limit, placement {name}")
+                                mfc="none", label=f"K* ({name})")
             if np.any(none):
-                ax.semilogy(tau[none], np.full(none.sum(), d["k_max_searched"]), "^",
-                            color=line.get_color(), label=f"stable up to K = "
-                            f"{d['k_max_searched']:g} ({name})")
+                ax.semilogy(tau[none], np.full(none.sum(), d["k_max_searched"]), marker,
+                            color=line.get_color(), label=None if searched else
+                            f"stable up to the K = {d['k_max_searched']:g} searched")
+                searched = True
         for tau, K in PAPER_DELAY_POINTS:
             ax.plot(tau * 1e3, K, "k*", ms=10)
             ax.annotate(f"paper (τ = {tau * 1e3:g} ms, K$_\\eta$ = {K:g})", (tau * 1e3, K),
                         textcoords="offset points", xytext=(6, 4), fontsize=7)
         ax.set_xlabel("Delay of the remote measurement τ (ms)")
         ax.set_ylabel("Largest stable K$_\\eta$ (–)")
-        ax.legend(loc="lower left")
+        ax.legend(loc="lower left", fontsize=7)
     return fig
