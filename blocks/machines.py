@@ -56,6 +56,9 @@ __all__ = [
     "two_axis_initial_conditions",
     "classical_initial_conditions",
     "build_machine",
+    "to_rotor_frame",
+    "to_network_frame",
+    "swing_rates",
 ]
 
 #: Names of the machine models.
@@ -334,3 +337,10 @@ def build_machine(model: str, name: str, values: Mapping[str, float]) -> Block:
     if model == "classical":
         return classical_machine(name=name, **values)
     raise ValueError(f"{name}: option 'machine' = {model!r} is not one of {list(MACHINE_MODELS)}")
+
+
+#: Public names of the frame rotations and the swing equation, for the other machine models
+#: (:mod:`blocks.genrou`), so that each is written once.
+to_rotor_frame = _to_rotor
+to_network_frame = _to_network
+swing_rates = _swing
