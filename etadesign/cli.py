@@ -302,7 +302,8 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from etadesign.export import save_result_figure
 
         figure = save_result_figure(cols, out / "result.png",
-                                    title=f"{control} on wscc9 ({args.machine})")
+                                    title=f"{control} on wscc9 ({args.machine})"
+                                    + ("" if resp.normal else f" — {status_note(resp)}"))
         meta["figure"] = figure.name
     (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     measured = f", {mu_meas:.4g} (measured)" if mu_meas is not None else ""

@@ -334,10 +334,15 @@ def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
                      + " (table and notes below).")
         lim = w9.get("regfm_a1_current_limit")
         if lim:
+            def peak(x):
+                return "withheld (the run is not normal)" if x is None or not np.isfinite(x) \
+                    else f"{x:.3f} pu"
             lines.append(f"**REGFM_A1 current limit** in the base studies: "
-                         f"{lim['i_max_pu']:g} pu; its peak |i| is {lim['peak_load_step_pu']:.3f}"
-                         f" pu (load step) and {lim['peak_fault_pu']:.3f} pu (fault): "
-                         + ("inactive." if lim["active"] is False else "ACTIVE."))
+                         f"{lim['i_max_pu']:g} pu; its peak |i| is "
+                         f"{peak(lim['peak_load_step_pu'])} (load step) and "
+                         f"{peak(lim['peak_fault_pu'])} (fault): "
+                         + {False: "inactive.", True: "ACTIVE.", None: "not assessed."}[
+                             lim["active"]])
         dly = (w9.get("delay") or {}).get("rows") or []
         if dly:
             v["delay_time_domain"] = [{k: r.get(k) for k in ("placement", "tau_s", "k_eta",

@@ -147,8 +147,12 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
     plt.close("all")
     figs += ["wscc9_load_step_P.png", "wscc9_fault_i.png"]
     ev0 = fault.scenario.events[0]
+    # the fault currents of the normal runs only: an abnormal run's are not its response
     currents = {c: fault_current_response(r, t_on=ev0.t, t_off=ev0.clear)
-                for c, r in fault.responses.items() if c != "original"}
+                for c, r in fault.responses.items()
+                if c != "original" and getattr(r, "normal", True)}
+    not_read = {c: s.status_note for c in fault.responses for s in fault.summaries
+                if s.control == c and c != "original" and not s.normal}
     sens = regfm_sensitivity()
     tick(overall, "REGFM_A1 m_p sensitivity")
     est = eta_estimator_sensitivity()
@@ -187,7 +191,10 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
               regfm_lim["active"]]
           + "). The plant's default of 2.4 pu saturates it during the fault and lowers its "
           "fault ratios; the published runs state no REGFM_A1 limit.", "",
-          *_fault_current_lines(currents), "",
+          *_fault_current_lines(currents), *(
+              ["Not in the fault-current table (the run is not normal): " + "; ".join(
+                  f"{_LABELS[c]} {n}" for c, n in not_read.items()) + "."] if not_read
+              else []), "",
           "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
               f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
               + (f"μ_2 {s['mu_2_ratio_meas']:.3g}, μ {s['mu_ratio_meas']:.3g}" if s["normal"]

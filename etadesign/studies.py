@@ -343,13 +343,16 @@ def pair_status(std: ControlSummary, other: ControlSummary) -> dict[str, Any]:
     """Status of a ratio ``other / std`` (two summaries).
 
     ``status``, ``normal``, ``status_note`` of the first abnormal run (``other``
-    first; the note names the control), ``status_standard`` and ``status_<control>``.
+    first; the note names the control: "η-control run unstable: +0.0697±4.812j 1/s"),
+    ``status_standard`` and ``status_<control>``.
     The summaries' figures of an abnormal run are NaN already, so is the ratio.
     """
+    from etadesign.comparison import CONTROL_LABELS
+
     bad = next((x for x in (other, std) if not x.normal), None)
-    label = "Standard" if bad is std else other.control
+    label = CONTROL_LABELS.get(bad.control, bad.control) if bad is not None else ""
     return {"status": "normal" if bad is None else bad.status, "normal": bad is None,
-            "status_note": "" if bad is None else f"{label}: {bad.status_note}",
+            "status_note": "" if bad is None else f"{label} run {bad.status_note}",
             "status_standard": std.status, f"status_{other.control}": other.status}
 
 

@@ -31,7 +31,8 @@ def test_paper_comparison_rows(load_step):
     assert len(rows) == 2 * len(published)
     for r in rows:
         assert set(r) == {"study", "quantity", "control", "variant", "paper", "toolkit",
-                          "ratio", "note"}
+                          "ratio", "note", "status", "normal"}
+        assert r["status"] == "normal" and r["normal"]      # every run of the load step
         assert r["ratio"] == pytest.approx(r["toolkit"] / r["paper"])
         assert (0.5 <= r["ratio"] <= 2) or r["note"]
 
