@@ -24,6 +24,7 @@ from etadesign.report import (
     _finite,
     _markdown,
     _rows,
+    escape_cell,
     report_verdict,
     schema_path,
 )
@@ -224,3 +225,21 @@ def test_limits_table_and_verdict_of_the_9bus_studies():
     text = " ".join(v["lines"])
     assert "not normal: 3 of 9" in text and "a 0.77 Hz mode" in text
     assert "unstable (run diverged at 0.874 s)" in text
+
+
+def test_delay_table_shows_the_run_status():
+    from etadesign.study_delay import delay_table
+
+    base = {"placement": "aligned", "tau_s": 0.05, "k_eta": 0.2, "map_rightmost_root": [0.13, 3.7],
+            "map_stable": False, "k_eta_limit": None, "growth_rate_1_s": -1.3,
+            "diverged": False, "t_stop_s": float("nan")}
+    oob = {**base, "verdict": "out of bounds", "growth_verdict": "stable", "agrees": True,
+           "status": "out of bounds", "normal": False,
+           "status_note": "out of bounds: |v_2| = 0.41 pu outside [0.5, 1.5] pu"}
+    calm = {**base, "map_rightmost_root": [-0.02, 4.8], "map_stable": True,
+            "verdict": "stable", "growth_verdict": "stable", "agrees": True,
+            "status": "normal", "normal": True, "status_note": ""}
+    cells = _table_cells("\n".join(delay_table([oob, calm])))
+    assert cells[0][6] == "out of bounds" and cells[0][-2] == escape_cell(oob["status_note"])
+    assert cells[1][6] == "stable" and cells[1][-2] == "normal"
+    assert [c[-1] for c in cells] == ["yes", "yes"]
