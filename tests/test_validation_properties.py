@@ -104,6 +104,11 @@ def _reproduces(spec, ev):
     for k, v in pairs:
         if k == "t":
             assert NUMBER.fullmatch(v) and ev.t == float(v)
+        elif k == "block":
+            assert isinstance(ev, SetpointChange) and ev.block == v
+        elif isinstance(ev, SetpointChange):
+            # any other key names a parameter of the block (checked against the loop later)
+            assert NUMBER.fullmatch(v) and dict(ev.values)[k] == float(v)
         elif k == "bus":
             assert INTEGER.fullmatch(v) and ev.bus == int(v), f"bus {v!r} read as {ev.bus}"
         elif k == "branch":
@@ -113,10 +118,6 @@ def _reproduces(spec, ev):
             assert (ev.from_bus, ev.to_bus) == (int(a), int(b))
         elif k == "gen":
             assert isinstance(ev, GeneratorTrip) and ev.name == v
-        elif k == "block":
-            assert isinstance(ev, SetpointChange) and ev.block == v
-        elif isinstance(ev, SetpointChange):
-            assert NUMBER.fullmatch(v) and dict(ev.values)[k] == float(v)
         else:
             assert NUMBER.fullmatch(v) and getattr(ev, k) == float(v), (k, v, ev)
             assert math.isfinite(getattr(ev, k))
