@@ -181,7 +181,7 @@ class LoadChange:
         _check_time("LoadChange", self.t)
         _check_bus("LoadChange", "bus", self.bus)
         if self.scale is None and self.dp is None and self.dq is None:
-            raise ValueError("LoadChange: give 'scale' or 'dp'/'dq'")
+            raise ValueError("LoadChange: needs 'scale' or 'dp'/'dq'; none was given")
         if self.scale is not None:
             _finite("LoadChange", "scale", self.scale)
             if self.scale < 0:
