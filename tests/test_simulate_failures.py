@@ -268,7 +268,8 @@ def test_the_same_fault_runs_in_the_fixed_frame():
 # --------------------------------------------------------------------------- 3. divergence
 def test_unstable_pade_loop_is_flagged_and_stopped(eta_pade):
     """Rightmost eigenvalue +610 1/s; the run used to return |i_eta| = 81.5 pu, mu_h = 110."""
-    with pytest.warns(DivergenceWarning, match="linearly unstable"):
+    with pytest.warns(OperatingLimitWarning), pytest.warns(DivergenceWarning,
+                                                           match="linearly unstable"):
         r = simulate(eta_pade, load_step_scenario(t_final=5.0), engine="fast")
     lam_ref = rightmost_root(jacobians(eta_pade.sys, eta_pade.x0, eta_pade.u0,
                                        method="central-difference")[0],
@@ -288,7 +289,7 @@ def test_unstable_pade_loop_is_flagged_and_stopped(eta_pade):
 def test_unstable_exact_delay_run_is_flagged(eta):
     """50 ms on the remote voltage at K_eta = 1: the run used to complete with diverged=False
     and the state 12-318 away from the equilibrium."""
-    with pytest.warns(DivergenceWarning, match="diverged"):
+    with pytest.warns(OperatingLimitWarning), pytest.warns(DivergenceWarning, match="diverged"):
         r = simulate_delayed(eta, load_step_scenario(t_final=3.0), {"remote": 0.05},
                              check_stability=False)
     assert isinstance(r, SimulationResult) and r.engine == "delayed"

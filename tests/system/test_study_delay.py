@@ -123,7 +123,8 @@ def test_small_perturbation_follows_the_linearised_delayed_model(placement, K):
     v /= np.linalg.norm(v)
     eps = 1e-6
     r = simulate_delayed(dataclasses.replace(cl, x0=cl.x0 + eps * v), Scenario(t_final=0.3),
-                         {placement: tau}, dt=1e-4, fine=(1e-4, 0.0), derived=False)
+                         {placement: tau}, dt=1e-4, fine=(1e-4, 0.0), derived=False,
+                         check_stability=False)  # points beyond K* are meant to grow
     td, X = simulate_dde(model.A0, model.A1, tau, v, 0.3)
     lin = np.array([np.interp(r.time, td, X[:, j]) for j in range(X.shape[1])])
     dx = (r.states - cl.x0[:, None]) / eps
