@@ -148,6 +148,8 @@ def test_short_study_structure(short):
         [("base", "standard"), ("base", "eta"), (1.0, "standard"), (1.0, "eta")]
     assert set(short.power_flow) == {"base", "1"}
     assert short.t_mu == 5.0
+    assert all(r["status"] == "normal" and r["normal"] and r["status_note"] == ""
+               for r in short.rows)
     # each run starts from its own re-solved power flow (the IBR's Q moves with X/R)
     for ratio, key in (("base", "base"), (1.0, "1")):
         for c in ("standard", "eta"):

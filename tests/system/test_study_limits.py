@@ -60,6 +60,7 @@ def test_table_numbers_are_the_study_rows(section):
                                                 rel=0.01, abs=1e-14)
         assert float(cells[8]) == pytest.approx(r["max_i_eta_pu"], abs=5e-5)
         assert float(cells[9]) == pytest.approx(r["time_limited_s"], abs=5e-4)
+        assert cells[10] == "normal" and r["status"] == "normal" and r["normal"]
     # the headers name the time mu was read at: min(5 s, horizon)
     assert "μ@2s meas." in md[md.index(next(ln for ln in md if ln.startswith("| i_max")))]
 
@@ -96,7 +97,7 @@ def test_table_of_given_rows():
            "time_limited_s": 1.25}
     lines = limits_table([row], t_mu=5.0)
     assert lines[2] == ("| 2 | 18.5 % | 20.5 % | 1.5 | 2 | 0.1 | 2.0000 | +1.00e-07 | 0.7000 | "
-                        "1.250 |")
+                        "1.250 | normal |")         # a row without a status counts as normal
 
 
 @pytest.mark.slow
