@@ -220,7 +220,10 @@ def test_report_tables_render_and_verdict_is_in_json(tmp_path):
     v = data["verdict"]
     eta = next(r for r in data["comparison"] if r["control"] == "eta")
     assert v["load_step_ratios"]["eta"]["mu_meas_h_ratio"] == eta["mu_meas_h_ratio"]
-    assert f"{eta['mu_meas_h_ratio']:.3g}" in v["lines"][0]
+    assert v["lines"][0].startswith("**Every run is normal** (3 runs")
+    assert v["runs_read"] == 3 and v["abnormal_runs"] == []
+    assert all(r["status"] == "normal" and r["normal"] for r in data["comparison"])
+    assert f"{eta['mu_meas_h_ratio']:.3g}" in v["lines"][1]
     assert v["eta_loop_stable"] is None and v["not_assessed"]
     gap = data["mu_variant_gap"]["eta"]
     assert f"{gap['exact']['jump']:.3g}" in text
