@@ -143,12 +143,12 @@ def check_subtransient_values(values: Mapping[str, float], owner: str) -> None:
     :math:`x_l < x'_d`, :math:`x_l < x'_q`, :math:`x_l < x_d`, :math:`x_l < x_q` (the
     :math:`\\gamma` denominators); the saturation points (:mod:`blocks.saturation`).
     """
-    chain = {**values, "x_q_double_prime": values["x_d_double_prime"]}
-    check_machine_values(chain, owner)
-    if "x_q_prime" not in values and values["x_d_double_prime"] > values["x_q"]:
+    check_machine_values(values, owner)
+    q_next = "x_q_prime" if "x_q_prime" in values else "x_q"
+    if values["x_d_double_prime"] > values[q_next]:
         raise ValueError(f"{owner}: parameter 'x_d_double_prime' = "
-                         f"{values['x_d_double_prime']!r} exceeds 'x_q' = {values['x_q']!r}; "
-                         "accepted: x_d_double_prime <= x_q")
+                         f"{values['x_d_double_prime']!r} exceeds {q_next!r} = "
+                         f"{values[q_next]!r}; accepted: x_d_double_prime (= x''_q) <= {q_next}")
     for big in ("x_d_prime", "x_q_prime", "x_d", "x_q"):
         if big in values and not values["x_l"] < values[big]:
             raise ValueError(f"{owner}: parameter 'x_l' = {values['x_l']!r} is not below "
