@@ -17,6 +17,7 @@ import control as ct
 import numpy as np
 
 from etadesign.comparison import (
+    CONTROL_LABELS,
     ControlSummary,
     normalise_to_standard,
     run_status,
@@ -347,8 +348,6 @@ def pair_status(std: ControlSummary, other: ControlSummary) -> dict[str, Any]:
     ``status_standard`` and ``status_<control>``.
     The summaries' figures of an abnormal run are NaN already, so is the ratio.
     """
-    from etadesign.comparison import CONTROL_LABELS
-
     bad = next((x for x in (other, std) if not x.normal), None)
     label = CONTROL_LABELS.get(bad.control, bad.control) if bad is not None else ""
     return {"status": "normal" if bad is None else bad.status, "normal": bad is None,
