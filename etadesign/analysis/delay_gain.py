@@ -93,7 +93,13 @@ def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: floa
 
 def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
                       n_scan: int = 12, rtol: float = 1e-3, **root_kw) -> float:
-    """Largest K in (0, k_max] below which the delayed loop is stable (inf if all are)."""
+    """Largest K in (0, k_max] below which the delayed loop is stable (inf if all are).
+
+    Scan of ``n_scan`` gains from ``k_max/1000`` to ``k_max``, then bisection to ``rtol``.
+    Assumes that at K = 0 the delayed signals feed no loop (true of the eta families: the
+    gain multiplies the eta integrator's input), so K = 0 is judged without the delay; 0 is
+    returned if that loop is unstable or no stable gain is found down to 1e-9 k_max.
+    """
     def unstable(K: float) -> bool:
         return rightmost_root(*fam.at(K), tau, **root_kw).real > 0
 
@@ -107,10 +113,12 @@ def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
         lo = K
     if hi is None:
         return float("inf")
-    # K = 0 is looked at only when the smallest scanned gain is unstable: there the eta
-    # integrators' zero roots coincide with the structural ones, a multiple root that the
-    # collocation can split beyond zero_tol
-    if lo == 0.0 and unstable(0.0):
+    # K = 0 is looked at only when the smallest scanned gain is unstable, and without the
+    # delay: the gain multiplies the eta integrator's input, the only way from the delayed
+    # signals back into the loop, so at K = 0 the delay sits in an open path and the spectrum
+    # is the undelayed one.  (With the delay, the eta integrators' zero roots there coincide
+    # with the structural ones, a multiple root that the collocation splits beyond zero_tol.)
+    if lo == 0.0 and rightmost_root(*fam.at(0.0), 0.0, **root_kw).real > 0:
         return 0.0
     while hi - lo > rtol * hi and hi > 1e-9 * k_max:
         mid = 0.5 * (lo + hi)
