@@ -14,7 +14,7 @@ from blocks.genrou import (
     gensal_machine,
     machine_values_from_dyr,
 )
-from blocks.machines import two_axis_machine
+from blocks.machines import two_axis_initial_conditions, two_axis_machine
 from blocks.saturation import saturation, saturation_coefficients, saturation_product
 
 # A round-rotor unit on its own base (typical PSS/E GENROU data)
@@ -261,3 +261,82 @@ def test_gensal_bad_parameters_are_named():
         gensal_initial_conditions(gensal_machine(**SALIENT).values, 0.0, 1.0)
     assert math.isfinite(gensal_initial_conditions(gensal_machine(**SALIENT).values, 1.0,
                                                    0.5)[1]["E_fd"])
+
+
+# --------------------------------------------------------------------------- time domain
+def _smib_torque(blk, x0, u_mech, e_fd, v_inf, x_e, t_end=1.0):
+    """Machine on an infinite bus behind jx_e; T_E(t) after a step of E_fd (Radau)."""
+    from scipy.integrate import solve_ivp
+
+    outs = blk.spec.outputs
+    j_id, j_te = outs.index("i_d"), outs.index("T_E")
+
+    def current(x, v):
+        y = blk.evaluate(x, [v.real, v.imag, u_mech, e_fd])[1]
+        return np.array([y[j_id], y[j_id + 1]])
+
+    def port(x):
+        # the stator is affine in v: i = i0 + G v exactly, read from three evaluations; then
+        # v = v_inf + j x_e i(v) is a 2x2 real linear system
+        i0 = current(x, 0j)
+        g = np.column_stack([current(x, 1 + 0j) - i0, current(x, 1j) - i0])
+        rot = np.array([[0.0, -x_e], [x_e, 0.0]])                  # multiplication by j x_e
+        vv = np.linalg.solve(np.eye(2) - rot @ g, [v_inf.real, v_inf.imag] + rot @ i0)
+        return complex(vv[0], vv[1])
+
+    def rhs(t, x):
+        v = port(x)
+        return blk.evaluate(x, [v.real, v.imag, u_mech, e_fd])[0]
+
+    ts = np.linspace(0.0, t_end, 51)
+    sol = solve_ivp(rhs, (0.0, t_end), x0, method="Radau", t_eval=ts, rtol=1e-9, atol=1e-11)
+    assert sol.success
+    te = []
+    for x in sol.y.T:
+        v = port(x)
+        te.append(blk.evaluate(x, [v.real, v.imag, u_mech, e_fd])[1][j_te])
+    return np.array(te)
+
+
+def test_genrou_torque_response_tends_to_the_two_axis_one_as_t_pp_vanishes():
+    """E_fd step on a machine behind x_e = 0.3: |T_E - T_E,two-axis| = O(T''), stated at 1 s.
+
+    The subtransient circuits add fast modes (about -1/T'') and shift the slow ones by O(T''):
+    the largest torque difference over the first second falls ten times with T''
+    (T'' = 1e-2, 1e-3, 1e-4 s: 2.0e-4, 2.1e-5, 2.1e-6 pu).
+    """
+    base = {**ROUND, "S_10": 0.0, "S_12": 0.0, "R_s": 0.0}
+    keep = ("H", "D", "x_d", "x_q", "x_d_prime", "x_q_prime", "T_d0_prime", "T_q0_prime", "R_s")
+    t = two_axis_machine(name="t", **{k: base[k] for k in keep})
+    v_t, s = 1.0 * cmath.exp(0.25j), 0.8 + 0.2j
+    x_e = 0.3
+    v_inf = v_t - 1j * x_e * (s / v_t).conjugate()
+    st, ins = two_axis_initial_conditions(t.values, v_t, s)
+    ref = _smib_torque(t, [st[n] for n in t.spec.states], ins["T_M"], 1.1 * ins["E_fd"], v_inf,
+                       x_e)
+    errs = []
+    for tpp in (1e-2, 1e-3):
+        g = genrou_machine(name="g", **{**base, "T_d0_double_prime": tpp,
+                                        "T_q0_double_prime": tpp})
+        sg, ig = genrou_initial_conditions(g.values, v_t, s)
+        assert ig["E_fd"] == pytest.approx(ins["E_fd"], rel=1e-12)   # same steady state
+        te = _smib_torque(g, [sg[n] for n in g.spec.states], ig["T_M"], 1.1 * ig["E_fd"],
+                          v_inf, x_e)
+        errs.append(np.max(np.abs(te - ref)))
+    # measured: 2.0e-4 and 2.1e-5 pu against a torque swing of 5e-3 pu
+    assert errs[1] < 0.01 * np.max(np.abs(ref - ref[0]))
+    assert 8.0 < errs[0] / errs[1] < 12.0
+
+
+# --------------------------------------------------------------------------- ranges
+@pytest.mark.parametrize("fac,param", [
+    (genrou_machine, "T_d0_prime"), (genrou_machine, "T_q0_double_prime"),
+    (genrou_machine, "x_d_double_prime"), (genrou_machine, "H"),
+    (gensal_machine, "T_q0_double_prime"), (gensal_machine, "x_q"),
+])
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf])
+def test_positive_parameters_reject_out_of_range_values(fac, param, bad):
+    with pytest.raises(ValueError) as err:
+        fac(**{param: bad})
+    msg = str(err.value)
+    assert repr(param) in msg and "range" in msg and repr(bad) in msg
