@@ -28,7 +28,7 @@ from blocks.saturation import check_saturation_points, saturation_line, saturati
 
 __all__ = ["ieee_t1_exciter", "exciter_values", "ieee_t1_setpoint", "field_slope",
            "k_e_lower_bound", "ieeex1_exciter", "ieeex1_setpoint", "ieeex1_field_voltage",
-           "ieeex1_values", "sexs_exciter", "sexs_setpoint", "sexs_values"]
+           "ieeex1_values", "ieeet1_values", "sexs_exciter", "sexs_setpoint", "sexs_values"]
 
 _POS = dict(low=0.0, low_open=True)
 
@@ -479,3 +479,18 @@ def sexs_values(record: Any) -> dict[str, float]:
     r = record.params()
     return {"T_A_T_B": r["ta_tb"], "T_B": r["tb"], "K": r["k"], "T_E": r["te"],
             "E_min": r["emin"], "E_max": r["emax"]}
+
+
+def ieeet1_values(record: Any) -> dict[str, Any]:
+    """Options and parameters of :func:`ieeex1_exciter` from a PSS/E IEEET1 DYR record.
+
+    PSS/E's IEEET1 is IEEEX1 without the lead-lag (same transducer, amplifier with its
+    limits, field with the quadratic saturation through its two points, rate feedback): it
+    maps onto :func:`ieeex1_exciter` with ``lead_lag=False``.  (The Sauer & Pai IEEE-T1 block,
+    :func:`ieee_t1_exciter`, keeps its exponential saturation for the 9-bus data.)  A nonzero
+    SWITCH is refused.
+    """
+    r = record.params()
+    x1 = {**r, "tb": 0.0, "tc": 0.0, "tf1": r["tf"]}
+    rec = type("IEEEX1", (), {"params": lambda self: x1, "line": record.line})()
+    return ieeex1_values(rec)
