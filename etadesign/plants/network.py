@@ -110,6 +110,7 @@ variables (all voltages and currents) jump, and the next evaluation solves for t
 from __future__ import annotations
 
 import cmath
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -122,8 +123,22 @@ import sympy as sp
 from scipy.sparse.linalg import splu
 
 from blocks.core import Block, check_choice
-from blocks.exciters import exciter_values, ieee_t1_exciter, ieee_t1_setpoint
-from blocks.governors import AGC_T_I, agc, tgov1
+from blocks.exciters import (
+    exciter_values,
+    ieee_t1_exciter,
+    ieee_t1_setpoint,
+    ieeex1_exciter,
+    ieeex1_setpoint,
+    sexs_exciter,
+    sexs_setpoint,
+)
+from blocks.genrou import (
+    genrou_initial_conditions,
+    genrou_machine,
+    gensal_initial_conditions,
+    gensal_machine,
+)
+from blocks.governors import AGC_T_I, agc, ieeeg1, ieeeg1_setpoint, tgov1
 from blocks.machines import (
     MACHINE_MODELS,
     build_machine,
@@ -138,7 +153,8 @@ from etadesign.network import Case, PowerFlowError, PowerFlowResult, solve_power
 from etadesign.network.ybus import branch_admittances, build_ybus
 
 __all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
-           "LOAD_MODELS", "V_BREAK"]
+           "BlockData", "LOAD_MODELS", "V_BREAK", "MACHINE_BLOCKS", "EXCITER_BLOCKS",
+           "GOVERNOR_BLOCKS"]
 
 FRAMES = ("voltage", "fixed")
 SOURCES = ("current", "voltage")
@@ -151,6 +167,66 @@ NETWORK_TOL = 1e-12
 #: Largest residual max|dx/dt| accepted at the operating point.
 EQUILIBRIUM_TOL = 1e-8
 _MAX_NEWTON = 50
+
+#: Machine model -> (block factory, initial conditions ``(values, v, s) -> (states, inputs)``).
+MACHINE_BLOCKS: Mapping[str, tuple[Any, Any]] = {
+    "two-axis": (two_axis_machine, two_axis_initial_conditions),
+    "classical": (classical_machine, classical_initial_conditions),
+    "genrou": (genrou_machine, genrou_initial_conditions),
+    "gensal": (gensal_machine, gensal_initial_conditions),
+}
+#: Exciter model -> (block factory, set point ``(E_fd, |v_t|, values) -> V_ref``).
+EXCITER_BLOCKS: Mapping[str, tuple[Any, Any]] = {
+    "ieee-t1": (ieee_t1_exciter, ieee_t1_setpoint),
+    "ieeex1": (ieeex1_exciter, ieeex1_setpoint),
+    "sexs": (sexs_exciter, sexs_setpoint),
+}
+#: Governor model -> block factory (output ``P_m``, inputs ``omega``, ``P_ref``).
+GOVERNOR_BLOCKS: Mapping[str, Any] = {"tgov1": tgov1, "ieeeg1": ieeeg1}
+
+
+@dataclass(frozen=True)
+class BlockData:
+    """A device given by its block model and parameters (system base).
+
+    Accepted wherever :func:`network_plant` takes the data of one machine, exciter or
+    governor, so that the machines of one plant may differ in model.
+
+    Attributes
+    ----------
+    model : str
+        A key of :data:`MACHINE_BLOCKS`, :data:`EXCITER_BLOCKS` or :data:`GOVERNOR_BLOCKS`.
+    values : mapping
+        The block's parameters and structural options (e.g. IEEEX1's ``transducer``,
+        IEEEG1's ``stages``), as :func:`blocks.dyr.block_from_dyr` returns them; set points
+        (``V_ref``, ``P_ref``) come from the operating point and must not be given.
+    """
+
+    model: str
+    values: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _split_options(fac: Any, values: Mapping[str, Any]) -> tuple[dict, dict]:
+    """``(options, parameters)`` of a block factory's keyword values."""
+    names = set(inspect.signature(fac.spec).parameters)
+    opts = {k: v for k, v in values.items() if k in names}
+    return opts, {k: v for k, v in values.items() if k not in names}
+
+
+def _device_model(data: Any, table: Mapping[str, Any], default: str, what: str,
+                  owner: str) -> tuple[str, dict]:
+    """``(model, values)`` of a device entry: :class:`BlockData` or plain parameters."""
+    if isinstance(data, BlockData):
+        check_choice(owner, f"{what} model", data.model, tuple(table))
+        return data.model, dict(data.values)
+    return default, dict(data)
+
+
+def _droop_gain(gov: Block) -> float:
+    """Steady-state governor gain dP_m/d(-omega), pu power per pu speed."""
+    if "K" in gov.values:                                  # IEEEG1: K times the fractions
+        return gov.values["K"] * sum(gov.values[f"K_{j}"] for j in range(1, 9))
+    return 1.0 / gov.values["R"]
 
 
 # --------------------------------------------------------------------------- results
@@ -445,48 +521,78 @@ class NetworkPlant(ct.NonlinearIOSystem):
         for nm, data in machine_data.items():
             gen = case.generator(nm)
             row = index[gen.bus]
-            vals = machine_values(data, machine) if not isinstance(data, Mapping) \
-                else dict(data)
+            if isinstance(data, BlockData):
+                model, vals = _device_model(data, MACHINE_BLOCKS, machine, "machine",
+                                            f"{owner}: machine {nm!r}")
+            else:
+                model = machine
+                vals = machine_values(data, machine) if not isinstance(data, Mapping) \
+                    else dict(data)
             v_t, s_g = complex(v0[row]), gen_s[nm]
-            if machine == "two-axis":
-                st, ins = two_axis_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
-                blk = _cached(build_machine, machine, nm, vals)
+            fac_m, init_m = MACHINE_BLOCKS[model]
+            st, ins = init_m(_resolved(model, vals, nm), v_t, s_g)
+            if model == "classical":
+                blk = _cached(build_machine, model, nm, {**vals, "E": ins["E"]})
+                e_fd0 = float("nan")
+            elif model == "two-axis":
+                blk = _cached(build_machine, model, nm, vals)
                 e_fd0 = ins["E_fd"]
             else:
-                st, ins = classical_initial_conditions(_resolved(machine, vals, nm), v_t, s_g)
-                blk = _cached(build_machine, machine, nm, {**vals, "E": ins["E"]})
-                e_fd0 = float("nan")
+                blk = _cached(_build, fac_m, nm, vals)
+                e_fd0 = ins["E_fd"]
             self.devices[nm] = blk
             start = len(x0)
             x0 += [st[s] for s in blk.spec.states]
             state_names += [f"{nm}_{s}" for s in blk.spec.states]
             norton, a_fold = _norton(blk, np.array([st[s] for s in blk.spec.states]))
-            slot = _Slot(name=nm, bus=gen.bus, row=row, model=machine, block=blk,
+            slot = _Slot(name=nm, bus=gen.bus, row=row, model=model, block=blk,
                          xs=slice(start, len(x0)), norton=norton, a_fold=a_fold,
                          H=blk.values["H"], T_M0=ins["T_M"], E_fd0=e_fd0,
                          out={o: j for j, o in enumerate(blk.spec.outputs)})
-            if exciters:
-                ed = ex_data.get(nm) if isinstance(ex_data, Mapping) else ex_data
+            ed = ex_data.get(nm) if isinstance(ex_data, Mapping) else ex_data
+            # an explicit None: this machine has no exciter (constant field voltage)
+            no_exc = isinstance(ex_data, Mapping) and nm in ex_data and ed is None
+            if exciters and "E_fd" not in blk.spec.inputs and not no_exc:
+                if ed is not None:
+                    raise ValueError(f"{owner}: machine {nm!r} ({model}) has no field winding; "
+                                     "an exciter needs a machine with an E_fd input")
+                no_exc = True
+            if exciters and not no_exc:
                 if ed is None:
                     raise ValueError(f"{owner}: exciters=True but no exciter data for {nm!r}")
-                ev = exciter_values(ed) if not isinstance(ed, Mapping) else dict(ed)
-                full = ieee_t1_exciter.spec().resolve(ev, owner=f"{nm}_exc")
-                v_ref = ieee_t1_setpoint(e_fd0, abs(v_t), full)
-                exc = _cached(_build, ieee_t1_exciter, f"{nm}_exc", {**ev, "V_ref": v_ref})
+                if isinstance(ed, BlockData) or isinstance(ed, Mapping):
+                    em, ev = _device_model(ed, EXCITER_BLOCKS, "ieee-t1", "exciter",
+                                           f"{owner}: exciter of {nm!r}")
+                else:
+                    em, ev = "ieee-t1", exciter_values(ed)
+                fac_e, setpoint = EXCITER_BLOCKS[em]
+                opts, params = _split_options(fac_e, ev)
+                full = fac_e.spec(**opts).resolve(params, owner=f"{nm}_exc")
+                v_ref = setpoint(e_fd0, abs(v_t), full)
+                exc = _cached(_build, fac_e, f"{nm}_exc", {**ev, "V_ref": v_ref})
                 xe = exc.initial_state([abs(v_t)])
-                if abs(xe[0] - e_fd0) > 1e-9 * max(1.0, abs(e_fd0)):
+                k_fd = exc.spec.states.index("E_fd")
+                if abs(xe[k_fd] - e_fd0) > 1e-9 * max(1.0, abs(e_fd0)):
                     raise RuntimeError(f"{owner}: exciter of {nm!r} cannot hold E_fd = {e_fd0}")
                 self.devices[exc.name] = exc
                 s0 = len(x0)
                 x0 += list(xe)
                 state_names += [f"{exc.name}_{s}" for s in exc.spec.states]
                 slot.exciter, slot.xe = exc, slice(s0, len(x0))
-            if governors:
-                gd = (governor_data or {}).get(nm)
+            gmap = governor_data or {}
+            gd = gmap.get(nm)
+            if governors and not (nm in gmap and gd is None):
                 if gd is None:
                     raise ValueError(f"{owner}: governors=True but no governor data for {nm!r}")
-                gov = _cached(_build, tgov1, f"{nm}_gov", dict(gd))
+                gm, gv = _device_model(gd, GOVERNOR_BLOCKS, "tgov1", "governor",
+                                       f"{owner}: governor of {nm!r}")
+                fac_g = GOVERNOR_BLOCKS[gm]
                 slot.P_ref0 = ins["T_M"]
+                if gm == "ieeeg1":
+                    opts, params = _split_options(fac_g, gv)
+                    full = fac_g.spec(**opts).resolve(params, owner=f"{nm}_gov")
+                    slot.P_ref0 = ieeeg1_setpoint(ins["T_M"], full)
+                gov = _cached(_build, fac_g, f"{nm}_gov", gv)
                 xg = gov.initial_state([1.0, slot.P_ref0])
                 self.devices[gov.name] = gov
                 s0 = len(x0)
@@ -513,7 +619,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             total = sum(part.values())
             if not total > 0:
                 raise ValueError(f"{owner}: AGC participation factors must sum to > 0")
-            bias = ad.get("B", sum(1.0 / s.governor.values["R"] for s in governed))
+            bias = ad.get("B", sum(_droop_gain(s.governor) for s in governed))
             params = {"B": bias, "T_I": ad.get("T_I", AGC_T_I)}
             params.update({f"alpha_{j + 1}": part[s.name] / total
                            for j, s in enumerate(governed)})
@@ -1217,14 +1323,15 @@ class NetworkPlant(ct.NonlinearIOSystem):
             if s.governor is not None:
                 p_ref = s.P_ref0 + (y_agc[s.agc_output] if s.agc_output >= 0 else 0.0)
                 fg = _fused(s.governor)(xl[s.xg], [w_m, p_ref])
-                dx[s.xg] = fg[:2]
-                t_m = fg[2]
-            if s.model == "two-axis":
+                ng = len(s.governor.spec.states)
+                dx[s.xg] = fg[:ng]
+                t_m = fg[ng + s.governor.spec.outputs.index("P_m")]
+            if "E_fd" in s.block.spec.inputs:
                 e_fd = s.E_fd0
                 if s.exciter is not None:
                     xe = xl[s.xe]
-                    e_fd = xe[0]
-                    dx[s.xe] = _fused(s.exciter)(xe, [abs(vb)])[:3]
+                    e_fd = xe[s.exciter.spec.states.index("E_fd")]
+                    dx[s.xe] = _fused(s.exciter)(xe, [abs(vb)])[:len(xe)]
                 um = [vb.real, vb.imag, t_m, e_fd]
             else:
                 um = [vb.real, vb.imag, t_m]
@@ -1294,8 +1401,10 @@ def _build(factory_fn: Any, name: str, values: Mapping[str, Any]) -> Block:
 
 
 def _cached(builder: Any, kind: Any, name: str, values: Mapping[str, Any]) -> Block:
+    # numbers by value; structural options (booleans, tuples) by their repr
     key = (builder.__name__, getattr(kind, "__name__", kind), name,
-           tuple(sorted((k, float(v)) for k, v in values.items())))
+           tuple(sorted((k, float(v) if isinstance(v, (int, float)) and not isinstance(v, bool)
+                         else repr(v)) for k, v in values.items())))
     blk = _BLOCK_CACHE.get(key)
     if blk is None:
         blk = builder(kind, name, values)
@@ -1307,7 +1416,7 @@ def _cached(builder: Any, kind: Any, name: str, values: Mapping[str, Any]) -> Bl
 
 def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, float]:
     """Validated machine parameters (defaults filled) for the initial-condition formulas."""
-    fac = two_axis_machine if model == "two-axis" else classical_machine
+    fac = MACHINE_BLOCKS[model][0]
     vals = dict(values)
     if model == "classical":
         vals.setdefault("E", 1.0)

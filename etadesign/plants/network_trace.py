@@ -154,7 +154,8 @@ def network_trace(plant) -> AlgebraicTrace:
 
     def machine_current(s, xm: list, v: tuple) -> tuple:
         # the stator current depends on the terminal voltage only (checked by the plant)
-        um = [v[0], v[1], sp.Integer(0)] + ([sp.Integer(0)] if s.model == "two-axis" else [])
+        um = [v[0], v[1], sp.Integer(0)] + ([sp.Integer(0)] if "E_fd" in s.block.spec.inputs
+                                            else [])
         _, g = _device(s.block, xm, um)
         o = s.out
         return g[o["i_d"]], g[o["i_q"]]
@@ -243,12 +244,12 @@ def network_trace(plant) -> AlgebraicTrace:
             p_ref = s.P_ref0 + (y_agc[s.agc_output] if s.agc_output >= 0 else 0)
             fg, gg = _device(s.governor, X[s.xg], [w_m, p_ref])
             f[s.xg] = [sw * e for e in fg]
-            t_m = gg[0]
-        if s.model == "two-axis":
+            t_m = gg[s.governor.spec.outputs.index("P_m")]
+        if "E_fd" in s.block.spec.inputs:
             e_fd = s.E_fd0
             if s.exciter is not None:
                 xe = X[s.xe]
-                e_fd = xe[0]
+                e_fd = xe[s.exciter.spec.states.index("E_fd")]
                 fe, _ = _device(s.exciter, xe, [sp.sqrt(vb[0] ** 2 + vb[1] ** 2)])
                 f[s.xe] = [sw * e for e in fe]
             um = [vb[0], vb[1], t_m, e_fd]
