@@ -246,9 +246,18 @@ class _CharacteristicMatrix:
         to second-order terms, so the iteration converges quadratically to
         simple (and semisimple) roots. It needs no starting vector. Returns
         the last iterate (possibly NaN if the iteration broke down).
+
+        Stops when the step is below ``tol * max(1, |s|)``, or when, already
+        below ``sqrt(tol) * max(1, |s|)`` (the merge distance of roots), it is
+        no smaller than the previous one: the iterate has reached the level
+        at which round-off in :math:`\sigma_{\min}` moves it (a defective
+        root of multiplicity :math:`m` is determined only to about
+        :math:`\epsilon^{1/m}`), where further steps wander without progress.
         """
         s = complex(s0)
         failed = complex(np.nan, np.nan)
+        floor = math.sqrt(tol)
+        last = math.inf
         with np.errstate(all="ignore"):
             for _ in range(max_newton):
                 if not self.safe(s):
@@ -267,8 +276,10 @@ class _CharacteristicMatrix:
                 if not np.isfinite(step) or abs(step) > 1e6 * (1.0 + abs(s)):
                     return failed
                 s = s - step
-                if abs(step) <= tol * max(1.0, abs(s)):
+                size = abs(step) / max(1.0, abs(s))
+                if size <= tol or (size <= floor and abs(step) >= last):
                     break
+                last = abs(step)
         return s
 
 
@@ -326,6 +337,55 @@ def _generator_matrix(
         row = _lagrange_row(1.0 - 2.0 * tau / tau_max, x, w)
         M[:n, :] += np.kron(row[None, :], Ai)
     M[n:, :] = np.kron(D[1:, :], np.eye(n))
+    return M
+
+
+def _delay_row_basis(terms: list[tuple[np.ndarray, float]], n: int) -> np.ndarray | None:
+    r"""Orthonormal basis :math:`R` (:math:`r \times n`) of the rows of all :math:`A_i`.
+
+    Then :math:`A_i = L_i R` with :math:`L_i = A_i R^H`: the delayed terms see only
+    :math:`w = R x`. ``None`` if :math:`r = n` (nothing to gain). The numerical rank
+    is that of the stacked :math:`[A_1; \dots; A_m]` (singular values above
+    ``max(shape) * eps * sigma_1``), as in :func:`_rank_factor`.
+    """
+    stacked = np.vstack([Ai for Ai, _ in terms])
+    _, sv, Vh = np.linalg.svd(stacked, full_matrices=False)
+    r = int(np.sum(sv > max(stacked.shape) * np.finfo(float).eps * sv[0]))
+    return Vh[:r] if r < n else None
+
+
+def _reduced_generator_matrix(
+    A0: np.ndarray, terms: list[tuple[np.ndarray, float]], n_nodes: int, R: np.ndarray
+) -> np.ndarray:
+    r"""Collocation of the generator on :math:`x(0)` and the history of :math:`w = R x`.
+
+    The unknowns are :math:`x_0 = \varphi(0) \in \mathbb{C}^n` and
+    :math:`w_j = R\varphi(\theta_j)`, :math:`j = 1..N` (with :math:`w_0 = R x_0`):
+    size :math:`n + rN` instead of :math:`n(N+1)`. Block row 0 is the domain
+    condition :math:`\varphi'(0) = A_0 x_0 + \sum_i L_i \sum_j \ell_j(-\tau_i) w_j`,
+    block rows :math:`1..N` are :math:`R` times those of :func:`_generator_matrix`.
+    In the coordinates :math:`(x_0, R\varphi(\theta_j), (I - R^H R)\varphi(\theta_j))`
+    the full collocation matrix is block lower triangular: the components unseen by
+    the delayed terms are driven by :math:`x_0` and drive nothing. Its eigenvalues are
+    therefore those of this matrix together with the eigenvalues of the Chebyshev
+    block :math:`D_{1:,1:}` (multiplicity :math:`n - r`), which belong to no
+    characteristic root; the discretisation is the same.
+    """
+    n = A0.shape[0]
+    r = R.shape[0]
+    tau_max = max(tau for _, tau in terms)
+    x, D, w = _chebyshev(n_nodes)
+    D = D * (2.0 / tau_max)
+    complex_data = A0.dtype.kind == "c" or R.dtype.kind == "c"
+    M = np.zeros((n + r * (n_nodes - 1),) * 2, dtype=complex if complex_data else float)
+    M[:n, :n] = A0
+    RH = R.conj().T
+    for Ai, tau in terms:
+        row = _lagrange_row(1.0 - 2.0 * tau / tau_max, x, w)
+        M[:n, :n] += row[0] * Ai
+        M[:n, n:] += np.kron(row[None, 1:], Ai @ RH)
+    M[n:, :n] = np.kron(D[1:, :1], R)
+    M[n:, n:] = np.kron(D[1:, 1:], np.eye(r))
     return M
 
 
@@ -403,6 +463,7 @@ def delay_eigenvalues(
     n_nodes: int | None = None,
     tol: float = 1e-12,
     max_newton: int = 50,
+    reduced: bool = True,
 ) -> np.ndarray:
     r"""Rightmost characteristic roots of a linear system with discrete delays.
 
@@ -432,7 +493,8 @@ def delay_eigenvalues(
     n_nodes : int or None, default None
         Number of Chebyshev collocation nodes :math:`N+1` on
         :math:`[-\tau_{\max}, 0]` (>= 3); the discretised generator has size
-        :math:`n(N+1)`. ``None`` selects it automatically: starting from
+        :math:`n(N+1)` (:math:`n + rN` with ``reduced``). ``None`` selects it
+        automatically: starting from
         :math:`17 + \lceil \tfrac{\pi}{2} n_{\rm roots}/n\rceil` nodes (about
         :math:`n` roots per strip of height :math:`2\pi/\tau_{\max}`; a
         degree-:math:`N` interpolant resolves :math:`|s|\tau_{\max} \lesssim
@@ -450,6 +512,13 @@ def delay_eigenvalues(
         than ``sqrt(tol) * max(1, |s|)`` are merged.
     max_newton : int, default 50
         Maximum Newton iterations per candidate.
+    reduced : bool, default True
+        If the delayed matrices have rank :math:`r < n` together (the rows of all
+        :math:`A_i` span an :math:`r`-dimensional space, :math:`A_i = L_i R`),
+        discretise only the history of :math:`w = R x` (see Notes): a generator
+        of size :math:`n + rN` in place of :math:`n(N+1)`, with the same
+        eigenvalues less spurious ones that approximate no root. ``False``
+        always builds the full generator.
 
     Returns
     -------
@@ -482,6 +551,18 @@ def delay_eigenvalues(
     eigenvalues converge spectrally fast to the characteristic roots of
     small modulus; spurious eigenvalues of the discretisation have large
     modulus and large negative real part.
+
+    *Low-rank delayed terms.* Only :math:`R\varphi` enters the domain
+    condition, so the history components in the null space of :math:`R` are
+    driven by :math:`\varphi(0)` but drive nothing: the full collocation
+    matrix is block triangular, and its eigenvalues are those of the
+    collocation of :math:`(\varphi(0), R\varphi(\theta_1), \dots,
+    R\varphi(\theta_N))` together with the eigenvalues of the collocated
+    derivative with :math:`\varphi(0) = 0`, which approximate no
+    characteristic root (there is none: :math:`\psi' = \lambda\psi`,
+    :math:`\psi(0) = 0` forces :math:`\psi = 0`). A loop closed through a
+    few delayed signals thus costs :math:`O((n + rN)^3)` rather than
+    :math:`O((nN)^3)`.
 
     *Refinement.* Discretisation eigenvalues are taken rightmost first and
     refined by Newton's method on the smallest singular value of
@@ -529,6 +610,8 @@ def delay_eigenvalues(
     if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < 1:
         raise ValueError(f"tol must be a real number in (0, 1), got {tol!r}")
     max_newton = _as_int(max_newton, "max_newton", 1)
+    if not isinstance(reduced, (bool, np.bool_)):
+        raise TypeError(f"reduced must be True or False, got {reduced!r}")
     tol = float(tol)
     n = A0.shape[0]
 
@@ -542,8 +625,12 @@ def delay_eigenvalues(
     nodes = _default_nodes(n, n_roots) if adaptive else n_nodes
     max_nodes = max(_MIN_NODES, min(_MAX_NODES, _MAX_GENERATOR_SIZE // n))
     nodes = min(nodes, max_nodes) if adaptive else nodes
+    R = _delay_row_basis(terms, n) if reduced else None
     while True:
-        candidates = np.linalg.eigvals(_generator_matrix(A0, terms, nodes))
+        if R is None:
+            candidates = np.linalg.eigvals(_generator_matrix(A0, terms, nodes))
+        else:
+            candidates = np.linalg.eigvals(_reduced_generator_matrix(A0, terms, nodes, R))
         roots, dist = _refine_candidates(cm, candidates, n_roots, tol, max_newton, real_data)
         roots, dist = _truncate(roots, dist, n_roots, real_data)
         resolved = roots.size >= n_roots and _is_resolved(roots, dist, candidates)

@@ -237,6 +237,41 @@ def test_several_delays(n, seed):
     _check_residual_and_completeness(A0, delays, roots)
 
 
+def test_low_rank_delay_gives_scalar_roots_and_undelayed_eigenvalues():
+    """A1 of rank 1 commuting with A0: the roots are those of s = a1 + b1 e^{-s tau} and
+    the undelayed eigenvalues a2, a3; the reduced generator (size n + N) finds them."""
+    rng = np.random.default_rng(3)
+    V = np.eye(3) + 0.4 * rng.standard_normal((3, 3))
+    Vi = np.linalg.inv(V)
+    a, b1, tau = np.array([-1.0, -0.3, -2.5]), -2.0, 0.9
+    A0 = V @ np.diag(a) @ Vi
+    A1 = V @ np.diag([b1, 0.0, 0.0]) @ Vi
+    exact = np.concatenate([lambert_roots(a[0], b1, tau, 30), a[1:]])
+    exact = exact[np.argsort(-exact.real, kind="stable")]
+    roots = delay_eigenvalues(A0, [(A1, tau)], n_roots=12)
+    assert roots.size >= 12
+    assert_same_roots(roots, exact, atol=1e-8)
+    full = delay_eigenvalues(A0, [(A1, tau)], n_roots=12, reduced=False)
+    np.testing.assert_allclose(roots, full, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize(("n", "rank", "seed"), [(5, 1, 21), (6, 2, 22)])
+def test_reduced_generator_equals_full_on_low_rank_delays(n, rank, seed):
+    """Two delays whose matrices share an r-dimensional row space: the same roots
+    from the generator on the history of w = R x as from the full one, and they are
+    roots and complete."""
+    rng = np.random.default_rng(seed)
+    A0 = rng.standard_normal((n, n)) - np.eye(n)
+    R = rng.standard_normal((rank, n))
+    delays = [(0.8 * rng.standard_normal((n, rank)) @ R, 0.4),
+              (0.5 * rng.standard_normal((n, rank)) @ R, 1.1)]
+    roots = delay_eigenvalues(A0, delays, n_roots=10)
+    full = delay_eigenvalues(A0, delays, n_roots=10, reduced=False)
+    assert roots.size == full.size >= 10
+    np.testing.assert_allclose(roots, full, rtol=1e-10, atol=1e-10)
+    _check_residual_and_completeness(A0, delays, roots)
+
+
 def test_equal_delays_merge_and_zero_delay_folds():
     A0, delays = _random_system(2, 11, n_delays=1)
     (A1, tau) = delays[0]
@@ -431,6 +466,7 @@ BAD_DELAY_EIG = [
     (dict(A0=I2, delays=[(I2, 1.0)], tol=0.0), ValueError, r"tol.*\(0, 1\).*0\.0"),
     (dict(A0=I2, delays=[(I2, 1.0)], tol=float("nan")), ValueError, r"tol.*\(0, 1\).*nan"),
     (dict(A0=I2, delays=[(I2, 1.0)], max_newton=0), ValueError, r"max_newton.*>= 1.*0"),
+    (dict(A0=I2, delays=[(I2, 1.0)], reduced="yes"), TypeError, r"reduced.*True or False"),
 ]
 
 
