@@ -27,7 +27,7 @@ from __future__ import annotations
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
@@ -40,6 +40,9 @@ from blocks.limiter import circle_limiter
 from blocks.outer import frequency_droop, voltage_pi
 from blocks.regfm import regfm_a1
 from blocks.signals import complex_sum, pade_delay, rotation
+
+if TYPE_CHECKING:
+    from etadesign.fast.compile import ParameterInfo
 
 __all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop"]
 
@@ -229,6 +232,21 @@ class ClosedLoop:
 
             self._fused = compile_system(self.sys)
         return self._fused
+
+    def parameters(self) -> list[ParameterInfo]:
+        """Every block parameter of the loop, as the fast engine addresses it.
+
+        Returns
+        -------
+        list of etadesign.fast.compile.ParameterInfo
+            One record per parameter: ``name`` (``"<block>.<param>"``, the key of
+            ``simulate(..., params=...)`` and ``FusedSystem.with_params``), ``value``,
+            ``unit``, ``range`` (interval text), ``low``, ``high``, ``kind``
+            (``"real"`` or ``"complex"``) and ``description``.
+        """
+        from etadesign.fast.compile import parameter_table
+
+        return parameter_table(self.sys)
 
     def rhs(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """dx/dt of the closed loop."""

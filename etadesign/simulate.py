@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import time as _time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -458,7 +458,8 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
              method: str | None = None, rtol: float = 1e-6, atol: float = 1e-8,
              grid: OutputGrid = OutputGrid(), derived: bool = True,
              bounds: RunBounds = RunBounds(), budget: Budget = DEFAULT_BUDGET,
-             check_stability: bool = True) -> SimulationResult:
+             check_stability: bool = True,
+             params: Mapping[str, Any] | None = None) -> SimulationResult:
     """Simulate ``cl`` from its equilibrium through ``scenario``.
 
     Parameters
@@ -498,6 +499,17 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         Compute the rightmost eigenvalue at the initial equilibrium
         (``linearly_unstable``; one Jacobian, analytic on the compiled engine,
         central differences on python-control).
+    params : mapping, optional
+        Fast engine only: block parameters ``"<block>.<param>"`` -> value for this
+        run (``cl.parameters()`` lists the names, units and ranges), applied to the
+        loop's compiled model without compiling again
+        (:meth:`~etadesign.fast.FusedSystem.with_params`).  When a value differs
+        from the loop's, the equilibrium is solved again by Newton's method on the
+        compiled model from ``cl.x0`` (``equilibrium_residual`` of the result).  A
+        set-point event on one of these parameters overrides it from its time on.
+        The python-control engine refuses ``params``: its blocks evaluate
+        functions generated with their values substituted (build the loop with the
+        values instead).
 
     Returns
     -------
@@ -505,13 +517,19 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         Named outputs, states and inputs, and the run's record: ``events``,
         ``engine``, ``method``, ``stats``, ``wall_time``, ``frame``,
         ``diverged``, ``linearly_unstable``, ``out_of_bounds``, ``status``,
-        ``normal`` (see the class).  A flagged run also issues a
+        ``normal`` (see the class), ``params`` (the values given) and
+        ``equilibrium_residual`` (max |dx/dt| at the initial state).  A flagged run also issues a
         :class:`DivergenceWarning` or :class:`OperatingLimitWarning`.
 
     Raises
     ------
     ValueError
-        For a bad engine, tolerance, grid, bounds or budget, before any work.
+        For a bad engine, tolerance, grid, bounds or budget, before any work;
+        for ``params`` on the python-control engine, an unknown name or a value
+        out of its range (the message names it and lists the accepted names or
+        the range), before the run.
+    etadesign.fast.EquilibriumError
+        If ``params`` moves the equilibrium and Newton's method does not find it.
     SimulationError
         If the run cannot be computed (module docstring): solver failure,
         non-finite state, no network solution, budget exhausted.
@@ -528,15 +546,31 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                           ("budget", budget, Budget)):
         if not isinstance(v, kind):
             raise TypeError(f"simulate: parameter {name!r} = {v!r} is not a {kind.__name__}")
+    if params is not None and not isinstance(params, Mapping):
+        raise TypeError(f"simulate: parameter 'params' = {params!r} is not a mapping of "
+                        "'<block>.<param>' names to values")
+    if params and engine != "fast":
+        raise ValueError(f"simulate: parameter 'params' is supported on the fast engine only "
+                         f"(engine='fast'), got engine={engine!r}: python-control's blocks "
+                         "have their values substituted; build the loop with the values")
+    overrides = dict(params or {})
     t_start = _time.perf_counter()
     sys = cl.sys
     if hasattr(cl.plant, "reset"):
         cl.plant.reset()                 # a network plant starts from its pre-event topology
     fused = cl.fused() if engine == "fast" else None
+    x, u = cl.x0.copy(), cl.u0.copy()
+    eq_residual = float(cl.residual)
+    if fused is not None and overrides:
+        nominal = fused.param_values
+        fused = fused.with_params(overrides)        # validated here, before any run
+        fused.refresh_parameters(reseed=True)
+        if fused.param_values != nominal:           # the equilibrium may move (set points)
+            x, eq_residual = fused.equilibrium(cl.x0, u)
     if fused is not None:
         fused.refresh_parameters(reseed=True)
+    x_init = x.copy()
     method = method or ("odeint" if engine == "fast" else "BDF")
-    x, u = cl.x0.copy(), cl.u0.copy()
     omega_o = float(cl.plant.values["omega_o"])
     labels = list(sys.output_labels)
     i_solv = labels.index("solvable") if "solvable" in labels else None
@@ -573,6 +607,10 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                 if fused is not None and getattr(ev, "changes_equations", False):
                     cl._fused = None
                     fused = cl.fused()
+                    if overrides:       # the event's own parameters take its values
+                        changed = {f"{blk.name}.{k}" for blk, prev in cl.undo for k in prev}
+                        fused = fused.with_params({k: v for k, v in overrides.items()
+                                                   if k not in changed})
                 if fused is not None:
                     fused.refresh_parameters()   # a network event changes its matrices
             t0, t1 = bnds[k], bnds[k + 1]
@@ -604,7 +642,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                 stats.add(seg_stats)
             tk = tk[:xk.shape[1]]
             # the divergence bound, then the network's solvability, on the samples we have
-            kd = _divergence(xk, cl.x0, movable, bounds.state_bound)
+            kd = _divergence(xk, x_init, movable, bounds.state_bound)
             nonfinite = np.flatnonzero(~np.all(np.isfinite(xk), axis=0))
             if nonfinite.size and (kd < 0 or nonfinite[0] <= kd):
                 tb = float(tk[nonfinite[0]])
@@ -617,12 +655,12 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                     raise no_solution_error(cl, labels, yk[:, bad[0]], float(tk[bad[0]]), engine)
             if kd >= 0:
                 xk, yk, tk = xk[:, :kd + 1], yk[:, :kd + 1], tk[:kd + 1]
-                dev = np.abs(xk[:, -1] - cl.x0) / np.maximum(1.0, np.abs(cl.x0))
+                dev = np.abs(xk[:, -1] - x_init) / np.maximum(1.0, np.abs(x_init))
                 j = int(np.argmax(np.where(movable, dev, -1.0)))
                 stop_t = float(tk[-1])
                 stop_reason = (f"state {sys.state_labels[j]} = {xk[j, -1]:.4g} left the "
                                f"divergence bound |x - x0| <= {bounds.state_bound:g} "
-                               f"max(1, |x0|) (x0 = {cl.x0[j]:.4g})")
+                               f"max(1, |x0|) (x0 = {x_init[j]:.4g})")
             elif not ok:
                 cause = ("non-finite state" if "not finite" in msg else
                          "no network solution" if "no solution" in msg else
@@ -661,6 +699,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         t_stop=stop_t, stop_reason=stop_reason, diverged=bool(stop_reason),
         linearly_unstable=unstable, rightmost_eigenvalue=lam,
         out_of_bounds=bool(violations), bound_violations=violations, bounds=bounds)
+    resp.params, resp.equilibrium_residual = overrides, eq_residual
     warn_flagged(resp, "simulate")
     return resp
 

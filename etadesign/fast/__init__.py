@@ -12,11 +12,15 @@ from etadesign.fast.compile import (
     BACKENDS,
     AlgebraicLoopError,
     CompileStats,
+    EquilibriumError,
     FusedSystem,
+    ParameterInfo,
     compile_system,
     model_key,
     numba_available,
+    parameter_table,
 )
 
 __all__ = ["compile_system", "FusedSystem", "CompileStats", "AlgebraicLoopError", "BACKENDS",
-           "numba_available", "model_key"]
+           "numba_available", "model_key", "ParameterInfo", "parameter_table",
+           "EquilibriumError"]

@@ -64,6 +64,24 @@ expressions and compiled once:
    branch that a ``Piecewise`` then discards leaves the result finite (the
    ``"numpy"`` backend re-evaluates with numpy scalars when Python raises).
 
+**Run-time parameters.**  Every numeric parameter (:class:`blocks.core.Param`) of
+every block is traced as a symbol named ``<block>.<param>`` (a complex one as the
+pair ``<block>.<param>_re``, ``_im``), from the block's trace on symbols
+(``BlockSpec.trace(params=None)``); structural options stay baked, since they
+select the spec.  The symbols survive cse and differentiation like the states, and
+every tape opens its constants with a *parameter section*, one register per
+parameter, so that :meth:`FusedSystem.with_params` only copies the constants with
+other values there: the same instructions, no compilation, exact Jacobians at the
+new values, and one disk-cache entry for every value (the key digests the traces on
+symbols).  Values are validated by each block's own spec (``BlockSpec.resolve``:
+ranges, units, cross-parameter rules) before anything is built.  The same forward
+sweep, with the parameters as more columns, gives the sensitivity df/dp
+(:meth:`FusedSystem.jac_p`, a program of its own run on demand; interconnections of
+blocks only).  What stays baked: a block whose equations cannot be traced on
+symbols (they branch on a value; listed in ``FusedSystem.baked_blocks``) and the
+parameters of DAE subsystems (the network plant's device data: its admittance
+matrices keep their event parameters ``p_symbols``, set by the plant itself).
+
 No equation is written here: every expression comes from the block traces.
 """
 
@@ -86,7 +104,8 @@ from sympy.printing.pycode import PythonCodePrinter
 from blocks.core import Block
 
 __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
-           "numba_available", "model_key", "check_tape", "OPS"]
+           "numba_available", "model_key", "check_tape", "OPS", "ParameterInfo",
+           "parameter_table", "EquilibriumError"]
 
 BACKENDS = ("auto", "numba", "numba-source", "numpy")
 
@@ -215,7 +234,19 @@ class FusedSystem:
         Evaluation counters: one per :meth:`rhs` call, one per output point
         (:meth:`out`, :meth:`out_many`), one per Jacobian evaluation (any of
         :meth:`jac_x`, :meth:`jac_u`, :meth:`jac_x_sparse`,
-        :meth:`linearize`).  :meth:`reset_counters` zeroes them.
+        :meth:`linearize`, :meth:`jac_p`).  :meth:`reset_counters` zeroes them.
+    param_names : list of str
+        The run-time parameter registers, ``<block>.<param>`` (``_re``/``_im``
+        for complex parameters), in register order.
+    params : ndarray
+        Their values (read-only: :meth:`with_params` makes a new system).
+    param_values : dict
+        ``<block>.<param>`` -> value (float or complex), the keys
+        :meth:`with_params` accepts.
+    param_symbols : list of sympy.Symbol
+        The parameters' symbols in ``f_expr`` and ``y_expr``.
+    jac_pattern_p : scipy.sparse.csc_matrix or None
+        Structural nonzero pattern of df/dp (None when not generated).
     """
 
     state_labels: list[str]
@@ -240,10 +271,21 @@ class FusedSystem:
     n_jac: int = 0
     _exprs: tuple[list, list, list] | None = field(repr=False, default=None)
     _symbolic: Callable[[], tuple[list, list, list]] | None = field(repr=False, default=None)
+    param_symbols: list[sp.Symbol] = field(repr=False, default_factory=list)
+    param_names: list[str] = field(default_factory=list)
+    params: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    param_values: dict[str, Any] = field(repr=False, default_factory=dict)
+    jac_pattern_p: sps.csc_matrix | None = field(repr=False, default=None)
+    _jac_p: Kernel | None = field(repr=False, default=None)
+    _space: Any = field(repr=False, default=None)
+    _build: Callable[[dict[str, Any], bool], FusedSystem] | None = field(repr=False,
+                                                                          default=None)
 
     def __post_init__(self) -> None:
         self.nx, self.nu, self.ny = (len(self.state_labels), len(self.input_labels),
                                      len(self.output_labels))
+        self.params = np.array(self.params, dtype=np.float64)
+        self.params.flags.writeable = False     # the model is immutable: use with_params
         self._source_cache: dict[str, str] | None = None
         if self.jac_pattern_x is not None:
             px, pu = self.jac_pattern_x, self.jac_pattern_u
@@ -335,6 +377,103 @@ class FusedSystem:
         A[self._rows_x, self._cols_x] = vals[:self._nnz_x]
         B[self._rows_u, self._cols_u] = vals[self._nnz_x:]
         return A, B
+
+    def jac_p(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Dense parameter sensitivity df/dp, shape (nx, len(param_names)).
+
+        Columns in ``param_names`` order (complex parameters as ``_re``/``_im`` columns).
+        Generated for interconnections of blocks (no algebraic subsystem) compiled with
+        Jacobians.
+        """
+        if self._jac_p is None:
+            raise RuntimeError("FusedSystem: df/dp not generated (compiled without Jacobians, "
+                               "without run-time parameters, or with an algebraic subsystem)")
+        self.n_jac += 1
+        p = self.jac_pattern_p
+        vals = np.empty(p.nnz)
+        self._jac_p(_vec(x), _vec(u), vals)
+        J = np.zeros(p.shape)
+        rows, cols = _csc_coords(p)
+        J[rows, cols] = vals
+        return J
+
+    # -- run-time parameters ---------------------------------------------------
+    @property
+    def baked_blocks(self) -> list[str]:
+        """Blocks whose parameter values are substituted in the program (not run-time)."""
+        return list(self._space.baked) if self._space is not None else []
+
+    def with_params(self, mapping: Any) -> FusedSystem:
+        r"""The same compiled program at other block-parameter values.
+
+        Parameters
+        ----------
+        mapping : Mapping[str, float | complex]
+            ``"<block>.<param>"`` -> value (``param_values`` lists the names; a complex
+            parameter takes one complex value).  Unlisted parameters keep this system's
+            values.
+
+        Returns
+        -------
+        FusedSystem
+            A new system sharing the compiled program (tapes, patterns, sympy forms) and
+            differing only in its parameter vector ``params``; ``self`` is unchanged.
+
+        Raises
+        ------
+        ValueError, TypeError
+            Before anything is built: an unknown name (the message lists the accepted
+            ones), or a value its block's :class:`blocks.core.Param` refuses (the message
+            names the parameter and its accepted range and unit).
+        """
+        if self._build is None:
+            raise RuntimeError("FusedSystem: not built by compile_system")
+        return self._build(self._space.update(self.param_values, mapping), False)
+
+    def equilibrium(self, x0: np.ndarray, u: np.ndarray, *, tol: float = 1e-10,
+                    maxit: int = 50) -> tuple[np.ndarray, float]:
+        r"""An equilibrium :math:`f(x, u) = 0` by Newton's method from ``x0``.
+
+        Each step solves :math:`J \Delta x = -f` with the exact Jacobian in the
+        least-squares sense (minimum norm: a free direction, e.g. an angle, stays
+        where it is) and halves it until :math:`\max|f|` decreases.
+
+        Returns
+        -------
+        (x, residual) : (ndarray, float)
+            The equilibrium and its :math:`\max|f|` (``<= tol``).
+
+        Raises
+        ------
+        EquilibriumError
+            If ``max |f|`` is still above ``tol`` after ``maxit`` steps or a step
+            stops decreasing it (the message gives the residual and the worst state).
+        """
+        x = np.array(x0, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        f = self.rhs(x, u)
+        err = float(np.max(np.abs(f))) if f.size else 0.0
+        for _ in range(maxit):
+            if err <= tol or not math.isfinite(err):
+                break
+            dx = np.linalg.lstsq(self.jac_x(x, u), -f, rcond=None)[0]
+            t, improved = 1.0, False
+            for _ in range(30):
+                xn = x + t * dx
+                fn = self.rhs(xn, u)
+                en = float(np.max(np.abs(fn)))
+                if en < err:
+                    x, f, err, improved = xn, fn, en, True
+                    break
+                t *= 0.5
+            if not improved:
+                break
+        if not err <= tol:
+            worst = int(np.argmax(np.abs(f))) if f.size else 0
+            raise EquilibriumError(
+                f"equilibrium: Newton's method did not converge: max |dx/dt| = {err:.3g} "
+                f"(tolerance {tol:g}) at state {self.state_labels[worst]!r}")
+        return x, err
 
     # -- structure -----------------------------------------------------------
     def _expressions(self) -> tuple[list, list, list]:
@@ -428,7 +567,14 @@ def _csc_coords(p: sps.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- substitution
 @dataclass
 class _Layout:
-    """Offsets of each subsystem's states, inputs and outputs in the global vectors."""
+    """Offsets of each subsystem's states, inputs and outputs in the global vectors.
+
+    ``pmaps[b]``: block ``b``'s parameter symbols -> the global parameter symbols
+    (``<block>.<param>``); ``theta``: the global parameter registers in order, each
+    ``(block index, Param, component)`` with component ``""``, ``"re"`` or ``"im"``;
+    ``baked``: the blocks whose parameters are substituted (their equations cannot be
+    traced on symbols).
+    """
 
     blocks: list[Any]
     traces: list[Any]
@@ -438,6 +584,10 @@ class _Layout:
     out_names: list[str]
     owner_out: list[tuple[int, int]]
     algebraic: list[int] = field(default_factory=list)
+    pmaps: list[dict[sp.Basic, sp.Basic]] = field(default_factory=list)
+    theta: list[tuple[int, Any, str]] = field(default_factory=list)
+    theta_syms: list[sp.Symbol] = field(default_factory=list)
+    baked: list[str] = field(default_factory=list)
 
     def trace(self, b: int) -> Any:
         """Subsystem ``b``'s trace, built now if it was deferred (:func:`_deferred`)."""
@@ -480,6 +630,29 @@ def _trace_of(sub: Any) -> Any:
     return make()
 
 
+def _symbolic_trace(sub: Block) -> Any:
+    """A block's trace with its parameters kept as symbols, or None if its equations
+    need numeric parameter values (they branch on them) or the trace does not match."""
+    try:
+        return _checked(sub, sub.spec.trace(None))
+    except Exception:  # noqa: BLE001 - any failure means: keep this block's values baked
+        return None
+
+
+def _register_parameters(lay: _Layout, b: int, sub: Block, tr: Any) -> None:
+    """Global symbols ``<block>.<param>`` (``_re``/``_im`` for complex ones) for block ``b``."""
+    pmap: dict[sp.Basic, sp.Basic] = {}
+    for prm in sub.spec.params:
+        local = tr.p[prm.name]
+        parts = ((local.d, "re"), (local.q, "im")) if prm.kind == "complex" else ((local, ""),)
+        for s, comp in parts:
+            g = sp.Symbol(f"{sub.name}.{prm.name}" + (f"_{comp}" if comp else ""), real=True)
+            pmap[s] = g
+            lay.theta.append((b, prm, comp))
+            lay.theta_syms.append(g)
+    lay.pmaps[b] = pmap
+
+
 def _layout(sys: ct.InterconnectedSystem) -> _Layout:
     if not isinstance(sys, ct.InterconnectedSystem):
         raise TypeError(f"compile_system: expected a control.InterconnectedSystem, got "
@@ -487,8 +660,18 @@ def _layout(sys: ct.InterconnectedSystem) -> _Layout:
     lay = _Layout([], [], [], [], [], [], [])
     nx = nu = 0
     for b, sub in enumerate(sys.syslist):
+        lay.pmaps.append({})
         # a DAE subsystem's trace costs sympy work: deferred until it is compiled
-        tr = None if _deferred(sub) else _checked(sub, _trace_of(sub))
+        if isinstance(sub, Block):
+            # parameters as run-time registers: the trace on symbols (structure only)
+            tr = _symbolic_trace(sub)
+            if tr is None:
+                tr = _checked(sub, sub.trace)
+                lay.baked.append(sub.name)
+            else:
+                _register_parameters(lay, b, sub, tr)
+        else:
+            tr = None if _deferred(sub) else _checked(sub, _trace_of(sub))
         if tr is None or hasattr(tr, "h"):
             lay.algebraic.append(b)
         lay.blocks.append(sub)
@@ -567,7 +750,8 @@ class _Resolver:
         for b in range(len(lay.blocks)):
             tr = lay.trace(b)
             off = lay.x_off[b]
-            self.maps.append({s: X[off + k] for k, s in enumerate(tr.x)} | extra[b])
+            self.maps.append({s: X[off + k] for k, s in enumerate(tr.x)} | extra[b]
+                             | lay.pmaps[b])
             self.memos.append({})
         self.inp: dict[int, sp.Expr] = {}
         self.out: dict[int, sp.Expr] = {}
@@ -742,12 +926,16 @@ class _TapeBuilder:
     """Encode expressions over the program's assignments as an instruction tape.
 
     Registers: the states, the inputs, the constants, then one temporary per
-    distinct operation.  Expressions are encoded lazily from the outputs, so
+    distinct operation.  The constants open with the parameter section: one
+    register per run-time parameter ``TH`` (value ``theta``), so that a copy of
+    the constants with other values there is the same program at other
+    parameters.  Expressions are encoded lazily from the outputs, so
     assignments the outputs do not use produce no instructions.
     """
 
     def __init__(self, X: Sequence[sp.Symbol], U: Sequence[sp.Symbol],
-                 defs: dict[sp.Basic, sp.Expr]):
+                 defs: dict[sp.Basic, sp.Expr], TH: Sequence[sp.Symbol] = (),
+                 theta: Sequence[float] = ()):
         self.nx, self.nu = len(X), len(U)
         self.defs = defs
         self.fixed: dict[sp.Basic, tuple[str, int]] = {}
@@ -755,8 +943,10 @@ class _TapeBuilder:
             self.fixed[s] = ("x", i)
         for i, s in enumerate(U):
             self.fixed[s] = ("x", self.nx + i)
+        for i, s in enumerate(TH):
+            self.fixed[s] = ("c", i)
         self.consts: dict[float, int] = {}
-        self.const_vals: list[float] = []
+        self.const_vals: list[float] = [float(v) for v in theta]
         self.memo: dict[sp.Basic, tuple[str, int]] = {}
         self.instr: list[tuple[int, tuple[str, int], tuple, tuple, tuple]] = []
         self.ntemp = 0
@@ -950,8 +1140,15 @@ def _tape_kernel(code: np.ndarray, consts: np.ndarray) -> Kernel:
 class _Printer(PythonCodePrinter):
     """Scalar Python printer: ``math`` functions, floats printed exactly."""
 
-    def __init__(self) -> None:
+    def __init__(self, theta: Sequence[sp.Symbol] = ()) -> None:
         super().__init__({"fully_qualified_modules": True, "standard": "python3"})
+        # run-time parameters read from the kernel's global tuple ``theta``
+        self._theta = {s: f"theta[{i}]" for i, s in enumerate(theta)}
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:
+        if expr in self._theta:
+            return self._theta[expr]
+        return super()._print_Symbol(expr)
 
     def _print_Float(self, expr: sp.Float) -> str:
         v = float(expr)
@@ -966,8 +1163,9 @@ class _Printer(PythonCodePrinter):
 
 
 def _source(fname: str, assign: Sequence[tuple[sp.Symbol, sp.Expr]],
-            outputs: Sequence[sp.Expr], X: Sequence[sp.Symbol], U: Sequence[sp.Symbol]) -> str:
-    printer = _Printer()
+            outputs: Sequence[sp.Expr], X: Sequence[sp.Symbol], U: Sequence[sp.Symbol],
+            TH: Sequence[sp.Symbol] = ()) -> str:
+    printer = _Printer(TH)
     used: set[sp.Basic] = set()
     for _, e in assign:
         used |= e.free_symbols
@@ -983,8 +1181,9 @@ def _source(fname: str, assign: Sequence[tuple[sp.Symbol, sp.Expr]],
     return "\n".join(lines) + "\n"
 
 
-def _exec_function(src: str, fname: str, math_ns: Any) -> Callable[..., None]:
-    ns: dict[str, Any] = {"math": math_ns}
+def _exec_function(src: str, fname: str, math_ns: Any, theta: Sequence[float] = ()
+                   ) -> Callable[..., None]:
+    ns: dict[str, Any] = {"math": math_ns, "theta": tuple(float(v) for v in theta)}
     exec(compile(src, f"<fused {fname}>", "exec"), ns)  # noqa: S102 - generated code
     return ns[fname]
 
@@ -997,7 +1196,7 @@ _IEEE_MATH = SimpleNamespace(
     fabs=np.fabs, pi=math.pi, e=math.e, inf=math.inf, nan=math.nan)
 
 
-def _python_kernel(src: str, fname: str) -> Kernel:
+def _python_kernel(src: str, fname: str, theta: Sequence[float] = ()) -> Kernel:
     """Plain-Python kernel, re-evaluated with IEEE numpy scalars where Python raises.
 
     The fast path runs on Python floats (``tolist``), about three times faster
@@ -1005,8 +1204,8 @@ def _python_kernel(src: str, fname: str) -> Kernel:
     ``sqrt`` of a negative number and returns a complex number for a fractional
     power of a negative one, where IEEE arithmetic gives inf or nan.
     """
-    fast = _exec_function(src, fname, math)
-    ieee = _exec_function(src, fname, _IEEE_MATH)
+    fast = _exec_function(src, fname, math, theta)
+    ieee = _exec_function(src, fname, _IEEE_MATH, theta)
 
     def run(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
         try:
@@ -1018,9 +1217,9 @@ def _python_kernel(src: str, fname: str) -> Kernel:
     return run
 
 
-def _numba_source_kernel(src: str, fname: str) -> Kernel:
+def _numba_source_kernel(src: str, fname: str, theta: Sequence[float] = ()) -> Kernel:
     numba = _import_numba()
-    fn = _exec_function(src, fname, math)
+    fn = _exec_function(src, fname, math, theta)     # numba freezes the tuple: one per theta
     sig = "void(float64[::1], float64[::1], float64[::1])"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=numba.NumbaWarning)
@@ -1047,8 +1246,10 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     ----------
     sys : control.InterconnectedSystem
         Interconnection whose subsystems are all :class:`blocks.core.Block`
-        (e.g. ``ClosedLoop.sys``).  Parameter values are those substituted
-        in the block traces at construction.
+        (e.g. ``ClosedLoop.sys``), or a DAE subsystem with an
+        ``algebraic_trace()``.  Block parameters become run-time registers
+        (module docstring, "Run-time parameters") holding the blocks' present
+        values; :meth:`FusedSystem.with_params` changes them.
     backend : {"auto", "numba", "numba-source", "numpy"}
         See the module docstring.  ``"auto"``: ``"numba"`` when numba is
         importable, else ``"numpy"``.
@@ -1104,46 +1305,183 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     def symbolic() -> tuple[list, list, list]:
         return _substitute(sys, lay, sym)
 
+    printed: list[dict[str, str]] = []
+
     def sources() -> dict[str, str]:
-        if parts.programs is None:           # loaded: print a fresh compilation's programs
-            return compile_system(sys, backend=backend, jacobian=jacobian,
-                                  cache=False).sources
-        return {k: _source(f"fused_{k}", a, o, sym.X, sym.W)
-                for k, (a, o) in parts.programs.items()}
+        if not printed:
+            if parts.programs is None:       # loaded: print a fresh compilation's programs
+                printed.append(compile_system(sys, backend=backend, jacobian=jacobian,
+                                              cache=False).sources)
+            else:
+                printed.append({k: _source(f"fused_{k}", a, o, sym.X, sym.W, sym.TH)
+                                for k, (a, o) in parts.programs.items()})
+        return printed[0]
 
-    # 4. backend
-    t0 = time.perf_counter()
-    if backend == "numba":
-        kernels = {k: _tape_kernel(*t) for k, t in parts.tapes.items()}
-    else:
-        src = sources()
-        make = _python_kernel if backend == "numpy" else _numba_source_kernel
-        kernels = {k: make(s, f"fused_{k}") for k, s in src.items()}
-    algebraic = None
-    nx, nu, nz = sys.nstates, sys.ninputs, len(sym.Z)
-    if nz:
-        from etadesign.fast.algebraic import AlgebraicPart
+    labels = (list(sys.state_labels), list(sys.input_labels), list(sys.output_labels))
+    nx, nu = sys.nstates, sys.ninputs
 
-        tapes = parts.tapes
-        algebraic = AlgebraicPart(
-            nu, nz, sym.p_sources, kernels["alg"], kernels["alg_z"],
-            tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
-        algebraic.seed(sym.z_seed())
-        algebraic.patterns = parts.alg_pats
-        kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, parts.alg_pats,
-                                     parts.pat_x, parts.pat_u)
-    if backend == "numba":
-        _warm(parts.tapes, algebraic, nx)
-    stats.t_backend = time.perf_counter() - t0
-    stats.t_total = time.perf_counter() - t_start
-    return FusedSystem(
-        state_labels=list(sys.state_labels), input_labels=list(sys.input_labels),
-        output_labels=list(sys.output_labels), x_symbols=sym.X, u_symbols=sym.U,
-        backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
-        _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=parts.pat_x,
-        jac_pattern_u=parts.pat_u, tapes=parts.tapes, z_symbols=sym.Z, p_symbols=sym.P,
-        algebraic=algebraic, _exprs=parts.exprs, _symbolic=symbolic,
-    )
+    def build(values: dict[str, Any], warm: bool) -> FusedSystem:
+        """4. backend: the kernels of the shared programs at parameter values ``values``."""
+        t0 = time.perf_counter()
+        theta = sym.space.vector(values)
+        tapes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        if backend == "numba":
+            tapes = {k: (code, _with_section(consts, theta))
+                     for k, (code, consts) in parts.tapes.items()}
+            kernels = {k: _tape_kernel(*t) for k, t in tapes.items()}
+        else:
+            make = _python_kernel if backend == "numpy" else _numba_source_kernel
+            kernels = {k: make(src, f"fused_{k}", theta) for k, src in sources().items()}
+        algebraic = None
+        nz = len(sym.Z)
+        if nz:
+            from etadesign.fast.algebraic import AlgebraicPart
+
+            algebraic = AlgebraicPart(
+                nu, nz, sym.p_sources, kernels["alg"], kernels["alg_z"],
+                tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
+            algebraic.seed(sym.z_seed())
+            algebraic.patterns = parts.alg_pats
+            kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, parts.alg_pats,
+                                         parts.pat_x, parts.pat_u)
+        if backend == "numba" and warm:
+            _warm(tapes, algebraic, nx)
+        if warm:
+            stats.t_backend = time.perf_counter() - t0
+            stats.t_total = time.perf_counter() - t_start
+        return FusedSystem(
+            state_labels=list(labels[0]), input_labels=list(labels[1]),
+            output_labels=list(labels[2]), x_symbols=sym.X, u_symbols=sym.U,
+            backend=backend, stats=stats, _rhs=kernels["rhs"], _out=kernels["out"],
+            _jac=kernels.get("jac"), _sources=sources, jac_pattern_x=parts.pat_x,
+            jac_pattern_u=parts.pat_u, tapes=tapes, z_symbols=sym.Z, p_symbols=sym.P,
+            algebraic=algebraic, _exprs=parts.exprs, _symbolic=symbolic,
+            param_symbols=sym.TH, param_names=list(sym.space.names), params=theta,
+            param_values=dict(values), jac_pattern_p=parts.pat_p, _jac_p=kernels.get("jac_p"),
+            _space=sym.space, _build=build)
+
+    return build(dict(sym.space.initial), warm=True)
+
+
+def _with_section(consts: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """A tape's constants with its parameter section (the first registers) set to ``theta``."""
+    c = np.array(consts, dtype=np.float64, copy=True)
+    c[:theta.size] = theta
+    return c
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """One run-time parameter of a compiled interconnection (``<block>.<param>``).
+
+    Attributes
+    ----------
+    name : str
+        ``"<block>.<param>"``, the key of :meth:`FusedSystem.with_params`.
+    value : float or complex
+        Its value in the interconnection's blocks.
+    unit, range, description : str
+        From the block's :class:`blocks.core.Param` (``range`` in interval notation).
+    low, high : float
+        Bounds of a real parameter (``-inf``/``inf`` when open-ended or complex).
+    kind : {"real", "complex"}
+    """
+
+    name: str
+    value: float | complex
+    unit: str
+    range: str
+    low: float
+    high: float
+    kind: str
+    description: str
+
+
+def parameter_table(sys: ct.InterconnectedSystem) -> list[ParameterInfo]:
+    """Every block parameter of an interconnection, in subsystem and declaration order.
+
+    These are the names :meth:`FusedSystem.with_params` accepts (a block whose equations
+    need numeric parameter values keeps them baked: :attr:`FusedSystem.baked_blocks`).
+    """
+    out = []
+    for sub in sys.syslist:
+        if not isinstance(sub, Block):
+            continue
+        for prm in sub.spec.params:
+            out.append(ParameterInfo(
+                name=f"{sub.name}.{prm.name}", value=sub.values[prm.name], unit=prm.unit,
+                range=prm.range_text(), low=prm.low, high=prm.high, kind=prm.kind,
+                description=prm.description))
+    return out
+
+
+class _ParamSpace:
+    """The run-time parameters of a compilation: names, registers and validation.
+
+    Shared, read-only, by a compiled system and every copy :meth:`FusedSystem.with_params`
+    makes of it.
+    """
+
+    def __init__(self, lay: _Layout) -> None:
+        self.names = [str(g) for g in lay.theta_syms]
+        self.entries: dict[str, tuple[str, Any, Any, list[int]]] = {}
+        self.by_block: dict[str, list[str]] = {}
+        for i, (b, prm, _comp) in enumerate(lay.theta):
+            blk = lay.blocks[b]
+            key = f"{blk.name}.{prm.name}"
+            if key not in self.entries:
+                self.entries[key] = (blk.name, blk.spec, prm, [])
+                self.by_block.setdefault(blk.name, []).append(key)
+            self.entries[key][3].append(i)
+        self.baked = list(lay.baked)
+        self.initial = {key: lay.blocks[b].values[prm.name]
+                        for b, prm, _ in lay.theta
+                        for key in [f"{lay.blocks[b].name}.{prm.name}"]}
+
+    def vector(self, values: dict[str, Any]) -> np.ndarray:
+        """The register values (``names`` order) of parameter-level ``values``."""
+        theta = np.empty(len(self.names))
+        for key, (_, _, prm, idx) in self.entries.items():
+            v = values[key]
+            if prm.kind == "complex":
+                theta[idx[0]], theta[idx[1]] = complex(v).real, complex(v).imag
+            else:
+                theta[idx[0]] = float(v)
+        return theta
+
+    def update(self, current: dict[str, Any], mapping: Any) -> dict[str, Any]:
+        """``current`` with ``mapping`` applied, every changed block validated by its spec."""
+        from collections.abc import Mapping
+
+        if not isinstance(mapping, Mapping):
+            raise TypeError(f"with_params: parameter 'mapping' = {mapping!r} is not a mapping "
+                            "of '<block>.<param>' names to values")
+        unknown = sorted(str(k) for k in mapping if k not in self.entries)
+        if unknown:
+            baked = [k for k in unknown if str(k).split(".", 1)[0] in self.baked]
+            note = (f" ({baked} belong to blocks whose parameters are baked: "
+                    f"{self.baked})" if baked else "")
+            raise ValueError(f"with_params: unknown parameter(s) {unknown}{note}; accepted: "
+                             f"{sorted(self.entries)}")
+        new = dict(current)
+        touched: dict[str, dict[str, Any]] = {}
+        for key, v in mapping.items():
+            blk, _, prm, _ = self.entries[key]
+            touched.setdefault(blk, {})[prm.name] = v
+        for blk, changes in touched.items():
+            spec = self.entries[self.by_block[blk][0]][1]
+            values = {self.entries[k][2].name: current[k] for k in self.by_block[blk]}
+            try:
+                resolved = spec.resolve({**values, **changes}, owner=blk)
+            except (TypeError, ValueError) as err:
+                raise type(err)(f"with_params: {err}") from None
+            for k in self.by_block[blk]:
+                new[k] = resolved[self.entries[k][2].name]
+        return new
+
+
+class EquilibriumError(RuntimeError):
+    """Newton's method found no equilibrium of the compiled model (the message says why)."""
 
 
 class _Symbols:
@@ -1185,6 +1523,9 @@ class _Symbols:
             seeds.append(z0)
         self._z_seed = np.concatenate(seeds) if seeds else np.zeros(0)
         self._maps: list[dict[sp.Basic, sp.Basic]] | None = None
+        # run-time block parameters: a section of every tape's constants
+        self.TH = list(lay.theta_syms)
+        self.space = _ParamSpace(lay)
         # the programs' (extended) input vector
         self.W = self.U + self.Z + self.P + [self.OK] if self.Z else self.U
 
@@ -1221,6 +1562,7 @@ class _Parts:
     alg_pats: dict[str, sps.csc_matrix]
     programs: dict[str, tuple[list, list]] | None = None
     exprs: tuple[list, list, list] | None = None
+    pat_p: sps.csc_matrix | None = None
 
 
 def _substitute(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
@@ -1237,7 +1579,7 @@ def _substitute(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
     y_expr = [res.system_output(r) for r in range(sys.noutputs)]
     for i in range(len(lay.in_names)):          # every input, so that any loop is reported
         res.input(i)
-    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(sym.X) - set(sym.W)
+    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(sym.X) - set(sym.W) - set(sym.TH)
     if stray:
         raise ValueError(f"compile_system: free symbols {sorted(map(str, stray))} left after "
                          "substitution (a block traced with symbolic parameters?)")
@@ -1267,6 +1609,10 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
     pat_x = pat_u = None
     jac_entries: list[sp.Expr] = []
     jac_assign: list[tuple[sp.Symbol, sp.Expr]] = []
+    TH, nth = sym.TH, len(sym.TH)
+    # df/dp: more columns of the same forward sweep (the state equations of blocks only)
+    sens = jacobian and nth > 0 and nz == 0
+    pat_p = None
     rhs_assign = _needed(reps, f_red)
     out_assign = _needed(reps, y_red)
     programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red)}
@@ -1281,8 +1627,8 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
         programs["alg_z"] = (_needed(alg_assign + extra_h, hz_dense), hz_dense)
     if jacobian:
         t0 = time.perf_counter()
-        extra, rows = _forward_derivatives(rhs_assign, X + U + Z, f_red,
-                                           sp.numbered_symbols("d_"))
+        extra, rows = _forward_derivatives(rhs_assign, X + U + Z + (TH if sens else []),
+                                           f_red, sp.numbered_symbols("d_"))
         pat_x, ex = _pattern([{m: e for m, e in r.items() if m < nx} for r in rows], nx)
         pat_u, eu = _pattern([{m - nx: e for m, e in r.items() if nx <= m < nx + nu}
                               for r in rows], nu)
@@ -1305,6 +1651,10 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
             pat_x.sort_indices()
             pat_u.sort_indices()
         jac_assign = _needed(rhs_assign + extra, jac_entries)
+        if sens:
+            pat_p, ep = _pattern([{m - nx - nu: e for m, e in r.items() if m >= nx + nu}
+                                  for r in rows], nth)
+            programs["jac_p"] = (_needed(rhs_assign + extra, ep), ep)
         stats.nnz_jac_x, stats.nnz_jac_u = pat_x.nnz, pat_u.nnz
         stats.t_jacobian = time.perf_counter() - t0
         programs["jac"] = (jac_assign, jac_entries)
@@ -1315,14 +1665,15 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
     t0 = time.perf_counter()
     tapes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     if backend == "numba":
+        theta = sym.space.vector(sym.space.initial)
         for k, (a, o) in programs.items():
-            tapes[k] = _TapeBuilder(X, W, dict(a)).tape(o)
+            tapes[k] = _TapeBuilder(X, W, dict(a), TH, theta).tape(o)
         ninstr = {k: int(code[2]) for k, (code, _) in tapes.items()}
         stats.n_ops_rhs, stats.n_ops_out = ninstr["rhs"], ninstr["out"]
         stats.n_ops_jac = ninstr.get("jac", 0)
     stats.t_codegen = time.perf_counter() - t0
     return _Parts(tapes=tapes, pat_x=pat_x, pat_u=pat_u, alg_pats=alg_pats, programs=programs,
-                  exprs=(f_expr, y_expr, h_expr))
+                  exprs=(f_expr, y_expr, h_expr), pat_p=pat_p)
 
 
 def _warm(tapes: dict[str, tuple[np.ndarray, np.ndarray]], alg: Any, nx: int) -> None:
@@ -1369,8 +1720,10 @@ def model_key(sys: ct.InterconnectedSystem, *, backend: str = "auto",
     """The cache key of an interconnection (:mod:`etadesign.fast.cache`, "The key").
 
     Equal keys mean equal compiled programs: the key digests every subsystem's trace
-    (parameter values included, since they are substituted in the traces), the
-    connection maps, the backend, ``jacobian`` and the version stamps.
+    (a block's traced on its parameter symbols, so that its parameter values, run-time
+    registers, are not part of the key; a block whose parameters stay baked and the
+    network plant's DAE data with their values), the connection maps, the backend,
+    ``jacobian`` and the version stamps.
     """
     return _model_key(sys, _layout(sys), _resolve_backend(backend), jacobian)
 
@@ -1382,7 +1735,7 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
 
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
-           sys.noutputs, len(lay.blocks))
+           sys.noutputs, len(lay.blocks), "run-time block parameters 1")
     for b, sub in enumerate(lay.blocks):
         dae = b in lay.algebraic
         h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
@@ -1397,6 +1750,10 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
             except TypeError:               # not plain data: key on the form itself
                 pass
         tr = lay.trace(b)
+        if isinstance(sub, Block):
+            baked = sub.name in lay.baked
+            h.text("baked" if baked else "parameters",
+                   *[] if baked else [(prm.name, prm.kind) for prm in sub.spec.params])
         h.exprs(tr.x)
         h.exprs(tr.u)
         h.exprs(tr.f)
@@ -1425,12 +1782,14 @@ def _store_parts(key: str, parts: _Parts, sym: _Symbols, jacobian: bool,
     for k, (code, consts) in parts.tapes.items():
         arrays[f"{k}.code"], arrays[f"{k}.consts"] = code, consts
     pats = {"pat_x": parts.pat_x, "pat_u": parts.pat_u} if jacobian else {}
+    if parts.pat_p is not None:
+        pats["pat_p"] = parts.pat_p
     pats.update({f"alg_{k}": parts.alg_pats[k] for k in _ALG_PATTERNS if k in parts.alg_pats})
     for name, p in pats.items():
         arrays.update(_pattern_arrays(name, p))
     meta = {"programs": sorted(parts.tapes), "patterns": sorted(pats),
             "sizes": {"nx": len(sym.X), "nu": len(sym.U), "ny": sym.ny, "nz": len(sym.Z),
-                      "np": len(sym.P), "nw": len(sym.W)},
+                      "np": len(sym.P), "nw": len(sym.W), "nth": len(sym.TH)},
             "jacobian": bool(jacobian),
             "stats": {k: getattr(stats, k) for k in _STORED_STATS}}
     return disk.store_entry(key, meta, arrays)
@@ -1462,7 +1821,9 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
                        jacobian: bool) -> _Parts:
     """Rebuild and check the parts (raises ValueError on anything inconsistent)."""
     nx, nu, nz, nw = len(sym.X), len(sym.U), len(sym.Z), len(sym.W)
-    expect = {"nx": nx, "nu": nu, "ny": sym.ny, "nz": nz, "np": len(sym.P), "nw": nw}
+    nth = len(sym.TH)
+    expect = {"nx": nx, "nu": nu, "ny": sym.ny, "nz": nz, "np": len(sym.P), "nw": nw,
+              "nth": nth}
     if meta["sizes"] != expect or meta["jacobian"] != bool(jacobian):
         raise ValueError("sizes differ")
     pats = {}
@@ -1480,8 +1841,13 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
     if jacobian and (pat_x is None or pat_x.shape != (nx, nx) or pat_u.shape != (nx, nu)):
         raise ValueError("Jacobian patterns missing")
     alg_pats = {k: pats[f"alg_{k}"] for k in _ALG_PATTERNS if f"alg_{k}" in pats}
+    sens = jacobian and nth > 0 and nz == 0
+    pat_p = pats.get("pat_p")
+    if sens and (pat_p is None or pat_p.shape != (nx, nth)):
+        raise ValueError("parameter sensitivity pattern missing")
     names = {"rhs", "out"} | ({"alg", "alg_z"} if nz else set()) \
-        | ({"jac"} | ({"alg_jac"} if nz else set()) if jacobian else set())
+        | ({"jac"} | ({"alg_jac"} if nz else set()) if jacobian else set()) \
+        | ({"jac_p"} if sens else set())
     if set(meta["programs"]) != names:
         raise ValueError("programs differ")
     nout = {"rhs": nx, "out": sym.ny, "alg": nz, "alg_z": nz * nz}
@@ -1491,12 +1857,17 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
             nout["alg_jac"] = alg_pats["hx"].nnz + alg_pats["hu"].nnz
         else:
             nout["jac"] = pat_x.nnz + pat_u.nnz
+        if sens:
+            nout["jac_p"] = pat_p.nnz
     tapes = {}
     for k in names:
         code, consts = arrays[f"{k}.code"], arrays[f"{k}.consts"]
         check_tape(code, consts, nx, nw, nout[k])
+        if consts.size < nth:
+            raise ValueError(f"tape {k}: no parameter section")
         tapes[k] = (code, consts)
-    return _Parts(tapes=tapes, pat_x=pat_x, pat_u=pat_u, alg_pats=alg_pats)
+    return _Parts(tapes=tapes, pat_x=pat_x, pat_u=pat_u, alg_pats=alg_pats,
+                  pat_p=pat_p if sens else None)
 
 
 def check_tape(code: np.ndarray, consts: np.ndarray, nx: int, nu: int,

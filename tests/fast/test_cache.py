@@ -96,7 +96,7 @@ def test_loaded_model_equals_a_fresh_compilation_bitwise(cache_dir):
     assert loaded.stats.t_substitute == loaded.stats.t_cse == loaded.stats.t_jacobian == 0.0
     assert loaded.stats.n_ops_jac == fresh.stats.n_ops_jac > 0
     # same programs, same patterns, same numbers
-    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "jac"}
+    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "jac", "jac_p"}
     for k, (code, consts) in fresh.tapes.items():
         np.testing.assert_array_equal(loaded.tapes[k][0], code)
         np.testing.assert_array_equal(loaded.tapes[k][1], consts)
@@ -147,22 +147,25 @@ def test_loaded_model_prints_its_source(cache_dir):
     assert loaded.sources == fresh.sources and "def fused_rhs(x, u, out):" in loaded.sources["rhs"]
 
 
-def test_parameter_value_changes_the_key_and_no_stale_entry_answers(cache_dir):
+def test_parameter_values_are_not_in_the_key_and_a_loaded_model_honours_them(cache_dir):
+    """Block parameters are run-time registers: one entry serves every value, and a model
+    loaded from it (a fresh load, nothing kept in memory) evaluates at the current values."""
     cl = _loop()
     eta = next(s for s in cl.sys.syslist if s.name == "eta")
     base = compile_system(cl.sys)
     k0 = eta.values["K_eta"]
     x, u = _points(cl, 1, seed=3)[0]
     try:
-        # one ulp: the key holds each constant exactly
-        eta.set_parameters(K_eta=float(np.nextafter(k0, np.inf)))
-        assert model_key(cl.sys) != base.stats.key
         eta.set_parameters(K_eta=2.0 * k0)
+        assert model_key(cl.sys) == base.stats.key
         changed = compile_system(cl.sys)
-        assert changed.stats.cache == "miss" and changed.stats.key != base.stats.key
+        assert changed.stats.cache == "hit" and changed.param_values["eta.K_eta"] == 2.0 * k0
         ref = cl.sys._rhs(0.0, x, u)                        # python-control, new K_eta
         assert np.max(np.abs(changed.rhs(x, u) - ref)) <= 1e-10 * np.max(np.abs(ref))
         assert np.max(np.abs(base.rhs(x, u) - ref)) > 1e-6 * np.max(np.abs(ref))
+        # and with_params on the loaded model goes back to the stored values exactly
+        back = changed.with_params({"eta.K_eta": k0})
+        np.testing.assert_array_equal(back.rhs(x, u), base.rhs(x, u))
     finally:
         eta.set_parameters(K_eta=k0)
     again = compile_system(cl.sys)

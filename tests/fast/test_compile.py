@@ -165,7 +165,7 @@ def test_python_backend_equals_python_control():
     f_ref = np.array([cl.sys._rhs(0.0, x, u) for x, u in pts])
     assert _max_rel(f, f_ref) < 1e-10
     src = fs.sources
-    assert set(src) == {"rhs", "out", "jac"} and "def fused_rhs(x, u, out):" in src["rhs"]
+    assert set(src) == {"rhs", "out", "jac", "jac_p"} and "def fused_rhs(x, u, out):" in src["rhs"]
     if numba_available():
         fn = _fused("eta", "numba")
         for x, u in pts:
@@ -385,7 +385,10 @@ def test_compiled_euler_maruyama_follows_the_python_loop(eta_loop):
     assert co.stats.method.endswith("/compiled") and not py.stats.method.endswith("compiled")
     np.testing.assert_array_equal(co.u, py.u)
     np.testing.assert_array_equal(co.t, py.t)
-    scale = np.max(np.abs(py.x), axis=1, keepdims=True) + 1e-12
+    # 1e-10 of each state's own size, with a floor of 1e-13 of the largest state: the two
+    # loops factorise I - h J differently (LAPACK, the compiled LU), and the rounding of the
+    # O(1) states reaches the near-zero ones (vpi_xi peaks at 6e-6) through the coupling
+    scale = np.max(np.abs(py.x), axis=1, keepdims=True) + 1e-3 * np.max(np.abs(py.x))
     assert np.max(np.abs(co.x - py.x) / scale) < 1e-10
     assert (co.stats.n_rhs, co.stats.n_jac) == (py.stats.n_rhs, py.stats.n_jac) == (400, 40)
     with pytest.raises(ValueError, match="compiled=True"):
