@@ -9,11 +9,19 @@ the eta current is zero there), so the delayed linear model is
     \\dot x = (A_0^{(0)} + K A_0^{(1)}) x + (A_1^{(0)} + K A_1^{(1)}) x(t - \\tau),
 
 built once from two linearisations (K = 0 and K = 1) and checked at a third.
-For each delay the stability boundary K*(tau) is found by bisection on the
-real part of the rightmost exact characteristic root
-(:func:`etadesign.analysis.delay.delay_eigenvalues`), after a scan that
-brackets the first loss of stability (the boundary is the smallest unstable
-gain; islands of stability above it are not reported).
+For each delay the stability boundary K*(tau) is a zero of the real part
+sigma(K) of the rightmost exact characteristic root
+(:func:`etadesign.analysis.delay.delay_eigenvalues`), which is continuous in
+K: after a scan that brackets the first loss of stability (the boundary is
+the smallest unstable gain; islands of stability above it are not reported)
+it is found by bisection on the sign of sigma (``method="bisection"``, the
+default) or by Brent's method on sigma (``method="brent"``), to the same
+relative tolerance.  Brent's method gains nothing on the eta families: on
+the stable side sigma is the real part of a slow mode (about -0.02 1/s,
+almost independent of K) while the root that crosses rises steeply on the
+other, so sigma is a kinked maximum of two branches and the secant and
+inverse-quadratic steps fall back to bisection after costing an evaluation
+each (Thevenin ``remote`` map: 19 evaluations per delay against 15).
 
 Structural zero root: with the control frame aligned to the terminal voltage,
 rotating every angle and Park vector of the closed loop by the same angle is
@@ -27,12 +35,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import brentq
 
 from etadesign.analysis.delay import delay_eigenvalues
 from etadesign.analysis.linear import delayed_model
 
-__all__ = ["GainFamily", "gain_family", "rightmost_root", "stable_gain_limit", "DelayGainMap",
-           "delay_gain_map", "simulate_dde", "growth_rate"]
+__all__ = ["GAIN_LIMIT_METHODS", "GainFamily", "gain_family", "rightmost_root",
+           "stable_gain_limit", "DelayGainMap", "delay_gain_map", "simulate_dde", "growth_rate"]
+
+#: Root finders of :func:`stable_gain_limit` on the bracketed boundary.
+GAIN_LIMIT_METHODS = ("bisection", "brent")
 
 
 @dataclass
@@ -92,16 +104,38 @@ def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: floa
 
 
 def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
-                      n_scan: int = 12, rtol: float = 1e-3, **root_kw) -> float:
+                      n_scan: int = 12, rtol: float = 1e-3, method: str = "bisection",
+                      **root_kw) -> float:
     """Largest K in (0, k_max] below which the delayed loop is stable (inf if all are).
 
-    Scan of ``n_scan`` gains from ``k_max/1000`` to ``k_max``, then bisection to ``rtol``.
-    Assumes that at K = 0 the delayed signals feed no loop (true of the eta families: the
-    gain multiplies the eta integrator's input), so K = 0 is judged without the delay; 0 is
+    Scan of ``n_scan`` gains from ``k_max/1000`` to ``k_max``; the first unstable one
+    ``hi`` and the stable one before it ``lo`` bracket K*.  If ``lo`` would be 0, ``hi`` is
+    halved until a stable gain is found (as bisection does).  Then, with ``method``:
+
+    * ``"bisection"`` (default): bisection on the sign of sigma(K) = Re(rightmost root)
+      until ``hi - lo <= rtol * hi``, returning the midpoint;
+    * ``"brent"``: :func:`scipy.optimize.brentq` on sigma in [lo, hi], stopped when K*
+      is bracketed to within ``rtol/2 * K`` (see the module docstring for why it is not
+      the default).
+
+    Either way the error is at most ``rtol/2`` relative (bisection: of ``hi``).  Assumes
+    that at K = 0 the delayed signals feed no loop (true of the eta families: the gain
+    multiplies the eta integrator's input), so K = 0 is judged without the delay; 0 is
     returned if that loop is unstable or no stable gain is found down to 1e-9 k_max.
     """
+    if method not in GAIN_LIMIT_METHODS:
+        raise ValueError(f"stable_gain_limit: parameter 'method' = {method!r}; accepted: "
+                         f"{list(GAIN_LIMIT_METHODS)}")
+    sigmas: dict[float, float] = {}
+
+    def sigma(K: float) -> float:
+        # each gain is evaluated once: brentq starts from the bracket's ends
+        if K not in sigmas:
+            sigmas[K] = rightmost_root(*fam.at(K), tau, **root_kw).real
+        return sigmas[K]
+
     def unstable(K: float) -> bool:
-        return rightmost_root(*fam.at(K), tau, **root_kw).real > 0
+        return sigma(K) > 0
 
     grid = np.geomspace(k_max / 10 ** 3, k_max, n_scan)
     lo = 0.0
@@ -120,6 +154,19 @@ def stable_gain_limit(fam: GainFamily, tau: float, *, k_max: float = 5.0,
     # with the structural ones, a multiple root that the collocation splits beyond zero_tol.)
     if lo == 0.0 and rightmost_root(*fam.at(0.0), 0.0, **root_kw).real > 0:
         return 0.0
+    if method == "brent":
+        while lo == 0.0 and hi > 1e-9 * k_max:
+            mid = 0.5 * hi
+            if unstable(mid):
+                hi = mid
+            else:
+                lo = mid
+        if lo == 0.0:
+            return 0.0
+        if hi - lo <= rtol * hi:
+            return 0.5 * (lo + hi)
+        # sigma(lo) <= 0 < sigma(hi); brentq's result x has |x - K*| < xtol + (rtol/2) x
+        return float(brentq(sigma, lo, hi, xtol=1e-12 * lo, rtol=0.5 * rtol))
     while hi - lo > rtol * hi and hi > 1e-9 * k_max:
         mid = 0.5 * (lo + hi)
         if unstable(mid):

@@ -68,11 +68,12 @@ def test_family_is_affine_in_the_gain(family):
     assert family.affinity_error < 1e-8
 
 
+@pytest.mark.parametrize("method", ["bisection", "brent"])
 @pytest.mark.parametrize("a,tau", [(-1.0, 0.5), (-2.0, 0.1)])
-def test_scalar_boundary_against_closed_form(a, tau):
+def test_scalar_boundary_against_closed_form(a, tau, method):
     """x' = a x - K x(t - tau): K* solves tau = arccos(a/K)/sqrt(K^2 - a^2)."""
     fam = GainFamily((np.array([[a]]), np.zeros((1, 1))), (np.zeros((1, 1)), -np.eye(1)), ["x"])
-    k_star = stable_gain_limit(fam, tau, k_max=100.0, rtol=1e-6, zero_tol=0.0)
+    k_star = stable_gain_limit(fam, tau, k_max=100.0, rtol=1e-6, zero_tol=0.0, method=method)
     assert stability_boundary_scalar(a, -k_star * 0.999) == pytest.approx(np.inf) or \
         stability_boundary_scalar(a, -k_star * 0.999) > tau
     assert stability_boundary_scalar(a, -k_star * 1.001) < tau
@@ -101,3 +102,29 @@ def test_thevenin_boundary_spot_check_in_time_domain(family):
         rates.append(growth_rate(t, Xp))
     print(f"growth rates at 0.9 K*, 1.1 K*: {rates}")
     assert rates[0] < 0 < rates[1]
+
+
+def test_unknown_gain_limit_method_rejected(family):
+    with pytest.raises(ValueError, match="'method' = 'newton'"):
+        stable_gain_limit(family, 0.01, method="newton")
+
+
+def test_brent_and_bisection_agree_on_the_thevenin_boundary(family):
+    """Both bracket K*(10 ms) to rtol/2: they agree to rtol."""
+    k = [stable_gain_limit(family, 0.01, k_max=1.0, n_scan=6, rtol=1e-2, method=m)
+         for m in ("bisection", "brent")]
+    assert k[1] == pytest.approx(k[0], rel=1e-2)
+
+
+def test_reduced_and_full_generator_give_the_same_thevenin_root(family):
+    """The delayed v_k has rank 2 in a 15-state loop: the rightmost root from the history
+    of the two delayed signals equals the full collocation's."""
+    from etadesign.analysis.delay import delay_eigenvalues
+
+    A0, A1 = family.at(0.2)
+    roots = [delay_eigenvalues(A0, [(A1, 0.05)], n_roots=8, n_nodes=24, reduced=r)
+             for r in (True, False)]
+    right = [r[np.abs(r) >= 1e-3][0] for r in roots]
+    assert np.linalg.matrix_rank(A1) == 2 < A0.shape[0]
+    assert right[0] == pytest.approx(right[1], rel=1e-10)
+    assert right[0].real == pytest.approx(47.45, abs=0.01)     # the broken cancellation
