@@ -1,7 +1,9 @@
 """Plants the IBR assemblies close around."""
 
+from etadesign.plants.imported import imported_plant
 from etadesign.plants.network import (
     LOAD_MODELS,
+    BlockData,
     NetworkOperatingPoint,
     NetworkPlant,
     NetworkSolution,
@@ -12,4 +14,5 @@ from etadesign.plants.wscc9 import WSCC9_RATINGS_MVA, wscc9_governor_data, wscc9
 
 __all__ = ["thevenin_plant", "TheveninOperatingPoint", "THEVENIN_PARAMS", "network_plant",
            "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution", "LOAD_MODELS",
-           "wscc9_plant", "WSCC9_RATINGS_MVA", "wscc9_governor_data"]
+           "wscc9_plant", "WSCC9_RATINGS_MVA", "wscc9_governor_data", "imported_plant",
+           "BlockData"]

@@ -588,7 +588,14 @@ class NetworkPlant(ct.NonlinearIOSystem):
                                        f"{owner}: governor of {nm!r}")
                 fac_g = GOVERNOR_BLOCKS[gm]
                 slot.P_ref0 = ins["T_M"]
-                if gm == "ieeeg1":
+                if gm == "tgov1":
+                    full = fac_g.spec().resolve(gv, owner=f"{nm}_gov")
+                    if not full["V_min"] <= slot.P_ref0 <= full["V_max"]:
+                        raise ValueError(f"{owner}: governor of {nm!r}: the operating valve "
+                                         f"position {slot.P_ref0:.6g} pu lies outside "
+                                         f"[V_min, V_max] = [{full['V_min']:.6g}, "
+                                         f"{full['V_max']:.6g}] pu (system base)")
+                elif gm == "ieeeg1":
                     opts, params = _split_options(fac_g, gv)
                     full = fac_g.spec(**opts).resolve(params, owner=f"{nm}_gov")
                     slot.P_ref0 = ieeeg1_setpoint(ins["T_M"], full)
