@@ -85,18 +85,21 @@ def gain_family(make_closed_loop: Callable[[float], object], signals: Sequence[s
 
 
 def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: float = 1e-3,
-                   n_roots: int = 8, n_nodes: int = 24) -> complex:
+                   n_roots: int = 8, n_nodes: int = 24, reduced: bool = True) -> complex:
     """Rightmost characteristic root, the structural zero roots excluded.
 
     ``zero_tol`` (rad/s) must exceed the square root of the Jacobian's error:
     the rotational invariance gives a defective double zero, which a
-    perturbation eps splits into roots of size sqrt(eps).
+    perturbation eps splits into roots of size sqrt(eps).  ``reduced``: collocate
+    only the history of the delayed signals (:func:`etadesign.analysis.delay.
+    delay_eigenvalues`; the same roots, ``False`` for the full generator).
     """
     for n in (n_roots, 2 * n_roots, 4 * n_roots):
         if tau == 0.0:
             roots = np.linalg.eigvals(A0 + A1)
         else:
-            roots = delay_eigenvalues(A0, [(A1, tau)], n_roots=n, n_nodes=n_nodes)
+            roots = delay_eigenvalues(A0, [(A1, tau)], n_roots=n, n_nodes=n_nodes,
+                                      reduced=reduced)
         roots = roots[np.abs(roots) >= zero_tol]
         if roots.size:
             return complex(roots[np.argmax(roots.real)])
