@@ -81,10 +81,10 @@ def test_ieee39_typical_controls_at_rest(ieee39):
                                                              for r in RATINGS.values()))
 
 
-def test_dyr_exciter_governor_and_gencls_per_unit(ieee39):
-    """IEEEX1 without transducer (4 states), IEEEG1 with two stages and no lead-lag (3
-    states) on G32, G30 as GENCLS with x'_d given: at rest; the AGC bias is IEEEG1's K."""
-    dyn = _with_records(
+def _mixed_dynamic(ieee39) -> DynamicData:
+    """G30 as GENCLS; IEEEX1 without transducer and IEEEG1 with two stages and no lead-lag
+    on G32; SEXS and TGOV1 on G33; the other units GENROU alone."""
+    return _with_records(
         ieee39.dynamic, (30, "1"),
         _record("GENCLS", 30, h=42.0, d=0.0),
         _record("IEEEX1", 32, tr=0.0, ka=40.0, ta=0.02, tb=1.0, tc=0.5, vrmax=10.0,
@@ -92,7 +92,15 @@ def test_dyr_exciter_governor_and_gencls_per_unit(ieee39):
                 e2=4.0, se_e2=0.3),
         _record("IEEEG1", 32, jbus=0, m=0, k=20.0, t1=0.0, t2=0.0, t3=0.1, uo=1.0, uc=-1.0,
                 pmax=8.0, pmin=0.0, t4=0.3, k1=0.3, k2=0.0, t5=7.0, k3=0.7, k4=0.0, t6=0.0,
-                k5=0.0, k6=0.0, t7=0.0, k7=0.0, k8=0.0))
+                k5=0.0, k6=0.0, t7=0.0, k7=0.0, k8=0.0),
+        _record("SEXS", 33, ta_tb=0.1, tb=10.0, k=100.0, te=0.05, emin=-5.0, emax=5.0),
+        _record("TGOV1", 33, r=0.05, t1=0.5, vmax=10.0, vmin=0.0, t2=3.0, t3=10.0, dt=0.0))
+
+
+def test_dyr_exciter_governor_and_gencls_per_unit(ieee39):
+    """Each unit's own records: at rest, the state counts of the chosen structures, the AGC
+    bias the sum of IEEEG1's K and TGOV1's 1/R (system base)."""
+    dyn = _mixed_dynamic(ieee39)
     with pytest.raises(ValueError, match="G30.*gencls_x_d_prime"):
         imported_plant(ieee39.case_file, dyn)
     p = imported_plant(ieee39.case_file, dyn, gencls_x_d_prime={"G30": 0.031}, agc=True)
@@ -101,9 +109,38 @@ def test_dyr_exciter_governor_and_gencls_per_unit(ieee39):
     assert p.devices["G30"].values["x_d_prime"] == 0.031
     assert p.devices["G32_exc"].spec.states == ("E_fd", "R_f", "V_R", "x_ll")
     assert p.devices["G32_gov"].spec.states == ("GV", "x_4", "x_5")
-    assert p.devices["agc"].values["B"] == pytest.approx(20.0)
+    assert p.devices["G33_exc"].spec.states == ("E_fd", "x_ll")
+    assert p.devices["G33_gov"].spec.states == ("x_v", "x_t")
+    assert p.devices["agc"].values["B"] == pytest.approx(20.0 + 1 / 0.05)
     # the governor holds the unit's power: GV = P_m / sum K_i at omega = 1 (sum K_i = 1)
     assert p.x0[p.state_labels.index("G32_gov_GV")] == pytest.approx(6.5, abs=1e-12)
+
+
+@pytest.mark.slow
+def test_dae_form_equals_plant_with_mixed_devices(ieee39):
+    """The fused form's DAE (port voltages algebraic) over the device traces equals the
+    plant's own evaluation at a perturbed state, before and after a trip (relative 1e-10)."""
+    import sympy as sp
+
+    p = imported_plant(ieee39.case_file, _mixed_dynamic(ieee39),
+                       gencls_x_d_prime={"G30": 0.031}, agc=True)
+    tr = p.algebraic_trace()
+    fn = sp.lambdify([tr.x, tr.u, tr.z, tr.p, tr.ok], [list(tr.f), list(tr.g), list(tr.h)],
+                     modules="numpy", cse=True)
+    rng = np.random.default_rng(7)
+    x = p.x0 * (1 + 0.01 * rng.standard_normal(p.x0.size))
+    try:
+        for event in (None, "G33"):
+            if event:
+                p.trip_generator(event)
+            z = tr.z_values(x, p.u0)
+            f, g, h = (np.array(a, float) for a in fn(x, p.u0, z, tr.p_values(), 1.0))
+            dx, y = p.evaluate(x)
+            assert np.max(np.abs(h)) < 1e-12
+            assert np.max(np.abs(f - dx)) < 1e-10 * np.max(np.abs(dx))
+            assert np.max(np.abs(g - y)) < 1e-10 * np.max(np.abs(y))
+    finally:
+        p.reset()
 
 
 def test_option_errors(ieee39):
