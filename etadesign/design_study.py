@@ -214,6 +214,21 @@ def eta_loop_factory(plant_params: dict[str, Any] | None = None,
     return make
 
 
+def _built_once(make: Callable[[float], ClosedLoop]) -> Callable[[float], ClosedLoop]:
+    """``make`` with each gain's closed loop built once and shared.
+
+    Sharing is safe: opening a loop (:func:`etadesign.analysis.linear.open_loop_at`)
+    builds a new interconnection of the same subsystems and modifies none of them.
+    """
+    loops: dict[float, ClosedLoop] = {}
+
+    def shared(K: float) -> ClosedLoop:
+        if K not in loops:
+            loops[K] = make(K)
+        return loops[K]
+    return shared
+
+
 def _margin_omega(tau: float) -> np.ndarray:
     """The margins grid, with a linear part resolving the delay's phase for tau > 0."""
     if tau <= 0:
@@ -273,20 +288,29 @@ def delay_gain_maps(taus: Sequence[float], placements: Sequence[str] = ("remote"
                     *, plant_params: dict[str, Any] | None = None,
                     plant_factory: Callable[..., Any] = thevenin_plant, k_max: float = 5.0,
                     points: Sequence[tuple[float, float]] = PAPER_DELAY_POINTS,
-                    rtol: float = 1e-2, progress: bool = False) -> dict[str, dict[str, Any]]:
+                    rtol: float = 1e-2, progress: bool = False,
+                    loop_factories: dict[str, Callable[[float], ClosedLoop]] | None = None
+                    ) -> dict[str, dict[str, Any]]:
     """The delay-gain map K*(tau) for each named placement of :data:`MAP_PLACEMENTS`.
 
     Returns ``{placement: DelayGainMap.as_dict() + affinity_error, law, description}``;
-    K* is bracketed to the relative tolerance ``rtol``.
+    K* is bracketed to the relative tolerance ``rtol``.  ``loop_factories`` maps a law of
+    :data:`ETA_LAWS` to its K -> closed loop (default: :func:`eta_loop_factory` of the
+    plant, each closed loop built once for the placements sharing the law).
     """
     unknown = [p for p in placements if p not in MAP_PLACEMENTS]
     if unknown:
         raise ValueError(f"delay_gain_maps: parameter 'placements' has {unknown!r}; accepted: "
                          f"{list(MAP_PLACEMENTS)}")
+    factories = dict(loop_factories or {})
     maps = {}
     for name in placements:
         pl = MAP_PLACEMENTS[name]
-        make = eta_loop_factory(plant_params, plant_factory=plant_factory, law=pl.law)
+        if pl.law not in factories:
+            factories[pl.law] = _built_once(eta_loop_factory(plant_params,
+                                                             plant_factory=plant_factory,
+                                                             law=pl.law))
+        make = factories[pl.law]
         fam = gain_family(make, list(pl.signals),
                           destinations=None if pl.destinations is None else list(pl.destinations))
         dg = delay_gain_map(fam, taus, k_max=k_max, points=points,
@@ -313,7 +337,8 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
     ``modes``, ``electromechanical_modes``, ``margins`` (:func:`margins_table`, placement
     ``"aligned"``), ``delay_gain_map`` (:func:`delay_gain_maps`).
     """
-    make = eta_loop_factory(plant_params, plant_factory=plant_factory)
+    # one closed loop per gain, shared by the mode table, the margins and the maps
+    make = _built_once(eta_loop_factory(plant_params, plant_factory=plant_factory))
     cl = make(1.0)
     op = cl.plant.operating_point
     lin = linearise(cl.sys, cl.x0, cl.u0)
@@ -336,7 +361,7 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
         out["loop_figure"] = "loop_eta.png"
     out["delay_gain_map"] = delay_gain_maps(taus, placements, plant_params=plant_params,
                                             plant_factory=plant_factory, k_max=k_max,
-                                            progress=progress)
+                                            progress=progress, loop_factories={"known": make})
     return out
 
 

@@ -101,6 +101,25 @@ def test_estimated_admittance_v_k_delay_has_the_aligned_gain_limit(aligned):
     assert k_est == pytest.approx(k_al, rel=1e-3)
 
 
+#: K*(tau) of the Thevenin study at tau = 0, 2, 5, 10, 20, 50, 100 ms (None: stable up to
+#: the k_max = 5 searched), computed with the full collocation of the generator before it
+#: was reduced to the delayed signals' history; the map brackets K* to rtol = 1e-2.
+THEVENIN_K_STAR = {
+    "remote": [None, 0.4928, 0.2748, 0.1746, 0.002021, 1.471e-4, 4.623e-5],
+    "aligned": [None, 0.7350, 0.2512, 0.1396, 0.08289, 0.04267, 0.02583],
+}
+
+
+@pytest.mark.slow
+def test_thevenin_delay_gain_map_equals_the_full_generator_one():
+    maps = delay_gain_maps((0.0, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1), tuple(THEVENIN_K_STAR))
+    for name, ref in THEVENIN_K_STAR.items():
+        for k, r in zip(maps[name]["k_eta_limit"], ref, strict=True):
+            assert (k is None) == (r is None), (name, k, r)
+            if r is not None:
+                assert k == pytest.approx(r, rel=1e-2), (name, k, r)
+
+
 def test_computed_branch_current_keeps_the_equilibrium_and_reduces_the_law():
     cl = eta_loop_factory()(1.0)
     red = with_computed_branch_current(cl)
