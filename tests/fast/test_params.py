@@ -187,3 +187,25 @@ def test_a_k_eta_sweep_equals_20_rebuilt_loops(monkeypatch):
     runs = _sweep(monkeypatch)
     for run, k in zip(runs, K_SWEEP, strict=True):
         _equal_to_the_rebuilt_loop(run, k)
+
+
+@pytest.mark.slow
+def test_nine_bus_loop_with_params_equals_a_fresh_compile():
+    """The network plant's DAE stays as it is; the controllers' parameters reach its
+    residuals through the IBR's current, so the algebraic programs carry them too."""
+    from etadesign.plants import wscc9_plant
+
+    def loop(k: float):
+        return build_closed_loop(wscc9_plant(control_source="current"),
+                                 IBRConfig(control="eta", eta={"K_eta": k}))
+
+    cl, cl_k = loop(1.0), loop(0.5)
+    moved = compile_system(cl.sys, cache=False).with_params({"eta.K_eta": 0.5})
+    ref = compile_system(cl_k.sys, cache=False)
+    assert moved.baked_blocks == [] and moved.algebraic is not ref.algebraic
+    for seed in range(3):
+        x, u = _point(cl_k, seed)
+        assert _rel(moved.rhs(x, u), ref.rhs(x, u)) <= 1e-13
+        assert _rel(moved.out(x, u), ref.out(x, u)) <= 1e-13
+        assert _rel(moved.jac_x(x, u), ref.jac_x(x, u)) <= 1e-12
+        assert _rel(moved.rhs(x, u), cl_k.sys._rhs(0.0, x, u)) <= 1e-9
