@@ -44,10 +44,11 @@ Modelling decisions (each one listed in the plant's ``notes`` when it applies):
   :func:`etadesign.plants.network_plant`; ``"power"`` and ``"zip"`` are accepted.
 * No AGC unless ``agc=True`` (a study of the first seconds after an event needs none).
 
-The plant has no IBR: every generator is a machine.  ``ibr_bus`` and ``ibr_adjacent_bus``
-only name the buses of the interface outputs (``v_h_*``, ``i_hk_*``) and the frame reference
-(the angle of ``v_h`` is zero); by default the first generator's bus and the far end of its
-first branch.
+Without ``ibr`` every generator is a machine, and ``ibr_bus``, ``ibr_adjacent_bus`` only
+name the buses of the interface outputs (``v_h_*``, ``i_hk_*``) and the frame reference (the
+angle of ``v_h`` is zero); by default the first generator's bus and the far end of its first
+branch.  ``ibr="G30"`` replaces that unit by the plant's IBR interface at its bus (the IBR
+inputs ``i_d, i_q`` or ``e_d, e_q`` of :func:`etadesign.plants.network_plant`).
 """
 
 from __future__ import annotations
@@ -91,8 +92,9 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
                    governor_rating_mva: Mapping[str, float] | None = None,
                    gencls_x_d_prime: Mapping[str, float] | None = None,
                    load_model: str = "impedance", sbase_mva: float = 100.0,
-                   ibr_bus: int | None = None, ibr_adjacent_bus: int | None = None,
-                   pf_tol: float = 1e-12, name: str = "plant") -> NetworkPlant:
+                   ibr: str | None = None, ibr_bus: int | None = None,
+                   ibr_adjacent_bus: int | None = None, pf_tol: float = 1e-12,
+                   name: str = "plant") -> NetworkPlant:
     """The all-machine plant of an imported case and its dynamic data (module docstring).
 
     Parameters
@@ -118,8 +120,11 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         Loads in the time domain (:func:`etadesign.plants.network_plant`).
     sbase_mva : float
         System base of the case (MVA).
+    ibr : str, optional
+        A unit replaced by the IBR: it gets no machine, its records are ignored, and its bus
+        is the IBR bus h (``ibr_bus`` must then be left out or equal it).
     ibr_bus, ibr_adjacent_bus : int, optional
-        Buses of the interface outputs and the frame reference (module docstring).
+        Buses h and k of the interface outputs and the frame reference (module docstring).
     pf_tol : float
         Power-flow tolerance (pu).
     name : str
@@ -164,10 +169,26 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
             raise ValueError(f"imported_plant: option {what!r} names {unknown}, not units of "
                              f"the case (units {gen_names})")
     notes: list[str] = []
+    if ibr is not None:
+        if ibr not in gen_names:
+            raise ValueError(f"imported_plant: option 'ibr' = {ibr!r} is not a unit of the "
+                             f"case (units {gen_names})")
+        bus = case.generator(ibr).bus
+        if ibr_bus is not None and ibr_bus != bus:
+            raise ValueError(f"imported_plant: option 'ibr_bus' = {ibr_bus!r} but the IBR "
+                             f"unit {ibr!r} is at bus {bus}")
+        if sum(g.bus == bus for g in case.generators) > 1:
+            raise ValueError(f"imported_plant: option 'ibr' = {ibr!r}: bus {bus} has other "
+                             "units; accepted: a unit alone at its bus")
+        ibr_bus = bus
+        notes.append(f"{ibr}: replaced by the IBR at bus {bus}; its dynamic records are "
+                     "not used.")
     machine_data: dict[str, BlockData] = {}
     exciter_data: dict[str, BlockData | None] = {}
     governor_data: dict[str, BlockData | None] = {}
     for g in case.generators:
+        if g.name == ibr:
+            continue
         recs = by_unit.get(g.name, ())
         mbase = case_file.mbase_mva.get(g.name, 0.0)
         if not mbase > 0:

@@ -143,6 +143,26 @@ def test_dae_form_equals_plant_with_mixed_devices(ieee39):
         p.reset()
 
 
+def test_unit_replaced_by_the_ibr(ieee39):
+    """ibr="G30": no machine at bus 30, the IBR injects the unit's power flow output there,
+    and the eta closed loop starts at rest."""
+    from etadesign.ibr import IBRConfig, build_closed_loop
+
+    p = imported_plant(ieee39.case_file, ieee39.dynamic, ibr="G30")
+    assert p.residual < EQ_TOL
+    assert p.has_ibr and p.h == 30 and "G30" not in p.machines
+    op = p.operating_point
+    gen = op.generation["G30"]
+    assert (op.P, op.Q) == pytest.approx((gen.real, gen.imag), abs=1e-12)
+    assert abs(op.v_h * op.i.conjugate() - gen) < 1e-12
+    cl = build_closed_loop(p, IBRConfig(control="eta"))
+    assert cl.residual < EQ_TOL
+    with pytest.raises(ValueError, match="'ibr' = 'G3'"):
+        imported_plant(ieee39.case_file, ieee39.dynamic, ibr="G3")
+    with pytest.raises(ValueError, match="'ibr_bus' = 31"):
+        imported_plant(ieee39.case_file, ieee39.dynamic, ibr="G30", ibr_bus=31)
+
+
 def test_option_errors(ieee39):
     cf, dyn = ieee39.case_file, ieee39.dynamic
     with pytest.raises(ValueError, match="'governors' = 'tgov1'"):
