@@ -17,9 +17,10 @@ computed with
 
 with the wall time, the number of rightmost-root evaluations, and the largest relative
 difference of K* from ``full_bisection`` (``None`` = stable up to k_max in both).  The
-9-bus case times ``rightmost_root`` per evaluation only (the full generator is too slow
-for the whole map) and gives the map's cost extrapolated from it and the Thevenin
-evaluation count.  ``--study`` also times ``design_study()`` end to end.
+9-bus case builds the ``aligned`` family only and times ``rightmost_root`` per
+evaluation (the full generator is too slow for the whole map), with the map's cost
+extrapolated from it and the Thevenin maps' 369 evaluations.  ``--study`` also times
+``design_study()`` end to end.
 """
 
 from __future__ import annotations
@@ -42,12 +43,13 @@ VARIANTS = {"full_bisection": (False, "bisection"), "reduced_bisection": (True, 
             "reduced_brent": (True, "brent")}
 
 
-def _families(plant_factory):
+def _families(plant_factory, names):
     from etadesign.analysis.delay_gain import gain_family
     from etadesign.design_study import MAP_PLACEMENTS, eta_loop_factory
 
     fams = {}
-    for name, pl in MAP_PLACEMENTS.items():
+    for name in names:
+        pl = MAP_PLACEMENTS[name]
         make = eta_loop_factory(plant_factory=plant_factory, law=pl.law)
         fams[name] = gain_family(make, list(pl.signals), destinations=None
                                  if pl.destinations is None else list(pl.destinations))
@@ -89,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     factory = thevenin_plant if args.case == "thevenin" else wscc9_plant
     out: dict = {"case": args.case, "taus_s": list(TAUS)}
     t = time.perf_counter()
-    fams = _families(factory)
+    from etadesign.design_study import MAP_PLACEMENTS
+
+    fams = _families(factory, list(MAP_PLACEMENTS) if args.case == "thevenin" else ["aligned"])
     out["families_s"] = time.perf_counter() - t
     out["n_states"] = int(next(iter(fams.values())).A0[0].shape[0])
     out["delayed_rank"] = {k: int(np.linalg.matrix_rank(f.at(1.0)[1])) for k, f in fams.items()}
@@ -122,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                 "per_evaluation_s": (time.perf_counter() - t) / 2,
                 "roots": [[r.real, r.imag] for r in roots]}
         out["rightmost_root"] = per
-        n_eval = 370       # the Thevenin maps' evaluations (4 placements, 7 delays)
+        n_eval = 369       # the Thevenin maps' evaluations (4 placements, 7 delays)
         out["map_estimate_s"] = {k: v["per_evaluation_s"] * n_eval for k, v in per.items()}
     if args.study:
         from etadesign.design_study import design_study
