@@ -2,8 +2,10 @@ r"""Full-network plant: every bus of a case, its machines, exciters, governors, 
 
 ::
 
-        machines (two-axis / classical)      IBR at bus h (current source in its control
-        + IEEE T1 exciters + TGOV1           frame, or voltage source behind X_L)
+        machines (two-axis / classical /     IBR at bus h (current source in its control
+        GENROU / GENSAL) + exciters (IEEE    frame, or voltage source behind X_L)
+        T1 / IEEEX1 / SEXS) + governors
+        (TGOV1 / IEEEG1)
         + AGC on the CoI frequency                      |
                  |  i_m(x, v)                           |  i_ibr(u, v)
                  v                                      v
@@ -1499,15 +1501,24 @@ def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any
         for the operating point.
     machine_data : mapping
         Generator name -> :class:`etadesign.cases.MachineData` (or a dict of block
-        parameters).  Every generator needs an entry except the IBR: the one generator at
+        parameters) of the model ``machine``, or a :class:`BlockData` naming its own model
+        (:data:`MACHINE_BLOCKS`: ``"two-axis"``, ``"classical"``, ``"genrou"``,
+        ``"gensal"``).  Every generator needs an entry except the IBR: the one generator at
         ``ibr_bus`` without machine data.
     exciter_data : ExciterData or mapping, optional
-        One record for every machine, or name -> record.
+        One record for every machine, or name -> record: an IEEE-T1 ``ExciterData`` or
+        parameter dict, or a :class:`BlockData` (:data:`EXCITER_BLOCKS`).  ``None`` for a
+        name: that machine has no exciter (constant field voltage); a machine without an
+        ``E_fd`` input (classical) takes none.
     governor_data : mapping, optional
         Name -> TGOV1 parameters on the system base (see
-        :func:`blocks.governors.tgov1_values`); needed with ``governors=True``.
+        :func:`blocks.governors.tgov1_values`) or a :class:`BlockData`
+        (:data:`GOVERNOR_BLOCKS`); ``None`` for a name: constant mechanical torque.  Needed
+        with ``governors=True``.  A TGOV1 whose operating valve position lies outside
+        ``[V_min, V_max]`` is refused.
     agc_data : mapping, optional
-        ``B`` (frequency bias, default the sum of 1/R of the governed units), ``T_I``
+        ``B`` (frequency bias, default the sum of the governed units' steady-state gains:
+        1/R of TGOV1, K times the sum of the K_i of IEEEG1), ``T_I``
         (default :data:`blocks.governors.AGC_T_I`), ``participation`` (name -> factor,
         normalised; default equal).
     frame : {"voltage", "fixed"}
@@ -1516,7 +1527,7 @@ def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any
         IBR interface: current source (inputs ``i_d``, ``i_q``) or voltage source behind
         ``X_L`` with the current limit ``I_max`` (inputs ``e_d``, ``e_q``).
     machine : {"two-axis", "classical"}
-        Machine model of every machine.
+        Machine model of every machine not given as a :class:`BlockData`.
     exciters : bool, optional
         IEEE Type-1 exciters on every machine; default True for the two-axis model and False
         for the classical one (which has no field winding; True with it is an error).
