@@ -99,6 +99,7 @@ import control as ct
 import numpy as np
 import scipy.sparse as sps
 import sympy as sp
+from sympy.functions.elementary.piecewise import ExprCondPair
 from sympy.printing.pycode import PythonCodePrinter
 
 from blocks.core import Block
@@ -709,7 +710,15 @@ def _replace(e: sp.Basic, mapping: dict[sp.Basic, sp.Basic], memo: dict[sp.Basic
         r = e
     else:
         args = [_replace(a, mapping, memo) for a in e.args]
-        r = e.func(*args) if any(n is not o for n, o in zip(args, e.args, strict=True)) else e
+        if not any(n is not o for n, o in zip(args, e.args, strict=True)):
+            r = e
+        elif isinstance(e, (sp.Piecewise, ExprCondPair)):
+            # as it stands: sympy's constructors fold a Piecewise met in a condition
+            # (``piecewise_fold``, a walk of the expanded tree), seconds for a limiter
+            # chain; the programs evaluate the nested form as well
+            r = sp.Basic.__new__(type(e), *args)
+        else:
+            r = e.func(*args)
     memo[e] = r
     return r
 
