@@ -209,3 +209,17 @@ def test_nine_bus_loop_with_params_equals_a_fresh_compile():
         assert _rel(moved.out(x, u), ref.out(x, u)) <= 1e-13
         assert _rel(moved.jac_x(x, u), ref.jac_x(x, u)) <= 1e-12
         assert _rel(moved.rhs(x, u), cl_k.sys._rhs(0.0, x, u)) <= 1e-9
+
+
+def test_printed_backend_reads_the_parameters_from_its_tuple():
+    """The scalar-Python programs print each parameter as ``theta[i]``: one printing
+    serves every value (the numpy backend executes it again with the new tuple)."""
+    fs = compile_system(_loop().sys, backend="numpy")
+    moved = fs.with_params({"eta.K_eta": 0.5})
+    assert moved.sources is fs.sources and "theta[" in fs.sources["rhs"]
+    assert "K_eta" not in fs.sources["rhs"]
+    ref = _fresh(0.5)                    # the loop built with K_eta = 0.5, compiled afresh
+    for seed in range(3):
+        x, u = _point(_loop(0.5), seed)
+        for f in ("rhs", "out", "jac_x", "jac_p"):
+            assert _rel(getattr(moved, f)(x, u), getattr(ref, f)(x, u)) <= 1e-13, f
