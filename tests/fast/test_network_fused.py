@@ -158,7 +158,10 @@ def _agree(name: str, sc: Scenario, tol: float) -> None:
     cl, _ = _loop(name)
     kw = dict(rtol=1e-7, atol=1e-9)
     fast = simulate(cl, sc, engine="fast", **kw)
-    ref = simulate(cl, sc, engine="python-control", **kw)
+    # LSODA for the reference too: python-control's BDF with its numerical Jacobian is
+    # chaotic in cost on this loop (a 3e-16 change of one gain took it from 4.5k to 53k
+    # right-hand sides), LSODA is not (8k)
+    ref = simulate(cl, sc, engine="python-control", method="LSODA", **kw)
     assert fast.engine == "fast"
     lab = list(ref.output_labels)
     # per unit: absolute; rad/s (omega_meas, ~377): relative -- scaled by max(1, peak)
