@@ -22,8 +22,10 @@ A model is looked up by a BLAKE2b digest of everything the compiled programs dep
 * every subsystem's trace, the expressions the compilation starts from (hashed on their
   shared graph, each distinct subexpression once: type, arguments, and for atoms their exact
   ``srepr``, so a symbol's assumptions and a float's 17 significant digits count): for a
-  :class:`blocks.core.Block` its states, inputs, right-hand side and outputs; for a subsystem
-  written as a DAE also its algebraic unknowns, parameters and residuals;
+  :class:`blocks.core.Block` its states, inputs, right-hand side and outputs traced on its
+  parameter *symbols* (with the parameters' names and kinds), so that its parameter values
+  are not part of the key; for a subsystem written as a DAE also its algebraic unknowns,
+  parameters and residuals;
 * the interconnection: the subsystems' sizes and python-control's ``connect_map``,
   ``input_map`` and ``output_map``;
 * the backend and whether Jacobians were generated;
@@ -42,17 +44,18 @@ on a hit its DAE form is never built either (its run-time parameters and the sta
 algebraic solve come from ``algebraic_runtime()``); a subsystem that does not list them
 contributes the trace of its DAE form, built for the key.
 
-**Limitation: parameters are part of the key.**  Parameter values are substituted into the
-traces when a block is built (``Block.trace`` holds numbers, not symbols), so they are
-constants of the compiled programs: two closed loops that differ in one gain (``K_eta``,
-``T_wo``, a limit, a machine constant, the operating point the initial values come from)
-are two entries, each compiled once.  A parameter sweep therefore compiles once per
-distinct value (and hits on every later run of the same values); a changed value can
-never meet a stale entry, since it changes the trace and so the key.  Only the parameters
-of the DAE subsystems that events change (the network matrices and in-service flags, the
-``p`` of :mod:`etadesign.plants.network_trace`) are run-time inputs of the programs and
-not part of the key.  When block parameters become run-time entries of ``p``, the key will
-depend on the structure alone.
+**Block parameters are not part of the key.**  The compiler keeps every numeric
+parameter of a block as a run-time register (:mod:`etadesign.fast.compile`, "Run-time
+parameters"): the stored tapes hold the values they were compiled with in their parameter
+section, and a loaded model overwrites that section with the values of the blocks it is
+loaded for.  Two closed loops that differ in a gain (``K_eta``, ``T_wo``, a limit, a set
+point) are one entry, so a parameter sweep compiles once and every later value is a hit
+(0.02 s for the Thevenin and the 9-bus eta loops).  Still part of the key, i.e. compiled
+once per value: the structural options of a block (they select its spec), the
+parameters of a block whose equations cannot be traced on symbols (none at present), and
+the data of a DAE subsystem (the network plant's device blocks, machine constants and
+indices: its run-time ``p`` holds only what events change, the network matrices and
+in-service flags).
 
 Location
 --------
