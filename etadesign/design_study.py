@@ -449,7 +449,10 @@ def _modes_without_structural_zeros(lin, zero_tol: float = 1e-3) -> list:
 
     The zero modes are repeated (defective) eigenvalues at the origin, which the
     mode table reports with a warning; that warning is expected here and kept
-    back, any other is passed on.
+    back.  So is the note on a repeated *semisimple* eigenvalue (two identical
+    filters, e.g. the 1 ms pair of the CF estimator at -1000 1/s): its cluster
+    is one row of the table, with the joint participation.  Any other warning
+    (a defective cluster away from the origin) is passed on.
     """
     import re
     import warnings
@@ -459,6 +462,8 @@ def _modes_without_structural_zeros(lin, zero_tol: float = 1e-3) -> list:
         modes = mode_table(lin.A, list(lin.state_labels), n_dominant=3)
     for w in caught:
         near = re.search(r"near ([-+0-9.e]+)", str(w.message))
+        if "(semisimple)" in str(w.message):
+            continue
         if not (near and abs(float(near.group(1))) < zero_tol):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return [m for m in modes if abs(m.eigenvalue) > zero_tol]

@@ -85,9 +85,11 @@ def test_eta_estimator_sensitivity(load_step):
     the 9-bus eta loop is linearly unstable at its equilibrium (rightmost eigenvalue
     +0.0697 +- 4.812j 1/s, a 0.77 Hz mode; the eigenvalue of the loop's Jacobian, to 1e-3):
     the row says so and withholds its ratios."""
+    from etadesign.simulate import DivergenceWarning
     from etadesign.studies import eta_estimator_sensitivity
 
-    rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
+    with pytest.warns(DivergenceWarning, match="linearly unstable"):
+        rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
     base = {x.control: x for x in load_step.summaries}["eta"].ratios
     f, p = rows["filter"], rows["pll"]
     assert f["normal"] and f["status"] == "normal" and f["rightmost_eigenvalue"] is None
