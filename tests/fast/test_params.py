@@ -223,3 +223,25 @@ def test_printed_backend_reads_the_parameters_from_its_tuple():
         x, u = _point(_loop(0.5), seed)
         for f in ("rhs", "out", "jac_x", "jac_p"):
             assert _rel(getattr(moved, f)(x, u), getattr(ref, f)(x, u)) <= 1e-13, f
+
+
+def test_params_survive_a_set_point_event_on_another_block():
+    """A set-point event recompiles the loop (the blocks' values changed); the run's own
+    parameters are applied again, except the ones the event sets."""
+    from etadesign.scenario import Scenario, SetpointChange
+
+    cl = _loop()
+    droop = next(s for s in cl.sys.syslist if s.name == "droop")
+    same = SetpointChange(t=0.5, block="droop", values=(("i_d0", droop.values["i_d0"]),))
+    r = simulate(cl, Scenario(events=(same,), t_final=2.0), engine="fast",
+                 params={"vpi.v_ref": 1.03}, derived=False)
+    # at rest at the moved equilibrium throughout, to the solver's atol = 1e-8 (v_ref back
+    # at 1.025 moves the states by more than 1e-3 in 1.5 s: the second run below)
+    assert np.max(np.abs(r.states - r.states[:, :1])) <= 1e-6
+    assert np.max(np.abs(r.states[:, 0] - cl.x0)) > 1e-3
+    # an event on the overridden parameter itself takes over from its time on
+    back = SetpointChange(t=0.5, block="vpi", values=(("v_ref", 1.025),))
+    r = simulate(cl, Scenario(events=(back,), t_final=2.0), engine="fast",
+                 params={"vpi.v_ref": 1.03}, derived=False)
+    assert np.max(np.abs(r.states[:, -1] - r.states[:, 0])) > 1e-3
+    assert cl.fused().param_values["vpi.v_ref"] == 1.025      # the loop is restored
