@@ -73,7 +73,8 @@ from etadesign.plants import thevenin_plant
 
 __all__ = ["DELAY_PLACEMENTS", "ETA_CURRENT", "ETA_LAWS", "MAP_PLACEMENTS", "MARGIN_OMEGA",
            "MARGIN_PLACEMENT", "PAPER_DELAY_POINTS", "DelayPlacement", "damping_sweep",
-           "delay_gain_maps", "design_study", "eta_loop_factory", "margins_table",
+           "delay_gain_maps", "delayed_loop_figure_name", "design_study", "eta_loop_factory",
+           "margins_table",
            "plot_delay_gain", "plot_loop", "with_computed_branch_current",
            "wscc9_plant_with_damping"]
 
@@ -273,15 +274,48 @@ def margins_table(make: Callable[[float], ClosedLoop], gains: Sequence[float],
         if figures_to is not None and K == 1.0:
             fig = plot_loop(L, title=f"Loop opened at the η current reference, K_η = {K:g}")
             fig.savefig(f"{figures_to}/loop_eta.png")
+            _close(fig)
         for tau in delays:
             dm = delayed_model(None, ETA_CURRENT, tau, open_loop=ol)
             root = rightmost_root(dm.A0, dm.A1, tau)
             # below 0.1 rad/s the loop is dominated by the structural zero modes
             # (det(I + L(0)) = 0), where crossings carry no design information
             m = mimo_margins(L, delay=tau, omega=_margin_omega(tau), rightmost_root=root)
-            rows.append({"k_eta": K, "tau_s": tau, "placement": MARGIN_PLACEMENT,
-                         **json_safe(_margin_summary(m))})
+            row = {"k_eta": K, "tau_s": tau, "placement": MARGIN_PLACEMENT,
+                   **json_safe(_margin_summary(m))}
+            if figures_to is not None and tau > 0:
+                verdict = ("stable" if m.closed_loop_stable else
+                           f"unstable, rightmost root {root.real:.3g} {root.imag:+.3g}j 1/s")
+                fig = plot_loop(L, omega=_margin_omega(tau), delay=tau,
+                                title=f"Loop opened at the η current reference, K_η = {K:g}, "
+                                      f"exact delay τ = {tau * 1e3:g} ms ({verdict})")
+                row["loop_figure"] = delayed_loop_figure_name(K, tau)
+                fig.savefig(f"{figures_to}/{row['loop_figure']}")
+                _close(fig)
+            rows.append(row)
     return rows
+
+
+def _phase_deg(lam: np.ndarray, *, wrap: bool) -> np.ndarray:
+    """Phase in degrees: unwrapped, or (with a delay, whose phase winds without bound)
+    wrapped to [-180, 180) with the line broken at each wrap."""
+    ph = np.degrees(np.angle(lam))
+    if not wrap:
+        return np.degrees(np.unwrap(np.angle(lam)))
+    ph[1:][np.abs(np.diff(ph)) > 180.0] = np.nan
+    return ph
+
+
+def delayed_loop_figure_name(k_eta: float, tau: float) -> str:
+    """File name of the delayed loop's figure written by :func:`margins_table`."""
+    return f"loop_eta_K{k_eta:g}_tau{tau * 1e3:g}ms.png"
+
+
+def _close(fig: Any) -> None:
+    """Release a figure made only to be saved (keeps notebooks from showing it twice)."""
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 def delay_gain_maps(taus: Sequence[float], placements: Sequence[str] = ("remote", "aligned"),
@@ -359,6 +393,9 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
     out["margins"] = margins_table(make, gains, margin_delays, figures_to=figures_to)
     if figures_to is not None and 1.0 in gains:
         out["loop_figure"] = "loop_eta.png"
+    if figures_to is not None:
+        out["delayed_loop_figures"] = [r["loop_figure"] for r in out["margins"]
+                                       if "loop_figure" in r]
     out["delay_gain_map"] = delay_gain_maps(taus, placements, plant_params=plant_params,
                                             plant_factory=plant_factory, k_max=k_max,
                                             progress=progress, loop_factories={"known": make})
@@ -490,20 +527,23 @@ def _margin_summary(m) -> dict[str, Any]:
             "stability_margin": m.stability_margin, "method": m.method}
 
 
-def plot_loop(L, *, omega: np.ndarray = MARGIN_OMEGA, title: str = ""):
-    """Characteristic loci of a 2x2 loop: gain and phase against frequency, Nyquist plane."""
+def plot_loop(L, *, omega: np.ndarray = MARGIN_OMEGA, title: str = "", delay: float = 0.0):
+    r"""Characteristic loci of a 2x2 loop: gain and phase against frequency, Nyquist plane.
+
+    ``delay`` (s): the loci of :math:`L(j\omega) e^{-j\omega\tau}` (the exact delay).
+    """
     import matplotlib.pyplot as plt
 
     from etadesign.analysis.margins import characteristic_loci, plot_loci
     from etadesign.plotting import PAPER_STYLE
 
-    loci = characteristic_loci(L, omega)
+    loci = characteristic_loci(L, omega, delay=delay)
     with plt.rc_context(PAPER_STYLE):
         fig = plt.figure(figsize=(10, 3.4), constrained_layout=True)
         ax_g, ax_p, ax_n = (fig.add_subplot(1, 3, k) for k in (1, 2, 3))
         for i, lam in enumerate(loci.loci):
             ax_g.semilogx(loci.omega, 20 * np.log10(np.abs(lam)), label=f"λ{i + 1}")
-            ax_p.semilogx(loci.omega, np.degrees(np.unwrap(np.angle(lam))), label=f"λ{i + 1}")
+            ax_p.semilogx(loci.omega, _phase_deg(lam, wrap=delay > 0), label=f"λ{i + 1}")
         ax_g.axhline(0.0, color="k", lw=0.6)
         ax_g.set_xlabel("Frequency (rad/s)")
         ax_g.set_ylabel("|λ(jω)| (dB)")

@@ -527,9 +527,10 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
 
         study = design_study(taus=taus, progress=progress, figures_to=out)
         tick(bar, "linear study")
+        delayed_figures = study.pop("delayed_loop_figures", [])
         data.update(study)
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
-        figures += [study.pop("loop_figure"), "delay_gain.png"]
+        figures += [study.pop("loop_figure"), *delayed_figures, "delay_gain.png"]
         sections += _analysis_markdown(study)
     if bar is not None:
         bar.close()
@@ -563,7 +564,8 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysi
                              figures_to=out)
         tick(bar, "linear study")
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
-        figs = figs + [study.pop("loop_figure"), "delay_gain.png"]
+        delayed_figures = study.pop("delayed_loop_figures", [])
+        figs = figs + [study.pop("loop_figure"), *delayed_figures, "delay_gain.png"]
         data9.update(study)
         md9 = md9 + _analysis_markdown(study)
     if bar is not None:
@@ -641,7 +643,12 @@ def _analysis_markdown(study: dict[str, Any]) -> list[str]:
                      f"{f(r.get('delay_margin_at_crossover_s'), 1e3)} | "
                      f"{f(r['delay_margin_s'], 1e3)} | "
                      f"{f(r.get('delay_margin_crossover_rad_s'))} |")
-    lines += ["", "![loop](loop_eta.png)", "", "## Delay–gain map", "",
+    lines += ["", "![loop](loop_eta.png)", ""]
+    for r in study["margins"]:
+        if r.get("loop_figure"):
+            lines += [f"![loop, K_η = {r['k_eta']:g}, τ = {r['tau_s'] * 1e3:g} ms]"
+                      f"({r['loop_figure']})", ""]
+    lines += ["## Delay–gain map", "",
               "Largest stable K_η for each delay (bisection on the rightmost exact root).", "",
               "| τ (ms) | " + " | ".join(f"K* ({k})" for k in study["delay_gain_map"]) + " |",
               "|---|" + "---|" * len(study["delay_gain_map"])]

@@ -19,6 +19,11 @@ def test_report_writes_figures_tables_and_valid_json(tmp_path, capsys):
     data = json.loads((out / "report.json").read_text())
     jsonschema.validate(data, json.loads(schema_path().read_text()))
     assert "data:image/png;base64," in (out / "report.html").read_text()
+    # the delayed loops' characteristic loci too, one figure per delayed margins row
+    delayed = [r for r in data["margins"] if r["tau_s"] > 0]
+    assert delayed and all((out / r["loop_figure"]).stat().st_size > 0 for r in delayed)
+    assert all(r["loop_figure"] in data["figures"] for r in delayed)
+    assert all(r["loop_figure"] in (out / "report.md").read_text() for r in delayed)
     dg = data["delay_gain_map"]["remote"]
     assert dg["tau_s"] == [0.0, 0.01] and dg["k_eta_limit"][1] > 0
     assert data["electromechanical_modes"]
