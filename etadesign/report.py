@@ -397,10 +397,18 @@ def report_verdict(data: dict[str, Any], *, analysis: bool) -> dict[str, Any]:
     margin_txt = ""
     if stable and m0 is not None and m0.get("delay_margin_s") is not None:
         v["delay_margin_eta_current_s"] = m0["delay_margin_s"]
+        # the critical delay margin is attained at its own crossover, which need not be
+        # the crossover of the reported phase margin
+        w_dm = m0.get("delay_margin_crossover_rad_s")
         margin_txt = (f" Opened at the η current reference the loop has a delay margin of "
                       f"{1e3 * m0['delay_margin_s']:.3g} ms"
-                      + (f" at ω_c = {m0['gain_crossover_rad_s']:.3g} rad/s"
-                         if m0.get("gain_crossover_rad_s") else "") + ".")
+                      + (f" (critical, at the crossover ω = {w_dm:.3g} rad/s)" if w_dm else "")
+                      + ".")
+        dm_c = m0.get("delay_margin_at_crossover_s")
+        w_c = m0.get("gain_crossover_rad_s")
+        if dm_c is not None and w_c and w_dm and abs(w_c - w_dm) > 1e-9 * w_c:
+            margin_txt += (f" At the phase-margin crossover ω_c = {w_c:.3g} rad/s it is "
+                           f"{1e3 * dm_c:.3g} ms.")
     lines.append(f"**Delay limit at the default gain K_η = {k0:g}** (delay–gain map grid): "
                  + "; ".join(parts) + "." + margin_txt)
     if em:

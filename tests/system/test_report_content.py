@@ -174,6 +174,8 @@ def _fake_data(k_lim, modes_real=-0.0125):
             "modes": [em, {**em, "eigenvalue_real": -900.0, "eigenvalue_imag": 10.0}],
             "electromechanical_modes": [em],
             "margins": [{"k_eta": 1.0, "tau_s": 0.0, "delay_margin_s": 0.00117,
+                         "delay_margin_crossover_rad_s": 1160.0,
+                         "delay_margin_at_crossover_s": 0.00252,
                          "gain_crossover_rad_s": 5.87}],
             "delay_gain_map": {"remote": {"tau_s": [0.0, 0.005, 0.01], "k_eta_limit": k_lim,
                                           "k_max_searched": 5.0,
@@ -191,6 +193,9 @@ def test_verdict_follows_the_numbers():
     text = " ".join(v["lines"])
     assert "between τ = 5 ms (stable) and 10 ms" in text and "0.934 Hz" in text
     assert "delay margin of 1.17 ms" in text and v["electromechanical_mode"]["sets_loop_crossover"]
+    # the critical margin named with its own crossover, not the phase margin's
+    assert "1.17 ms (critical, at the crossover ω = 1.16e+03 rad/s)" in text
+    assert "At the phase-margin crossover ω_c = 5.87 rad/s it is 2.52 ms." in text
     # a different run, a different verdict
     v2 = report_verdict(_fake_data([None, 0.3, 0.2], modes_real=0.01), analysis=True)
     assert v2["eta_loop_stable"] is False and "UNSTABLE" in " ".join(v2["lines"])
