@@ -9,6 +9,7 @@ the published tables, where mu is normalised to the Standard control.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,7 @@ from etadesign.comparison import (
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import wscc9_plant
 from etadesign.scenario import Fault, LoadStep, Scenario
-from etadesign.simulate import simulate
+from etadesign.simulate import SimulationWarning, simulate
 
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
            "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
@@ -389,13 +390,21 @@ def eta_estimator_sensitivity(estimators: Sequence[str] = ("filter", "pll"), *,
     rows = []
     for est in estimators:
         cfg = {"estimator": est}
-        res = wscc9_study("load_step", ("standard", "eta"), t_final=t_final, engine=engine,
-                          configs={"standard": cfg, "eta": cfg})
+        # an unstable pair is a finding of this study: its warning is kept in the row
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SimulationWarning)
+            res = wscc9_study("load_step", ("standard", "eta"), t_final=t_final,
+                              engine=engine, configs={"standard": cfg, "eta": cfg})
+        flagged = [w for w in caught if issubclass(w.category, SimulationWarning)]
+        for w in caught:
+            if w not in flagged:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         std, eta = res.summaries
         row = {"estimator": est, "mu_2_ratio_meas": eta.mu_meas_h / std.mu_meas_h,
                "mu_ratio_meas": eta.mu_meas / std.mu_meas,
                "mu_2_ratio_exact": eta.mu_h / std.mu_h, "mu_ratio_exact": eta.mu / std.mu,
-               **pair_status(std, eta), "rightmost_eigenvalue": None, "mode_hz": None}
+               **pair_status(std, eta), "rightmost_eigenvalue": None, "mode_hz": None,
+               "simulation_warnings": [str(w.message) for w in flagged]}
         bad = next((r for r in (res.responses["eta"], res.responses["standard"])
                     if getattr(r, "linearly_unstable", False)), None)
         if bad is not None:

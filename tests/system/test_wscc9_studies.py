@@ -85,11 +85,9 @@ def test_eta_estimator_sensitivity(load_step):
     the 9-bus eta loop is linearly unstable at its equilibrium (rightmost eigenvalue
     +0.0697 +- 4.812j 1/s, a 0.77 Hz mode; the eigenvalue of the loop's Jacobian, to 1e-3):
     the row says so and withholds its ratios."""
-    from etadesign.simulate import DivergenceWarning
     from etadesign.studies import eta_estimator_sensitivity
 
-    with pytest.warns(DivergenceWarning, match="linearly unstable"):
-        rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
+    rows = {r["estimator"]: r for r in eta_estimator_sensitivity(t_final=5.0)}
     base = {x.control: x for x in load_step.summaries}["eta"].ratios
     f, p = rows["filter"], rows["pll"]
     assert f["normal"] and f["status"] == "normal" and f["rightmost_eigenvalue"] is None
@@ -97,6 +95,9 @@ def test_eta_estimator_sensitivity(load_step):
     assert f["mu_ratio_meas"] == pytest.approx(base["mu_meas"], rel=1e-6)
     assert all(0 < f[k] < 1 for k in f if k.startswith("mu_"))
     assert not p["normal"] and p["status"] == "linearly unstable"
+    # the run's warning is kept in its row, not shown
+    assert f["simulation_warnings"] == []
+    assert any("linearly unstable" in m for m in p["simulation_warnings"])
     assert (p["status_standard"], p["status_eta"]) == ("normal", "linearly unstable")
     re_, im_ = p["rightmost_eigenvalue"]
     assert re_ == pytest.approx(0.0697, abs=1e-3) and abs(im_) == pytest.approx(4.812, abs=1e-3)
