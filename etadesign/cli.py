@@ -122,14 +122,14 @@ def _report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                      f"{args.tf:g} s; accepted: 0 <= t_mu <= tf")
     out = _prepare_out(parser, args.out, "report.md, report.html, report.json, figures")
 
-    from etadesign.report import _markdown, write_report
+    from etadesign.report import comparison_markdown, write_report
 
     kw = {}
     if args.taus is not None:
         kw["taus"] = args.taus
     data = write_report(out, case=args.case, t_final=args.tf, t_mu=args.t_mu,
                         analysis=not args.no_analysis, progress=not args.quiet, **kw)
-    print(_markdown(data["comparison"], args.t_mu))
+    print(comparison_markdown(data["comparison"], args.t_mu))
     print(f"\nreport written to {args.out}/ (report.md, report.html, report.json, "
           f"{', '.join(data['figures'])}, comparison.csv)")
     return 0

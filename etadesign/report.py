@@ -30,7 +30,8 @@ from etadesign.plotting import plot_comparison
 from etadesign.scenario import load_step_scenario
 
 __all__ = ["write_report", "TABLE_COLUMNS", "SCHEMA_VERSION", "schema_path", "markdown_table",
-           "escape_cell", "report_verdict", "verdict_markdown", "mu_variant_gap",
+           "comparison_markdown", "escape_cell", "report_verdict", "verdict_markdown",
+           "mu_variant_gap",
            "status_cell", "number_cell", "abnormal_runs", "STATUS_COLUMNS"]
 
 #: Version of the report.json layout described by ``report_schema.json``.
@@ -138,7 +139,7 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list
     return lines
 
 
-def _markdown(rows, t_mu: float) -> str:
+def comparison_markdown(rows: list[dict[str, Any]], t_mu: float) -> str:
     """The comparison table (Markdown), ``rows`` as in ``report.json`` ``comparison``."""
     t = f"{t_mu:g}s"
     head = ["control", f"μ_h@{t} (exact)", f"μ@{t} (exact)", f"μ_h@{t} (meas.)",
@@ -508,7 +509,7 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     plt.close(fig)
     figures = ["comparison.png"]
     _write_csv(out / "comparison.csv", rows)
-    table = _markdown(rows, t_mu)
+    table = comparison_markdown(rows, t_mu)
     (out / "comparison.md").write_text(table + "\n")
     gap = None
     if t_read >= t_ev + METER_SETTLE_S and "eta" in responses:

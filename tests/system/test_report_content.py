@@ -77,7 +77,7 @@ def test_markdown_table_escapes_pipes_and_renders_every_cell(tmp_path):
 def test_report_tables_of_every_section_render(tmp_path):
     """The comparison, limits, delay and verdict Markdown of fabricated rows: every table
     parses (GFM) into as many cells per row as its header, and the HTML holds the same."""
-    from etadesign.report import TABLE_COLUMNS, _markdown, verdict_markdown
+    from etadesign.report import TABLE_COLUMNS, comparison_markdown, verdict_markdown
     from etadesign.study_delay import delay_table
     from etadesign.study_limits import limits_table
 
@@ -88,7 +88,7 @@ def test_report_tables_of_every_section_render(tmp_path):
     dly = {"placement": "remote", "tau_s": 0.05, "k_eta": 0.2, "map_rightmost_root": [1, 2],
            "map_stable": False, "k_eta_limit": None, "verdict": "unstable",
            "growth_rate_1_s": 3.0, "diverged": True, "t_stop_s": 1.5, "agrees": True}
-    text = "\n\n".join(["\n".join(_markdown([row, row | {"control": "standard"}], 5.0)
+    text = "\n\n".join(["\n".join(comparison_markdown([row, row | {"control": "standard"}], 5.0)
                                    .splitlines()),
                         "\n".join(limits_table([lim, lim])), "\n".join(delay_table([dly])),
                         "\n".join(verdict_markdown(report_verdict(_fake_data([None, 1.5, 0.4]),

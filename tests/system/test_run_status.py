@@ -22,8 +22,8 @@ from etadesign.report import (
     STATUS_COLUMNS,
     TABLE_COLUMNS,
     _finite,
-    _markdown,
     _rows,
+    comparison_markdown,
     escape_cell,
     report_verdict,
     schema_path,
@@ -107,7 +107,7 @@ def test_report_table_and_json_show_the_status(runs):
     normalise_to_standard([std, bad])
     rows = _rows([std, bad])
     assert all(set(r) == set(TABLE_COLUMNS) for r in rows)
-    std_cells, bad_cells = _table_cells(_markdown(rows, 1.5))
+    std_cells, bad_cells = _table_cells(comparison_markdown(rows, 1.5))
     assert bad_cells[-1] == "unstable: +0.0697±4.812j 1/s" and std_cells[-1] == "normal"
     # no number under the normal columns of the unstable run, numbers in the normal one
     assert bad_cells[1:-1] == ["unstable"] * (len(bad_cells) - 2)
