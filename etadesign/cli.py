@@ -57,6 +57,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _positive_float_mva(text: str) -> float:
+    try:
+        v = read_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf) MVA")
+    return v
+
+
 def _nonnegative_float(text: str) -> float:
     try:
         v = read_number(text)
@@ -108,6 +118,41 @@ def _user_error(parser: argparse.ArgumentParser, err: Exception, where: str = ""
     parser.error(f"{where}{err}")
 
 
+# --------------------------------------------------------------------------- cases
+def _resolve_case(parser: argparse.ArgumentParser, name: str, dyr: str | None, *,
+                  original: bool = False, dyr_ignore_unsupported: bool = False) -> tuple:
+    """``--case NAME|FILE [--dyr FILE]``: the loaded case and its dynamic data (or None).
+
+    A built-in name or a ``.raw``/``.m`` file; ``--dyr`` replaces a built-in case's shipped
+    dynamic data.  Every mistake is one line and exit code 2 (``parser.error``).
+    """
+    from etadesign.cases import BUILTIN_CASES, load_case
+
+    if name not in BUILTIN_CASES and not name.lower().endswith((".raw", ".m")):
+        parser.error(f"argument --case: invalid choice: {name!r} (choose a built-in case "
+                     f"{', '.join(BUILTIN_CASES)} or a .raw/.m file)")
+    if dyr is not None and name == "wscc9":
+        parser.error("argument --dyr: only for a case read from a file (not wscc9)")
+    if name not in BUILTIN_CASES and not Path(name).is_file():
+        parser.error(f"argument --case: {name!r}: no such file")
+    if dyr is not None and not Path(dyr).is_file():
+        parser.error(f"argument --dyr: {dyr!r}: no such file")
+    try:
+        loaded = load_case(name, original=original and name == "wscc9")
+    except ValueError as err:
+        parser.error(f"argument --case: {err}")
+    dynamic = loaded.dynamic          # a built-in case's shipped dynamic data, if any
+    if dyr is not None:
+        from etadesign.network.io_dyr import read_dyr
+        try:
+            dynamic = read_dyr(dyr, unsupported="ignore" if dyr_ignore_unsupported
+                               else "error")
+            dynamic.check_against(loaded.case_file)
+        except ValueError as err:
+            parser.error(f"argument --dyr: {err}")
+    return loaded, dynamic
+
+
 # --------------------------------------------------------------------------- commands
 def _report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from etadesign.scenario import load_step_scenario
@@ -142,34 +187,12 @@ POWERFLOW_TOL = 1e-10
 def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     import json
 
-    from etadesign.cases import BUILTIN_CASES, load_case
     from etadesign.network import PowerFlowError, power_flow_to_dict, solve_power_flow
 
-    name = args.case
-    if name not in BUILTIN_CASES and not name.lower().endswith((".raw", ".m")):
-        parser.error(f"argument --case: invalid choice: {name!r} (choose a built-in case "
-                     f"{', '.join(BUILTIN_CASES)} or a .raw/.m file)")
-    if args.original and name != "wscc9":
-        parser.error(f"argument --original: only for --case wscc9 (got {name!r})")
-    if args.dyr is not None and name == "wscc9":
-        parser.error("argument --dyr: only for a case read from a file (not wscc9)")
-    if name not in BUILTIN_CASES and not Path(name).is_file():
-        parser.error(f"argument --case: {name!r}: no such file")
-    if args.dyr is not None and not Path(args.dyr).is_file():
-        parser.error(f"argument --dyr: {args.dyr!r}: no such file")
-    try:
-        loaded = load_case(name, original=args.original)
-    except ValueError as err:
-        parser.error(f"argument --case: {err}")
-    dynamic = loaded.dynamic          # a built-in case's shipped dynamic data, if any
-    if args.dyr is not None:
-        from etadesign.network.io_dyr import read_dyr
-        try:
-            dynamic = read_dyr(args.dyr, unsupported="ignore" if args.dyr_ignore_unsupported
-                               else "error")
-            dynamic.check_against(loaded.case_file)
-        except ValueError as err:
-            parser.error(f"argument --dyr: {err}")
+    if args.original and args.case != "wscc9":
+        parser.error(f"argument --original: only for --case wscc9 (got {args.case!r})")
+    loaded, dynamic = _resolve_case(parser, args.case, args.dyr, original=args.original,
+                                    dyr_ignore_unsupported=args.dyr_ignore_unsupported)
     try:
         result = solve_power_flow(loaded.case, tol=POWERFLOW_TOL)
     except PowerFlowError as err:
@@ -235,7 +258,34 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             events += parse_event(spec)
         except (ValueError, TypeError) as err:
             _user_error(parser, err, f"argument --event {spec!r}: ")
-    case = wscc9(original=args.original)
+    imported = args.case != "wscc9"
+    dynamic = loaded = None
+    if imported:            # an all-machine imported case: its own machines and controls
+        loaded, dynamic = _resolve_case(parser, args.case, args.dyr)
+        if not args.original:
+            parser.error(f"argument --original: required for an imported case ({args.case!r}): "
+                         "only its all-machine system is simulated (no IBR replacement of its "
+                         "generators yet)")
+        for flag, given, instead in (("--machine", args.machine is not None, "its .dyr records"),
+                                     ("--no-exciters", args.no_exciters, "--exciters none"),
+                                     ("--no-governors", args.no_governors, "--governors none")):
+            if given:
+                parser.error(f"argument {flag}: only for --case wscc9; an imported case "
+                             f"uses {instead}")
+        if args.governor_rating is not None and args.governors != "typical":
+            parser.error("argument --governor-rating: only with --governors typical")
+        if dynamic is None:
+            parser.error(f"argument --dyr: case {args.case!r} has no dynamic data; give its "
+                         "machines' .dyr file")
+        case = loaded.case
+    else:
+        for flag, val in (("--dyr", args.dyr), ("--exciters", args.exciters),
+                          ("--governors", args.governors),
+                          ("--governor-rating", args.governor_rating)):
+            if val is not None:
+                parser.error(f"argument {flag}: only for an imported case (not wscc9)")
+        case = wscc9(original=args.original)
+    machine = "dyr" if imported else (args.machine or "two-axis")
     try:
         check_events_against_case(events, case)
     except ValueError as err:
@@ -252,15 +302,30 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from etadesign.comparison import status_note
     from etadesign.export import column_units, result_columns, write_columns_csv
     from etadesign.ibr import IBRConfig, build_closed_loop
-    from etadesign.plants import wscc9_plant
+    from etadesign.plants import imported_plant, wscc9_plant
     from etadesign.simulate import SimulationError, simulate
 
+    exciters = args.exciters or "dyr"
+    governors = args.governors or "dyr"
     try:
-        plant = wscc9_plant(original=args.original,
-                            control_source="voltage" if control == "regfm_a1" else "current",
-                            machine=args.machine, exciters=False if args.no_exciters else None,
-                            governors=not args.no_governors,
-                            agc=False if args.no_agc else None, frame=args.frame)
+        if imported:
+            ratings = None if args.governor_rating is None else \
+                {g.name: args.governor_rating for g in case.generators}
+            try:
+                plant = imported_plant(loaded.case_file, dynamic, exciters=exciters,
+                                       governors=governors, governor_rating_mva=ratings)
+            except ValueError as err:
+                if governors == "typical" and "governor" in str(err):
+                    raise ValueError(f"argument --governors: {err} (give the typical "
+                                     "governors' rating with --governor-rating MVA)") from None
+                raise
+        else:
+            plant = wscc9_plant(original=args.original,
+                                control_source="voltage" if control == "regfm_a1"
+                                else "current",
+                                machine=machine, exciters=False if args.no_exciters else None,
+                                governors=not args.no_governors,
+                                agc=False if args.no_agc else None, frame=args.frame)
         cl = build_closed_loop(plant, IBRConfig(control=control))
         blocks = {s.name: s for s in cl.sys.syslist if hasattr(s, "set_parameters")}
         for ev in events:        # set-point events: block and values checked before the run
@@ -283,11 +348,23 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
     mu_exact = float(y["mu"][-1])
     mu_meas = float(y["mu_meas"][-1]) if "mu_meas" in y else None
+    if imported:
+        cf = loaded.case_file
+        head: dict[str, Any] = {
+            "case": args.case, "original": True, "control": control, "machine": machine,
+            "exciters": exciters, "governors": governors, "agc": False, "frame": args.frame,
+            "source": {"path": cf.path, "format": cf.format, "dyr": dynamic.path,
+                       "governor_rating_mva": args.governor_rating,
+                       "notes": list(cf.notes) + list(getattr(plant, "notes", ()))}}
+    else:
+        head = {
+            "case": "wscc9", "original": args.original, "control": control,
+            "machine": machine, "exciters": not args.no_exciters,
+            "governors": not args.no_governors, "agc": not args.no_agc,
+            "frame": args.frame}
+    label = f"{control} on {args.case} ({machine})"
     meta: dict[str, Any] = {
-        "case": "wscc9", "original": args.original, "control": control,
-        "machine": args.machine, "exciters": not args.no_exciters,
-        "governors": not args.no_governors, "agc": not args.no_agc,
-        "frame": args.frame, "events": resp.events, "t_final_s": args.tf,
+        **head, "events": resp.events, "t_final_s": args.tf,
         "engine": resp.engine, "solver": resp.method, "wall_time_s": resp.wall_time,
         "equilibrium_residual": cl.residual,
         "columns": column_units(cols),
@@ -302,12 +379,12 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from etadesign.export import save_result_figure
 
         figure = save_result_figure(cols, out / "result.png",
-                                    title=f"{control} on wscc9 ({args.machine})"
+                                    title=label
                                     + ("" if resp.normal else f" — {status_note(resp)}"))
         meta["figure"] = figure.name
     (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     measured = f", {mu_meas:.4g} (measured)" if mu_meas is not None else ""
-    print(f"{control} on wscc9 ({args.machine}), {len(events)} event(s), {t_end:g} s: "
+    print(f"{label}, {len(events)} event(s), {t_end:g} s: "
           f"mu = {mu_exact:.4g} (exact){measured}; {resp.wall_time:.1f} s wall; written "
           f"{csv_path}" + (f", {figure}" if figure else "")
           + ("" if resp.normal else f"; status: {status_note(resp)}"))
@@ -366,14 +443,36 @@ def build_parser() -> argparse.ArgumentParser:
                                      "t = 0 or ends out of the operating bounds is written "
                                      "too and exits 0; run.json 'status' says which (and the "
                                      "printed line ends with it).")
-    sim.add_argument("--case", default="wscc9", choices=["wscc9"], help="network case")
+    sim.add_argument("--case", default="wscc9", metavar="{wscc9,ieee39}|FILE",
+                     help="network case: wscc9, or an imported case (the built-in ieee39, "
+                          "or a PSS/E RAW .raw / MATPOWER .m file with --dyr); an imported "
+                          "case needs --original (its all-machine system, every generator "
+                          "a machine of its .dyr records; no IBR replacement yet)")
+    sim.add_argument("--dyr", metavar="FILE", default=None,
+                     help="imported case: PSS/E dynamic data of its machines (ieee39: its "
+                          "shipped ieee39.dyr unless given)")
     sim.add_argument("--original", action="store_true",
-                     help="the all-machine original system (no IBR)")
-    sim.add_argument("--machine", default="two-axis", choices=["classical", "two-axis"],
-                     help="synchronous-machine model")
-    sim.add_argument("--no-exciters", action="store_true", help="no IEEE Type-1 exciters")
-    sim.add_argument("--no-governors", action="store_true", help="no TGOV1 governors")
-    sim.add_argument("--no-agc", action="store_true", help="no AGC")
+                     help="the all-machine original system (no IBR); required for an "
+                          "imported case")
+    sim.add_argument("--machine", default=None, choices=["classical", "two-axis"],
+                     help="wscc9: synchronous-machine model (default: two-axis)")
+    sim.add_argument("--no-exciters", action="store_true",
+                     help="wscc9: no IEEE Type-1 exciters")
+    sim.add_argument("--no-governors", action="store_true", help="wscc9: no TGOV1 governors")
+    sim.add_argument("--exciters", default=None, choices=["dyr", "typical", "none"],
+                     help="imported case: the .dyr exciters; typical: SEXS where a unit has "
+                          "none; none: constant field voltages (default: dyr)")
+    sim.add_argument("--governors", default=None, choices=["dyr", "typical", "none"],
+                     help="imported case: the .dyr governors; typical: TGOV1 where a unit "
+                          "has none (on --governor-rating); none: constant torques "
+                          "(default: dyr)")
+    sim.add_argument("--governor-rating", type=_positive_float_mva, default=None,
+                     metavar="MVA",
+                     help="imported case, --governors typical: the rating of every typical "
+                          "TGOV1 (default: each unit's machine base); it must cover the "
+                          "unit's output")
+    sim.add_argument("--no-agc", action="store_true",
+                     help="no AGC (an imported case has none)")
     sim.add_argument("--control", default="eta", choices=["standard", "regfm_a1", "eta"],
                      help="IBR control (ignored with --original)")
     sim.add_argument("--frame", default="voltage", choices=["voltage", "fixed"],
