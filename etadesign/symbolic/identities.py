@@ -35,8 +35,8 @@ from scipy import integrate
 from blocks import ops
 from blocks.core import Cx
 from blocks.eta import estimated_admittance
-from blocks.limiter import _limiter_spec
-from blocks.regfm import _regfm_spec
+from blocks.limiter import circle_limiter
+from blocks.regfm import regfm_a1
 from etadesign.symbolic.checks import (
     N_POINTS,
     SEED,
@@ -394,7 +394,7 @@ def _no_eps(expr: sp.Expr) -> sp.Expr:
 
 
 def _limiter(backcalc: str):
-    spec = _limiter_spec(backcalc)
+    spec = circle_limiter.spec(backcalc)
     tr = spec.trace()
     u = dict(zip(spec.inputs, tr.u, strict=True))
     g = dict(zip(spec.outputs, tr.g, strict=True))
@@ -546,7 +546,7 @@ def backcalc_reference_turns() -> Check:
 
 # --------------------------------------------------------------------------- 7
 def _regfm():
-    spec = _regfm_spec()
+    spec = regfm_a1.spec()
     tr = spec.trace()
     x = dict(zip(spec.states, tr.x, strict=True))
     f = dict(zip(spec.states, tr.f, strict=True))

@@ -55,8 +55,8 @@ import sympy as sp
 from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
 from blocks import ops
-from blocks.estimators import _cf_filter_spec, _rho_spec, _srf_spec
-from blocks.eta import _eta_spec
+from blocks.estimators import cf_filter, rho_pll, srf_pll
+from blocks.eta import eta_control
 from etadesign.symbolic.checks import N_POINTS, SEED, Check, is_zero
 
 __all__ = ["SymbolicInterconnect", "LinearModel", "eta_closed_loop", "central_jacobian",
@@ -472,7 +472,7 @@ def smallsignal_eta_path() -> Check:
     :math:`\bar\imath_\eta = -K_\eta\bar Y\frac{sT_{wo}}{(1+sT_{wo})(1+sT_m)}\bar v_k`,
     independent of :math:`\bar v_h`.
     """
-    eta_spec, cf_spec = _eta_spec(1, 0, "known"), _cf_filter_spec()
+    eta_spec, cf_spec = eta_control.spec(1, 0, "known"), cf_filter.spec()
     te, tc = eta_spec.trace(), cf_spec.trace()
     ue = dict(zip(eta_spec.inputs, te.u, strict=True))
     uc = dict(zip(cf_spec.inputs, tc.u, strict=True))
@@ -665,7 +665,7 @@ def _tf_check(name: str, statement: str, G: sp.Expr, target: sp.Expr, s: sp.Symb
 def srf_pll_transfer() -> Check:
     r"""SRF-PLL: :math:`\hat\omega/\omega_v = \omega_o(K_Ps + K_I)/(s^2 + \omega_oK_Ps +
     \omega_oK_I)`, from the block's traced equations."""
-    spec = _srf_spec()
+    spec = srf_pll.spec()
     tr = spec.trace()
     x = dict(zip(spec.states, tr.x, strict=True))
     u = dict(zip(spec.inputs, tr.u, strict=True))
@@ -690,7 +690,7 @@ def srf_pll_transfer() -> Check:
 
 def rho_pll_transfer() -> Check:
     r"""rho loop: :math:`\hat\rho/\rho = (K_Ps + K_I)/(s^2 + K_Ps + K_I)`, traced block."""
-    spec = _rho_spec()
+    spec = rho_pll.spec()
     tr = spec.trace()
     x = dict(zip(spec.states, tr.x, strict=True))
     u = dict(zip(spec.inputs, tr.u, strict=True))

@@ -8,7 +8,7 @@ import pytest
 import sympy as sp
 
 from blocks.core import BlockSpec
-from blocks.eta import _eta_spec
+from blocks.eta import eta_control
 from blocks.filters import lag
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants.thevenin import thevenin_plant
@@ -41,7 +41,7 @@ def test_checker_rejects_a_sign_flipped_law():
 
 def _mutant_eta(**params):
     """The eta block with the frame term's sign flipped in its equations (a broken block)."""
-    spec = _eta_spec(1, 0, "known")
+    spec = eta_control.spec(1, 0, "known")
 
     def bump(u, p):
         # +2 j omega_dq i_hk turns -j omega_dq i_hk into +j omega_dq i_hk
