@@ -449,7 +449,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         in a run, a lost network solution or a failed implicit step stops it
         as diverged.
     """
-    from etadesign.fast.integrate import IntegrationStats, _hermite
+    from etadesign.fast.integrate import IntegrationStats, hermite_interpolate
     from etadesign.simulate import (
         UNSTABLE_REAL_PART,
         RunBounds,
@@ -577,7 +577,7 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             else:
                 sel = t_grid_arr[(t_grid_arr > Ts[0] + _TTOL) & (t_grid_arr < Ts[-1] - _TTOL)]
                 te = np.concatenate([[Ts[0]], sel, [Ts[-1]]])
-                Xe = _hermite(Ts, Xs, Fs, te).T
+                Xe = hermite_interpolate(Ts, Xs, Fs, te).T
                 Ue = np.tile(u_cl, (te.size, 1))
                 if nw:
                     Ue = np.hstack([Ue, np.array([Us[0, opened.nu_cl:]]
@@ -632,15 +632,15 @@ def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.nda
              stats, stop: _Stop, rtol: float, atol: float, newton_tol: float,
              max_newton: int) -> tuple[np.ndarray, ...]:
     """Fixed steps over [t0, t1]; returns the step times, states, inputs and slopes."""
-    from etadesign.fast.integrate import _fixed_grid, _Newton
+    from etadesign.fast.integrate import ImplicitNewton, fixed_grid
 
     nw = len(opened.links)
-    T, h = _fixed_grid(t0, t1, h_max)
+    T, h = fixed_grid(t0, t1, h_max)
     n = T.size - 1
     Xs = np.empty((n + 1, fused.nx))
     Fs = np.empty((n + 1, fused.nx))
     Us = np.empty((n + 1, fused.nu))
-    newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats)
+    newton = ImplicitNewton(fused, rtol, atol, newton_tol, max_newton, stats)
     Xs[0], Fs[0] = x, f
     Us[0, :opened.nu_cl] = u_cl
     Us[0, opened.nu_cl:] = hist.delayed(t0)

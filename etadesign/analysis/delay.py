@@ -60,6 +60,7 @@ import scipy.signal
 
 __all__ = [
     "PadeConvergence",
+    "as_delay",
     "delay_eigenvalues",
     "delay_frequency_response",
     "pade_convergence",
@@ -120,7 +121,7 @@ def _as_matrix(value: Any, name: str, n: int | None = None) -> np.ndarray:
     return np.array(arr, dtype=dtype)
 
 
-def _as_delay(value: Any, name: str) -> float:
+def as_delay(value: Any, name: str) -> float:
     """Return ``value`` as a finite float >= 0."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
@@ -167,7 +168,7 @@ def _validate_system(
                 f"delays[{i}] must be a pair (A_i, tau_i), got {item!r}"
             )
         Ai = _as_matrix(item[0], f"delays[{i}][0] (A_{i + 1})", n)
-        tau = _as_delay(item[1], f"delays[{i}][1] (tau_{i + 1})")
+        tau = as_delay(item[1], f"delays[{i}][1] (tau_{i + 1})")
         terms.append((Ai, tau))
     if any(Ai.dtype.kind == "c" for Ai, _ in terms) and A0.dtype.kind != "c":
         A0 = A0.astype(complex)
@@ -879,7 +880,7 @@ def delay_frequency_response(
         Same inputs/outputs as the system; response
         :math:`G(j\omega_k) e^{-j\omega_k\tau}` at each frequency.
     """
-    tau = _as_delay(tau, "tau")
+    tau = as_delay(tau, "tau")
     is_frd = isinstance(sys_or_fresp, control.FrequencyResponseData)
     if not is_frd and not isinstance(sys_or_fresp, control.LTI):
         raise TypeError(

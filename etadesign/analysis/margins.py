@@ -81,7 +81,7 @@ import control
 import numpy as np
 import scipy.optimize
 
-from etadesign.analysis.delay import _as_delay, delay_eigenvalues, delay_frequency_response
+from etadesign.analysis.delay import as_delay, delay_eigenvalues, delay_frequency_response
 
 __all__ = [
     "CharacteristicLoci",
@@ -464,8 +464,8 @@ def closed_loop_rightmost_root(L: Any, delay: float = 0.0, *,
     TypeError, ValueError
         For a non-square loop or a bad ``delay`` / ``zero_tol``.
     """
-    tau = _as_delay(delay, "delay")
-    zt = _as_delay(zero_tol, "zero_tol")
+    tau = as_delay(delay, "delay")
+    zt = as_delay(zero_tol, "zero_tol")
     if isinstance(L, control.FrequencyResponseData) or not isinstance(L, control.LTI):
         return None
     if L.ninputs != L.noutputs:
@@ -526,7 +526,7 @@ def _verdict(L: Any, tau: float, zero_tol: float,
         if isinstance(L, control.LTI):
             root = closed_loop_rightmost_root(L, tau, zero_tol=zero_tol)
         else:
-            _as_delay(zero_tol, "zero_tol")
+            as_delay(zero_tol, "zero_tol")
             root = None
         if root is None:
             return None, None
@@ -740,7 +740,7 @@ def siso_margins(L: Any, *, delay: float = 0.0, omega: Any = None, zero_tol: flo
             f"L must be SISO (1 input, 1 output), got {L.noutputs} outputs x "
             f"{L.ninputs} inputs; use mimo_margins for square MIMO loops"
         )
-    tau = _as_delay(delay, "delay")
+    tau = as_delay(delay, "delay")
     verdict = _verdict(L, tau, zero_tol, rightmost_root)
     is_frd = isinstance(L, control.FrequencyResponseData)
     w_grid = None if omega is None else _as_omega(omega)
@@ -937,7 +937,7 @@ def characteristic_loci(G: Any, omega: Any, *, delay: float = 0.0) -> Characteri
     long as the grid resolves them; at a frequency where two eigenvalues
     coincide the continuation is ambiguous (as it is mathematically).
     """
-    tau = _as_delay(delay, "delay")
+    tau = as_delay(delay, "delay")
     on_grid, _, m = _mimo_evaluators(G)
     w = _as_omega(omega)
     return _loci_on_grid(on_grid, w, tau)
@@ -1023,7 +1023,7 @@ def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None, zero_tol: flo
         If ``G`` is not square, ``delay`` is negative, or ``omega`` is
         missing (callable ``G``) or invalid.
     """
-    tau = _as_delay(delay, "delay")
+    tau = as_delay(delay, "delay")
     on_grid, point, m = _mimo_evaluators(G)
     verdict = _verdict(G, tau, zero_tol, rightmost_root)
     if omega is None:

@@ -72,7 +72,7 @@ from etadesign.fast.compile import FusedSystem
 __all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "Trajectory",
            "IntegrationStats", "StiffnessWarning", "explicit_amplification", "IVP_METHODS",
            "FIXED_METHODS", "EM_SCHEMES", "Budget", "BudgetExceeded", "BudgetedRHS",
-           "check_tolerances"]
+           "check_tolerances", "fixed_grid", "hermite_interpolate", "ImplicitNewton"]
 
 IVP_METHODS = ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853")
 ODEINT = "odeint"
@@ -497,7 +497,7 @@ def _scaled_rms(dz: np.ndarray, z: np.ndarray, rtol: float, atol: float) -> floa
     return math.sqrt(float(v @ v) / max(v.size, 1))
 
 
-class _Newton:
+class ImplicitNewton:
     """Simplified Newton for ``z = c + gamma f(z, u)`` with a reused LU of I - gamma J."""
 
     def __init__(self, fused: FusedSystem, rtol: float, atol: float, tol: float, maxit: int,
@@ -571,11 +571,11 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
                          "jacobian=True")
     stats = IntegrationStats(method=method)
     n_rhs0, n_jac0 = fused.n_rhs, fused.n_jac
-    T, h = _fixed_grid(t0, t1, dt)
+    T, h = fixed_grid(t0, t1, dt)
     n = T.size - 1
     Xs = np.empty((n + 1, fused.nx))
     Fs = np.empty((n + 1, fused.nx))
-    newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats)
+    newton = ImplicitNewton(fused, rtol, atol, newton_tol, max_newton, stats)
     x = x0.copy()
     f = fused.rhs(x, ufun(t0))
     Xs[0], Fs[0] = x, f
@@ -612,11 +612,11 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
         t_out = np.asarray(t_eval, dtype=float)
         if not stats.success:          # no samples past the last converged step
             t_out = t_out[t_out <= T[-1]]
-        X = _hermite(T, Xs, Fs, t_out).T
+        X = hermite_interpolate(T, Xs, Fs, t_out).T
     return _trajectory(fused, t_out, X, ufun, stats, start)
 
 
-def _fixed_grid(t0: float, t1: float, h_max: float) -> tuple[np.ndarray, float]:
+def fixed_grid(t0: float, t1: float, h_max: float) -> tuple[np.ndarray, float]:
     """The fewest equal steps of at most ``h_max`` over [t0, t1]: times and step."""
     n = max(1, math.ceil((t1 - t0) / h_max - 1e-9))
     h = (t1 - t0) / n
@@ -625,7 +625,7 @@ def _fixed_grid(t0: float, t1: float, h_max: float) -> tuple[np.ndarray, float]:
     return T, h
 
 
-def _hermite(T: np.ndarray, X: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
+def hermite_interpolate(T: np.ndarray, X: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Cubic Hermite interpolation of grid values X and slopes F at times t."""
     if T.size == 1:
         return np.repeat(X[:1], t.size, axis=0)
@@ -847,7 +847,7 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
 
     eye = np.eye(fused.nx)
     lu = None
-    newton = _Newton(fused, rtol, atol, newton_tol, max_newton, stats) \
+    newton = ImplicitNewton(fused, rtol, atol, newton_tol, max_newton, stats) \
         if scheme == "theta" else None
     u = inputs(t0, eta)
     if scheme == "explicit" and fused.has_jacobian:
