@@ -71,7 +71,8 @@ from etadesign.scenario import Scenario
 
 __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning",
            "DivergenceWarning", "OperatingLimitWarning", "RunBounds", "OutputGrid",
-           "output_grid", "restore", "ENGINES", "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
+           "output_grid", "output_rate", "derived_outputs", "restore", "ENGINES",
+           "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
            "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode",
            "no_solution_error", "warn_flagged", "FAST_METHODS"]
 
@@ -671,7 +672,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                     engine=engine)
             Uk = np.tile(u[:, None], (1, tk.size))
             if derived:             # with this segment's network: the derivative of y
-                DY.append(_output_rate(cl, xk, Uk, fused))
+                DY.append(output_rate(cl, xk, Uk, fused))
             T.append(tk)
             X.append(xk)
             U.append(Uk)
@@ -680,12 +681,12 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             if stop_reason:
                 break
         dy_end = DY[-1][:, -1] if derived else \
-            _output_rate(cl, X[-1][:, -1:], U[-1][:, -1:], fused)[:, 0]
+            output_rate(cl, X[-1][:, -1:], U[-1][:, -1:], fused)[:, 0]
     finally:
         restore(cl)
     t = np.concatenate(T)
     xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
-    extra, extra_labels = _derived(cl, t, ys, np.hstack(DY), labels) if derived \
+    extra, extra_labels = derived_outputs(cl, t, ys, np.hstack(DY), labels) if derived \
         else (np.zeros((0, t.size)), [])
     violations = check_run(cl.buses, labels, ys[:, -1], dy_end, omega_o, bounds)
     resp = SimulationResult(
@@ -783,7 +784,7 @@ def _segment_fast(fused, tk, u, x, method, rtol, atol, budget):
     return tr.x, tr.y, st.success, st.message, st.t_reached, st
 
 
-def _output_rate(cl: ClosedLoop, xs: np.ndarray, us: np.ndarray, fused=None) -> np.ndarray:
+def output_rate(cl: ClosedLoop, xs: np.ndarray, us: np.ndarray, fused=None) -> np.ndarray:
     """dy/dt along a segment: the directional derivative of the output map along f.
 
     Evaluated with the network of the segment (before the next event changes it).
@@ -807,8 +808,14 @@ def _output_rate(cl: ClosedLoop, xs: np.ndarray, us: np.ndarray, fused=None) -> 
     return np.column_stack(cols) if cols else np.zeros((sys.noutputs, 0))
 
 
-def _derived(cl: ClosedLoop, t, ys, dy, labels):
-    """Exact CF and mu of every bus, and the measured mu."""
+def derived_outputs(cl: ClosedLoop, t: np.ndarray, ys: np.ndarray, dy: np.ndarray,
+                    labels: list[str]) -> tuple[np.ndarray, list[str]]:
+    """Exact CF and mu of every bus, and the measured mu.
+
+    ``ys`` are the outputs at the times ``t`` (one column each), ``dy`` their rates
+    (:func:`output_rate`), ``labels`` the output names. Returns the derived rows
+    (``rho_<bus>``, ``omega_<bus>``, ``mu_<bus>``, ... and the totals) and their names.
+    """
     omega_o = float(cl.plant.values["omega_o"])
     n = t.size
     out, names = [], []

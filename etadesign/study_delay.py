@@ -454,11 +454,11 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         UNSTABLE_REAL_PART,
         RunBounds,
         SimulationResult,
-        _derived,
-        _output_rate,
         angle_states,
         check_run,
+        derived_outputs,
         no_solution_error,
+        output_rate,
         restore,
         warn_flagged,
     )
@@ -591,18 +591,18 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
             U_out.append(Ue)
             Y_out.append(Ye)
             if derived:
-                D_out.append(_output_rate(cl, Xe, Ue, fused))
+                D_out.append(output_rate(cl, Xe, Ue, fused))
             x = Xs[-1].copy()
             if stop.stopped:
                 break
         dy_end = D_out[-1][:, -1] if derived else \
-            _output_rate(cl, X_out[-1][:, -1:], U_out[-1][:, -1:], fused)[:, 0]
+            output_rate(cl, X_out[-1][:, -1:], U_out[-1][:, -1:], fused)[:, 0]
     finally:
         restore(cl, fused)
     t = np.concatenate(T_out)
     xs, us = np.hstack(X_out), np.hstack(U_out)
     ys_all = np.hstack(Y_out)               # the closed loop's outputs, then the sources z
-    extra, extra_labels = (_derived(cl, t, ys_all, np.hstack(D_out), labels_all) if derived
+    extra, extra_labels = (derived_outputs(cl, t, ys_all, np.hstack(D_out), labels_all) if derived
                            else (np.zeros((0, t.size)), []))
     ys = np.vstack([ys_all[:opened.ny_cl], us[opened.nu_cl:]])
     labels = labels_cl + [lk.name for lk in links]
