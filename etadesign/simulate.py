@@ -555,6 +555,10 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                          f"(engine='fast'), got engine={engine!r}: python-control's blocks "
                          "have their values substituted; build the loop with the values")
     overrides = dict(params or {})
+    if overrides:                        # names and ranges, before anything is compiled
+        from etadesign.fast.compile import check_param_overrides
+
+        check_param_overrides(cl.sys, overrides)
     t_start = _time.perf_counter()
     sys = cl.sys
     if hasattr(cl.plant, "reset"):

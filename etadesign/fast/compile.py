@@ -106,7 +106,7 @@ from blocks.core import Block
 
 __all__ = ["compile_system", "FusedSystem", "AlgebraicLoopError", "CompileStats", "BACKENDS",
            "numba_available", "model_key", "check_tape", "OPS", "ParameterInfo",
-           "parameter_table", "EquilibriumError"]
+           "parameter_table", "check_param_overrides", "EquilibriumError"]
 
 BACKENDS = ("auto", "numba", "numba-source", "numpy")
 
@@ -1422,6 +1422,38 @@ def parameter_table(sys: ct.InterconnectedSystem) -> list[ParameterInfo]:
                 range=prm.range_text(), low=prm.low, high=prm.high, kind=prm.kind,
                 description=prm.description))
     return out
+
+
+def check_param_overrides(sys: ct.InterconnectedSystem, mapping: Any,
+                          owner: str = "simulate") -> None:
+    """Refuse unknown names and out-of-range values of ``mapping`` without compiling.
+
+    The names are those of :func:`parameter_table`; each touched block's values are
+    checked by its own spec (:meth:`blocks.core.BlockSpec.resolve`: ranges and the
+    cross-parameter rules), as :meth:`FusedSystem.with_params` does after compiling.
+    """
+    from collections.abc import Mapping
+
+    if not isinstance(mapping, Mapping):
+        raise TypeError(f"{owner}: parameter 'params' = {mapping!r} is not a mapping of "
+                        "'<block>.<param>' names to values")
+    blocks = {sub.name: sub for sub in sys.syslist if isinstance(sub, Block)}
+    touched: dict[str, dict[str, Any]] = {}
+    unknown = []
+    for key in mapping:
+        blk, _, prm = str(key).partition(".")
+        if blk not in blocks or prm not in {p.name for p in blocks[blk].spec.params}:
+            unknown.append(str(key))
+        else:
+            touched.setdefault(blk, {})[prm] = mapping[key]
+    if unknown:
+        raise ValueError(f"{owner}: unknown parameter(s) {sorted(unknown)} in 'params'; "
+                         f"accepted: {[i.name for i in parameter_table(sys)]}")
+    for blk, changes in touched.items():
+        try:
+            blocks[blk].spec.resolve({**blocks[blk].values, **changes}, owner=blk)
+        except (TypeError, ValueError) as err:
+            raise type(err)(f"{owner}: {err}") from None
 
 
 class _ParamSpace:

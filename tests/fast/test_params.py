@@ -119,6 +119,15 @@ def test_bad_parameters_are_refused_before_anything_runs(mapping, error, words):
     assert fs.n_rhs == fs.n_jac == 0
 
 
+@pytest.mark.parametrize("mapping", [{"eta.K": 1.0}, {"eta.K_eta": -0.5},
+                                     {"eta.K_eta": 0.5, "droop.R": -1.0}])
+def test_bad_parameters_are_refused_before_the_loop_is_compiled(mapping):
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
+    with pytest.raises(ValueError, match="simulate: "):
+        simulate(cl, SCENARIO, engine="fast", params=mapping)
+    assert getattr(cl, "_fused", None) is None        # nothing was compiled
+
+
 def test_params_on_the_python_control_engine_are_refused():
     with pytest.raises(ValueError, match="fast engine only"):
         simulate(_loop(), SCENARIO, params={"eta.K_eta": 0.5})
