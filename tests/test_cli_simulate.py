@@ -171,9 +171,12 @@ def test_a_normal_run_says_normal_in_run_json(tmp_path, capsys):
 def test_a_run_out_of_the_frequency_band_exits_0_with_its_status(tmp_path, capsys):
     """No governor, no AGC, no exciter, 2.5 pu more load: the frequency ends about 4.6 Hz
     low, outside the 3 Hz band (about 20 s)."""
-    assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
-                 "--no-governors", "--no-agc", "--no-exciters", "--event",
-                 "load:bus=5,dp=2.5,t=0.1", "--tf", "3", "--out", str(tmp_path)]) == 0
+    from etadesign.simulate import OperatingLimitWarning
+
+    with pytest.warns(OperatingLimitWarning, match="outside 60 \\+- 3 Hz"):
+        assert main(["simulate", "--case", "wscc9", "--original", "--machine", "classical",
+                     "--no-governors", "--no-agc", "--no-exciters", "--event",
+                     "load:bus=5,dp=2.5,t=0.1", "--tf", "3", "--out", str(tmp_path)]) == 0
     meta = json.loads((tmp_path / "run.json").read_text())
     assert meta["status"] == "out of bounds"
     assert all("outside 60 +- 3 Hz" in v for v in meta["run_record"]["bound_violations"])

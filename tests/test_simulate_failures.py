@@ -259,7 +259,10 @@ def test_lost_network_solution_inside_a_segment_ends_the_integration(wscc9_eta):
 def test_the_same_fault_runs_in_the_fixed_frame():
     cl = build_closed_loop(wscc9_plant(frame="fixed"), IBRConfig(control="eta"))
     sc = Scenario(events=parse_event("fault:bus=7,r=1e-9,x=1e-9,t=0.1,clear=0.2"), t_final=0.5)
-    r = simulate(cl, sc, engine="fast")
+    # it is computed, and 0.3 s after clearing bus 2 has not recovered (flagged, not hidden)
+    with pytest.warns(OperatingLimitWarning, match=r"\|v_2\| = 0\.4"):
+        r = simulate(cl, sc, engine="fast")
+    assert r.status == "out of bounds"
     y = dict(zip(r.output_labels, r.outputs, strict=True))
     during = (r.time > 0.1) & (r.time < 0.2)
     assert np.all(np.hypot(y["v_7_d"], y["v_7_q"])[during] < 1e-7)   # |Z_f| |I| with I ~ pu
@@ -303,7 +306,8 @@ def test_exact_delay_spectrum_at_start_matches_the_delay_gain_map(eta):
     from etadesign.analysis.linear import delayed_model
     from etadesign.design_study import DELAY_PLACEMENTS
 
-    r = simulate_delayed(eta, Scenario(t_final=0.1), {"remote": 0.05})
+    with pytest.warns(DivergenceWarning, match="linearly unstable at t = 0"):
+        r = simulate_delayed(eta, Scenario(t_final=0.1), {"remote": 0.05})
     signals, destinations = DELAY_PLACEMENTS["remote"]
     dm = delayed_model(eta, signals, 0.05, destinations=destinations)
     ref = rightmost_root(dm.A0, dm.A1, 0.05)
