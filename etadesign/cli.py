@@ -20,6 +20,7 @@ import math
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -47,34 +48,26 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 
 
 # --------------------------------------------------------------------------- argument types
-def _positive_float(text: str) -> float:
-    try:
-        v = read_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf) s")
-    return v
+def _number_type(unit: str, *, positive: bool) -> Callable[[str], float]:
+    """An argparse type: a finite number > 0 (``positive``) or >= 0, in ``unit``."""
+    accepted = f"{'(0' if positive else '[0'}, inf) {unit}"
+
+    def parse(text: str) -> float:
+        try:
+            v = read_number(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(v) and (v > 0 if positive else v >= 0)):
+            raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range "
+                                             f"{accepted}")
+        return v
+
+    return parse
 
 
-def _positive_float_mva(text: str) -> float:
-    try:
-        v = read_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf) MVA")
-    return v
-
-
-def _nonnegative_float(text: str) -> float:
-    try:
-        v = read_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range [0, inf) s")
-    return v
+_positive_float = _number_type("s", positive=True)
+_positive_float_mva = _number_type("MVA", positive=True)
+_nonnegative_float = _number_type("s", positive=False)
 
 
 def _delays_ms(text: str) -> tuple[float, ...]:
