@@ -203,8 +203,33 @@ class Branch:
         _check_str(item, "name", self.name)
 
 
+class _AtBus:
+    """Label and checks shared by the items that sit at one bus with two real values
+    (:class:`Load`, :class:`Shunt`): ``bus``, the reals named by ``_REALS``, ``name``."""
+
+    _KIND = ""
+    _REALS: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    @property
+    def label(self) -> str:
+        """Short description used in error messages."""
+        name = f" {self.name!r}" if self.name else ""  # type: ignore[attr-defined]
+        return f"{self._KIND}{name} at bus {self.bus!r}"  # type: ignore[attr-defined]
+
+    def validate(self) -> None:
+        """Check the item's own fields; raise :class:`ValueError` on bad data."""
+        item = self.label
+        _check_int(item, "bus", self.bus)  # type: ignore[attr-defined]
+        for f in self._REALS:
+            _check_real(item, f, getattr(self, f))
+        _check_str(item, "name", self.name)  # type: ignore[attr-defined]
+
+
 @dataclass(frozen=True)
-class Load:
+class Load(_AtBus):
     """A constant-power load, ``S = p + j q`` pu consumed at ``bus``.
 
     Parameters
@@ -222,22 +247,8 @@ class Load:
     q: float
     name: str = ""
 
-    def __post_init__(self) -> None:
-        self.validate()
-
-    @property
-    def label(self) -> str:
-        """Short description used in error messages."""
-        name = f" {self.name!r}" if self.name else ""
-        return f"Load{name} at bus {self.bus!r}"
-
-    def validate(self) -> None:
-        """Check the load's own fields; raise :class:`ValueError` on bad data."""
-        item = self.label
-        _check_int(item, "bus", self.bus)
-        _check_real(item, "p", self.p)
-        _check_real(item, "q", self.q)
-        _check_str(item, "name", self.name)
+    _KIND = "Load"
+    _REALS = ("p", "q")
 
 
 @dataclass(frozen=True)
@@ -295,7 +306,7 @@ class Generator:
 
 
 @dataclass(frozen=True)
-class Shunt:
+class Shunt(_AtBus):
     """A fixed shunt admittance ``y = g + j b`` pu from ``bus`` to ground.
 
     The current into the shunt is :math:`i = y v`, so it consumes :math:`S = (g - j b)|v|^2`:
@@ -316,22 +327,8 @@ class Shunt:
     b: float
     name: str = ""
 
-    def __post_init__(self) -> None:
-        self.validate()
-
-    @property
-    def label(self) -> str:
-        """Short description used in error messages."""
-        name = f" {self.name!r}" if self.name else ""
-        return f"Shunt{name} at bus {self.bus!r}"
-
-    def validate(self) -> None:
-        """Check the shunt's own fields; raise :class:`ValueError` on bad data."""
-        item = self.label
-        _check_int(item, "bus", self.bus)
-        _check_real(item, "g", self.g)
-        _check_real(item, "b", self.b)
-        _check_str(item, "name", self.name)
+    _KIND = "Shunt"
+    _REALS = ("g", "b")
 
 
 def _as_tuple(items: Iterable[object], cls: type, what: str) -> tuple:
