@@ -1,0 +1,1 @@
+"""Controller design: tuning against requirements, robustness, the sampled controller and its code."""
