@@ -36,6 +36,7 @@ from blocks.converter import inner_current_loop
 from blocks.core import check_choice, check_positive_int
 from blocks.estimators import cf_filter, cf_meter_bank, cf_pll
 from blocks.eta import eta_control
+from blocks.kalman import cf_kalman
 from blocks.limiter import circle_limiter
 from blocks.outer import frequency_droop, voltage_pi
 from blocks.regfm import regfm_a1
@@ -47,7 +48,7 @@ if TYPE_CHECKING:
 __all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop"]
 
 CONTROLS = ("standard", "eta", "regfm_a1", "none")
-ESTIMATORS = ("filter", "pll")
+ESTIMATORS = ("filter", "pll", "kalman")
 
 #: Time constant of the CF meters that give the "measured" mu variant (s).
 METER_T = 0.01
@@ -62,10 +63,11 @@ class IBRConfig:
     control : {"standard", "eta", "regfm_a1", "none"}
         Assembly; ``"none"`` for a plant without an IBR (the all-machine
         original system).
-    estimator : {"filter", "pll"}
+    estimator : {"filter", "pll", "kalman"}
         CF estimator of the controls: the derivative filter ``cf_filter``
-        (an "ideal" measurement of bandwidth 1/T_m) or the SRF-PLL pair
-        ``cf_pll``.
+        (an "ideal" measurement of bandwidth 1/T_m), the SRF-PLL pair
+        ``cf_pll`` or the steady-state Kalman estimator ``cf_kalman``
+        (:mod:`blocks.kalman`; ``estimator_params`` takes its noise densities).
     delay : float
         Delay of the remote measurement (s); 0 for none.  Represented by a
         Padé approximation of order ``delay_order`` in this closed loop.
@@ -263,7 +265,8 @@ class ClosedLoop:
 
 
 def _estimator(kind: str, name: str, params: Mapping[str, Any]):
-    return (cf_filter if kind == "filter" else cf_pll)(name=name, **params)
+    make = {"filter": cf_filter, "pll": cf_pll, "kalman": cf_kalman}[kind]
+    return make(name=name, **params)
 
 
 def build_closed_loop(plant, config: IBRConfig | None = None, *,
