@@ -1,7 +1,8 @@
 """The ``etadesign`` command.
 
 Commands: ``report`` (the design report), ``simulate`` (a network case through events),
-``powerflow`` (Newton-Raphson power flow) and ``verify`` (the symbolic checks).
+``powerflow`` (Newton-Raphson power flow), ``sweep`` (a parameter sweep of a TOML spec,
+:mod:`etadesign.sweep.cli`) and ``verify`` (the symbolic checks).
 
 A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
 generator the case does not have, an output folder that cannot be written) is reported on
@@ -391,7 +392,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = _Parser(prog="etadesign", description=__doc__, formatter_class=_Formatter)
     parser.add_argument("--version", action="version", version=f"etadesign {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{report,simulate,powerflow,verify}")
+    sub = parser.add_subparsers(dest="command",
+                                metavar="{report,simulate,powerflow,sweep,verify}")
     fmt = {"formatter_class": _Formatter}
 
     rep = sub.add_parser("report", help="run the design study and write the report", **fmt,
@@ -487,6 +489,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (result.csv, run.json)")
     sim.set_defaults(func=_simulate, command_parser=sim)
 
+    from etadesign.sweep.cli import add_sweep_parser
+
+    add_sweep_parser(sub, **fmt)
+
     ver = sub.add_parser("verify", help="symbolic verification of the derivations "
                          "(etadesign verify [--json FILE])", **fmt)
     ver.add_argument("--json", metavar="FILE", help="write the checks as JSON to FILE")
@@ -517,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("give a command: report, simulate, powerflow or verify")
+        parser.error("give a command: report, simulate, powerflow, sweep or verify")
     if getattr(args, "event", None):
         args.event = [spec for group in args.event for spec in group]
     return args.func(args, args.command_parser)
