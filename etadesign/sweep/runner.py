@@ -435,10 +435,10 @@ def run_sweep(task: Callable[[dict], Mapping[str, Any]],
                          "accepted range: an int >= 0")
     pts = normalise_points(points)
     name = task_name(task)
-    st = store if isinstance(store, ResultStore) else ResultStore(store)
     check = getattr(task, "check", None)
     if callable(check):
         check([{"params": dict(p["params"]), "seed": p["seed"]} for p in pts])
+    st = store if isinstance(store, ResultStore) else ResultStore(store)
     st.claim(name, _describe(task))
 
     done: dict[str, dict[str, Any]] = {}
@@ -482,7 +482,7 @@ def _run_distributed(task: Any, pending: list[dict[str, Any]], st: ResultStore,
             if callable(prepare):        # e.g. fill the on-disk model cache, once
                 prepare()
             cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
             client = Client(cluster)
         else:
             try:
