@@ -45,7 +45,7 @@ VARIANTS = {"full_bisection": (False, "bisection"), "reduced_bisection": (True, 
 
 def _families(plant_factory, names):
     from etadesign.analysis.delay_gain import gain_family
-    from etadesign.design_study import MAP_PLACEMENTS, eta_loop_factory
+    from etadesign.studies import MAP_PLACEMENTS, eta_loop_factory
 
     fams = {}
     for name in names:
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     factory = thevenin_plant if args.case == "thevenin" else wscc9_plant
     out: dict = {"case": args.case, "taus_s": list(TAUS)}
     t = time.perf_counter()
-    from etadesign.design_study import MAP_PLACEMENTS
+    from etadesign.studies import MAP_PLACEMENTS
 
     fams = _families(factory, list(MAP_PLACEMENTS) if args.case == "thevenin" else ["aligned"])
     out["families_s"] = time.perf_counter() - t
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         n_eval = 369       # the Thevenin maps' evaluations (4 placements, 7 delays)
         out["map_estimate_s"] = {k: v["per_evaluation_s"] * n_eval for k, v in per.items()}
     if args.study:
-        from etadesign.design_study import design_study
+        from etadesign.studies import design_study
 
         t = time.perf_counter()
         design_study(plant_factory=factory)

@@ -41,9 +41,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from etadesign.analysis.linear import delayed_model, jacobians, open_loop_at
     from etadesign.analysis.modes import mode_table
-    from etadesign.design_study import DELAY_PLACEMENTS, ETA_CURRENT, eta_loop_factory
     from etadesign.fast.cache import cache_dir
     from etadesign.plants import wscc9_plant
+    from etadesign.studies import DELAY_PLACEMENTS, ETA_CURRENT, eta_loop_factory
 
     make = eta_loop_factory(**({"plant_factory": wscc9_plant} if args.case == "wscc9" else {}))
     cl = make(1.0)

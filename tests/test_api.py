@@ -68,7 +68,7 @@ def test_figures_are_written_without_a_display(tmp_path):
     # response figure is saved as a PNG
     code = f"""
     import numpy as np, control as ct, matplotlib
-    from etadesign.plotting import plot_comparison
+    from etadesign.report import plot_comparison
     t = np.linspace(0.0, 2.0, 201)
     names = ["v_h_mag", "omega_meas_h", "P", "omega_g", "i_mag", "mu_h"]
     y = np.vstack([1.0 + 0.01 * np.sin(t), 2 * np.pi * 60 + 0 * t, 1.6 + 0 * t,

@@ -44,7 +44,7 @@ from etadesign.simulate import (
     angle_states,
     simulate,
 )
-from etadesign.study_delay import simulate_delayed
+from etadesign.studies import simulate_delayed
 
 
 @contextmanager
@@ -304,7 +304,7 @@ def test_unstable_exact_delay_run_is_flagged(eta):
 @pytest.mark.slow
 def test_exact_delay_spectrum_at_start_matches_the_delay_gain_map(eta):
     from etadesign.analysis.linear import delayed_model
-    from etadesign.design_study import DELAY_PLACEMENTS
+    from etadesign.studies import DELAY_PLACEMENTS
 
     with pytest.warns(DivergenceWarning, match="linearly unstable at t = 0"):
         r = simulate_delayed(eta, Scenario(t_final=0.1), {"remote": 0.05})

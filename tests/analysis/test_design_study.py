@@ -21,7 +21,7 @@ import pytest
 
 from etadesign.analysis.delay_gain import gain_family, rightmost_root, stable_gain_limit
 from etadesign.analysis.linear import delayed_model
-from etadesign.design_study import (
+from etadesign.studies import (
     MAP_PLACEMENTS,
     damping_sweep,
     delay_gain_maps,

@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from markdown_it import MarkdownIt
 
-from etadesign.comparison import METER_SETTLE_S, compare_controls
 from etadesign.metrics import frequency_nadir, mu_split, rocof, signed_rocof
 from etadesign.report import (
-    _html,
     default_k_eta,
     escape_cell,
+    html_page,
     markdown_table,
     report_verdict,
     write_report,
 )
 from etadesign.scenario import load_step_scenario
+from etadesign.studies import METER_SETTLE_S, compare_controls
 
 
 def _md_tables(text: str) -> list[tuple[int, list[int]]]:
@@ -66,7 +66,7 @@ def test_markdown_table_escapes_pipes_and_renders_every_cell(tmp_path):
     rows = [["A|B", "1.0", "|x|"], ["C", "2.0", "3"]]
     text = "\n".join(markdown_table(head, rows))
     assert _md_tables(text) == [(3, [3, 3])]
-    html = _html(text, tmp_path)
+    html = html_page(text, tmp_path)
     assert _html_tables(html) == [(3, [3, 3])]
     assert "<th>peak |i| (pu)</th>" in html and "<td>A|B</td>" in html
     assert escape_cell("a|b") == "a\\|b"
@@ -77,9 +77,13 @@ def test_markdown_table_escapes_pipes_and_renders_every_cell(tmp_path):
 def test_report_tables_of_every_section_render(tmp_path):
     """The comparison, limits, delay and verdict Markdown of fabricated rows: every table
     parses (GFM) into as many cells per row as its header, and the HTML holds the same."""
-    from etadesign.report import TABLE_COLUMNS, comparison_markdown, verdict_markdown
-    from etadesign.study_delay import delay_table
-    from etadesign.study_limits import limits_table
+    from etadesign.report import (
+        TABLE_COLUMNS,
+        comparison_markdown,
+        delay_table,
+        limits_table,
+        verdict_markdown,
+    )
 
     row = {k: 0.5 for k in TABLE_COLUMNS} | {"control": "eta", "nadir_deviation_hz": -0.1}
     lim = {"i_max_pu": 1.9, "reserve_paper": 0.14, "reserve_at_v0": 0.16, "mu_meas": 0.1,
@@ -98,8 +102,8 @@ def test_report_tables_of_every_section_render(tmp_path):
     assert [h for h, _ in tables] == [12, 11, 11]     # each with its run status column
     for head, rows in tables:
         assert rows and all(n == head for n in rows)
-    assert _html_tables(_html(text, tmp_path)) == tables
-    assert "<li><strong>" in _html(text, tmp_path)
+    assert _html_tables(html_page(text, tmp_path)) == tables
+    assert "<li><strong>" in html_page(text, tmp_path)
 
 
 def test_metric_signs_and_the_mu_split():

@@ -10,7 +10,17 @@ import re
 import jsonschema
 import pytest
 
-from etadesign.comparison import (
+from etadesign.report import (
+    STATUS_COLUMNS,
+    TABLE_COLUMNS,
+    comparison_markdown,
+    escape_cell,
+    report_verdict,
+    schema_path,
+)
+from etadesign.report.writer import _finite, _rows
+from etadesign.scenario import load_step_scenario
+from etadesign.studies import (
     WITHHELD_FIELDS,
     ControlSummary,
     compare_controls,
@@ -18,17 +28,6 @@ from etadesign.comparison import (
     status_note,
     summarise,
 )
-from etadesign.report import (
-    STATUS_COLUMNS,
-    TABLE_COLUMNS,
-    _finite,
-    _rows,
-    comparison_markdown,
-    escape_cell,
-    report_verdict,
-    schema_path,
-)
-from etadesign.scenario import load_step_scenario
 
 LAMBDA = complex(0.0697, 4.812)           # the 9-bus SRF-PLL loop's rightmost mode (1/s)
 
@@ -144,7 +143,7 @@ def _summary(control: str, mu: float, status: str = "normal", note: str = "") ->
 
 
 def test_paper_comparison_and_study_table_of_abnormal_runs():
-    from etadesign.report_wscc9 import study_table
+    from etadesign.report import study_table
     from etadesign.studies import StudyResult, paper_comparison
 
     note = "unstable: +0.0697±4.812j 1/s"
@@ -187,7 +186,7 @@ def test_paper_comparison_and_study_table_of_abnormal_runs():
 
 
 def test_limits_table_and_verdict_of_the_9bus_studies():
-    from etadesign.study_limits import limits_table
+    from etadesign.report import limits_table
 
     lim = {"i_max_pu": 1.9, "reserve_paper": 0.14, "reserve_at_v0": 0.16, "mu_meas": 0.1,
            "mu": 0.2, "mu_meas_2": 0.05, "max_current_pu": 1.9, "max_i_eta_pu": 1.0,
@@ -228,7 +227,7 @@ def test_limits_table_and_verdict_of_the_9bus_studies():
 
 
 def test_delay_table_shows_the_run_status():
-    from etadesign.study_delay import delay_table
+    from etadesign.report import delay_table
 
     base = {"placement": "aligned", "tau_s": 0.05, "k_eta": 0.2, "map_rightmost_root": [0.13, 3.7],
             "map_stable": False, "k_eta_limit": None, "growth_rate_1_s": -1.3,

@@ -8,7 +8,8 @@ import pytest
 from etadesign.cases import wscc9
 from etadesign.network import PowerFlowError, is_transformer, with_line_rx
 from etadesign.plants import wscc9_plant
-from etadesign.study_rx import power_flow_summary, rx_label, rx_section, rx_study
+from etadesign.report import rx_section
+from etadesign.studies import power_flow_summary, rx_label, rx_study
 
 RATIOS = (10.0, 2.0, 1.0, 0.5)
 
@@ -98,7 +99,7 @@ def test_power_flow_failure_names_the_ratio(monkeypatch):
 
 
 def test_power_flow_summary_failure_names_the_ratio(monkeypatch):
-    import etadesign.study_rx as mod
+    import etadesign.studies.rx as mod
 
     def fail(case):
         raise PowerFlowError("no convergence", 30, 1.0)

@@ -11,15 +11,16 @@ import pytest
 from blocks.core import BlockSpec, Param
 from etadesign.analysis.delay_gain import simulate_dde
 from etadesign.analysis.linear import delayed_model
-from etadesign.design_study import DELAY_PLACEMENTS, eta_loop_factory
 from etadesign.ibr import ClosedLoop, IBRConfig, build_closed_loop
 from etadesign.plants import thevenin_plant
 from etadesign.scenario import Scenario, load_step_scenario
 from etadesign.simulate import simulate
-from etadesign.study_delay import (
+from etadesign.studies import (
+    DELAY_PLACEMENTS,
     delay_study,
     delayed_links,
     envelope_growth_rate,
+    eta_loop_factory,
     network_plant_supported,
     simulate_delayed,
 )
@@ -263,7 +264,7 @@ def test_delay_figure_off_scale_note_matches_its_final_y_range(thevenin_delay):
     final y range, with their extremes there, and the y label of the frequency is short."""
     import matplotlib.pyplot as plt
 
-    from etadesign.study_delay import plot_delay_runs, point_label
+    from etadesign.report import plot_delay_runs, point_label
 
     rows, responses = thevenin_delay["rows"], thevenin_delay["responses"]
     fig = plot_delay_runs(rows, responses, "Thevenin plant")

@@ -5,7 +5,7 @@ import re
 import pytest
 
 import etadesign.studies as studies
-from etadesign.study_limits import limits_section, limits_table
+from etadesign.report import limits_section, limits_table
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from etadesign.comparison import compare_controls
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.metrics import arc_length_mu, value_at
 from etadesign.plants import thevenin_plant
 from etadesign.scenario import Scenario, load_step_scenario
 from etadesign.simulate import simulate
+from etadesign.studies import compare_controls
 
 CONFIGS = [
     ("standard", "voltage", "filter", 0.0),

@@ -31,6 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from etadesign import studies
+from etadesign.report.panels import bus2_voltage, plot_panels, signal
+from etadesign.report.tables import markdown_table, number_cell, status_cell
+from etadesign.studies.wscc9 import ibr_currents
+
 __all__ = ["limits_section", "limits_table", "plot_limits"]
 
 #: The method's reading of the reserves (%, at 1.9 and 2.4 pu).
@@ -66,9 +71,6 @@ def plot_limits(responses: dict[float, Any], out: Path, *, prefix: str = "wscc9_
     """
     import matplotlib.pyplot as plt
 
-    from etadesign.report_wscc9 import bus2_voltage, plot_panels, signal
-    from etadesign.studies import ibr_currents
-
     by_label = {_label(k): r for k, r in sorted(responses.items())}
     f = 1 / (2 * np.pi)
     names = [f"{prefix}_v_f.png", f"{prefix}_i.png"]
@@ -90,8 +92,6 @@ def limits_table(rows: list[dict[str, Any]], t_mu: float = 5.0) -> list[str]:
     ``t_mu``: the time mu was read at (s), for the headers.  A run that is not normal
     shows its status in place of its numbers (run status column).
     """
-    from etadesign.report import markdown_table, number_cell, status_cell
-
     t = f"{t_mu:g}"
     head = ["i_max (pu)", "reserve 1 − P0/i_max", "reserve 1 − P0/(v0 i_max)", f"μ@{t}s meas.",
             f"μ@{t}s exact", f"μ_2@{t}s meas.", "max |i| (pu)", "max |i| − i_max (pu)",
@@ -144,8 +144,6 @@ def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",
         For a horizon not after the load step, a non-positive limit or a
         negative gain.
     """
-    from etadesign.studies import current_limit_study
-
     if not (isinstance(t_final, (int, float)) and np.isfinite(t_final) and t_final > 1.0):
         raise ValueError(f"limits_section: parameter 't_final' = {t_final!r} is outside the "
                          "accepted range (1, inf) s (the load step is at 1 s)")
@@ -156,8 +154,8 @@ def limits_section(out: Path, *, t_final: float = 30.0, engine: str = "fast",
         raise ValueError(f"limits_section: parameter 'K_wu' = {K_wu!r} is outside the "
                          "accepted range [0, inf) 1/s")
     out = Path(out)
-    study = current_limit_study(tuple(i_max_values), K_wu=K_wu, t_final=t_final,
-                                progress=progress, engine=engine)
+    study = studies.current_limit_study(tuple(i_max_values), K_wu=K_wu, t_final=t_final,
+                                        progress=progress, engine=engine)
     rows = study["rows"]
     figs = plot_limits(study["responses"], out)
     ok = [r for r in rows if r.get("normal", True)]     # the bound is read on normal runs

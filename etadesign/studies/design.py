@@ -73,10 +73,8 @@ from etadesign.plants import thevenin_plant
 
 __all__ = ["DELAY_PLACEMENTS", "ETA_CURRENT", "ETA_LAWS", "MAP_PLACEMENTS", "MARGIN_OMEGA",
            "MARGIN_PLACEMENT", "PAPER_DELAY_POINTS", "DelayPlacement", "damping_sweep",
-           "delay_gain_maps", "delayed_loop_figure_name", "design_study", "eta_loop_factory",
-           "margins_table",
-           "plot_delay_gain", "plot_loop", "with_computed_branch_current",
-           "wscc9_plant_with_damping"]
+           "delay_gain_maps", "design_study", "eta_loop_factory", "margin_omega",
+           "margins_table", "with_computed_branch_current", "wscc9_plant_with_damping"]
 
 _V_K = ("plant.v_k_d", "plant.v_k_q")
 _LAW_SOURCES = ("plant.v_k_d", "plant.v_k_q", "plant.v_h_d", "plant.v_h_q", "plant.i_hk_d",
@@ -230,7 +228,7 @@ def _built_once(make: Callable[[float], ClosedLoop]) -> Callable[[float], Closed
     return shared
 
 
-def _margin_omega(tau: float) -> np.ndarray:
+def margin_omega(tau: float) -> np.ndarray:
     """The margins grid, with a linear part resolving the delay's phase for tau > 0."""
     if tau <= 0:
         return MARGIN_OMEGA
@@ -240,7 +238,9 @@ def _margin_omega(tau: float) -> np.ndarray:
 
 
 def margins_table(make: Callable[[float], ClosedLoop], gains: Sequence[float],
-                  delays: Sequence[float], *, figures_to: Any = None) -> list[dict[str, Any]]:
+                  delays: Sequence[float], *,
+                  on_loop: Callable[[Any, float, list[dict[str, Any]]], None] | None = None
+                  ) -> list[dict[str, Any]]:
     r"""Margins of the loop opened at the eta current, per (K_eta, tau), stability-gated.
 
     For each gain the loop :math:`L(s)` opened at :data:`ETA_CURRENT` is linearised; for
@@ -248,7 +248,9 @@ def margins_table(make: Callable[[float], ClosedLoop], gains: Sequence[float],
     :math:`\dot x = A x + B_w C_z x(t-\tau)` (:func:`etadesign.analysis.delay_gain.
     rightmost_root`, structural zero roots left out) decides stability, and
     :func:`etadesign.analysis.margins.mimo_margins` gives the margins of
-    :math:`L e^{-s\tau}`, blanked (``None`` in JSON) for an unstable loop.
+    :math:`L e^{-s\tau}`, blanked (``None`` in JSON) for an unstable loop.  ``on_loop(L,
+    K, rows)``, if given, is called once per gain with the loop and that gain's rows (the
+    report draws the loop's figures with it and records their names in the rows).
 
     Returns
     -------
@@ -271,51 +273,20 @@ def margins_table(make: Callable[[float], ClosedLoop], gains: Sequence[float],
     for K in gains:
         ol = open_loop_at(make(K), ETA_CURRENT)
         L = ol.loop_transfer()
-        if figures_to is not None and K == 1.0:
-            fig = plot_loop(L, title=f"Loop opened at the η current reference, K_η = {K:g}")
-            fig.savefig(f"{figures_to}/loop_eta.png")
-            _close(fig)
+        k_rows = []
         for tau in delays:
             dm = delayed_model(None, ETA_CURRENT, tau, open_loop=ol)
             root = rightmost_root(dm.A0, dm.A1, tau)
             # below 0.1 rad/s the loop is dominated by the structural zero modes
             # (det(I + L(0)) = 0), where crossings carry no design information
-            m = mimo_margins(L, delay=tau, omega=_margin_omega(tau), rightmost_root=root)
+            m = mimo_margins(L, delay=tau, omega=margin_omega(tau), rightmost_root=root)
             row = {"k_eta": K, "tau_s": tau, "placement": MARGIN_PLACEMENT,
                    **json_safe(_margin_summary(m))}
-            if figures_to is not None and tau > 0:
-                verdict = ("stable" if m.closed_loop_stable else
-                           f"unstable, rightmost root {root.real:.3g} {root.imag:+.3g}j 1/s")
-                fig = plot_loop(L, omega=_margin_omega(tau), delay=tau,
-                                title=f"Loop opened at the η current reference, K_η = {K:g}, "
-                                      f"exact delay τ = {tau * 1e3:g} ms ({verdict})")
-                row["loop_figure"] = delayed_loop_figure_name(K, tau)
-                fig.savefig(f"{figures_to}/{row['loop_figure']}")
-                _close(fig)
-            rows.append(row)
+            k_rows.append(row)
+        if on_loop is not None:
+            on_loop(L, K, k_rows)
+        rows += k_rows
     return rows
-
-
-def _phase_deg(lam: np.ndarray, *, wrap: bool) -> np.ndarray:
-    """Phase in degrees: unwrapped, or (with a delay, whose phase winds without bound)
-    wrapped to [-180, 180) with the line broken at each wrap."""
-    ph = np.degrees(np.angle(lam))
-    if not wrap:
-        return np.degrees(np.unwrap(np.angle(lam)))
-    ph[1:][np.abs(np.diff(ph)) > 180.0] = np.nan
-    return ph
-
-
-def delayed_loop_figure_name(k_eta: float, tau: float) -> str:
-    """File name of the delayed loop's figure written by :func:`margins_table`."""
-    return f"loop_eta_K{k_eta:g}_tau{tau * 1e3:g}ms.png"
-
-
-def _close(fig: Any) -> None:
-    """Release a figure made only to be saved (keeps notebooks from showing it twice)."""
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
 
 
 def delay_gain_maps(taus: Sequence[float], placements: Sequence[str] = ("remote", "aligned"),
@@ -362,14 +333,13 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
                                               "reduced_law"),
                  plant_params: dict[str, Any] | None = None,
                  plant_factory: Callable[..., Any] = thevenin_plant,
-                 figures_to: Any = None, progress: bool = False) -> dict[str, Any]:
+                 on_loop: Callable[[Any, float, list[dict[str, Any]]], None] | None = None,
+                 progress: bool = False) -> dict[str, Any]:
     """Run the linear study; returns a JSON-ready dict (see the module docstring).
 
-    With ``figures_to`` (a folder), the loop figure of K_eta = 1
-    (``loop_eta.png``: characteristic-loci gain and phase against frequency,
-    and the loci in the Nyquist plane) is written there.  Keys: ``operating_point``,
-    ``modes``, ``electromechanical_modes``, ``margins`` (:func:`margins_table`, placement
-    ``"aligned"``), ``delay_gain_map`` (:func:`delay_gain_maps`).
+    Keys: ``operating_point``, ``modes``, ``electromechanical_modes``, ``margins``
+    (:func:`margins_table`, placement ``"aligned"``; ``on_loop`` is passed to it),
+    ``delay_gain_map`` (:func:`delay_gain_maps`).
     """
     # one closed loop per gain, shared by the mode table, the margins and the maps
     make = _built_once(eta_loop_factory(plant_params, plant_factory=plant_factory))
@@ -390,12 +360,7 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
         "modes": [_mode_row(m) for m in modes],
         "electromechanical_modes": [_mode_row(m) for m in em],
     }
-    out["margins"] = margins_table(make, gains, margin_delays, figures_to=figures_to)
-    if figures_to is not None and 1.0 in gains:
-        out["loop_figure"] = "loop_eta.png"
-    if figures_to is not None:
-        out["delayed_loop_figures"] = [r["loop_figure"] for r in out["margins"]
-                                       if "loop_figure" in r]
+    out["margins"] = margins_table(make, gains, margin_delays, on_loop=on_loop)
     out["delay_gain_map"] = delay_gain_maps(taus, placements, plant_params=plant_params,
                                             plant_factory=plant_factory, k_max=k_max,
                                             progress=progress, loop_factories={"known": make})
@@ -525,66 +490,3 @@ def _margin_summary(m) -> dict[str, Any]:
             "delay_margin_crossover_rad_s": m.delay_margin_frequency,
             "delay_margin_phase_margin_deg": m.delay_margin_phase_margin_deg,
             "stability_margin": m.stability_margin, "method": m.method}
-
-
-def plot_loop(L, *, omega: np.ndarray = MARGIN_OMEGA, title: str = "", delay: float = 0.0):
-    r"""Characteristic loci of a 2x2 loop: gain and phase against frequency, Nyquist plane.
-
-    ``delay`` (s): the loci of :math:`L(j\omega) e^{-j\omega\tau}` (the exact delay).
-    """
-    import matplotlib.pyplot as plt
-
-    from etadesign.analysis.margins import characteristic_loci, plot_loci
-    from etadesign.plotting import PAPER_STYLE
-
-    loci = characteristic_loci(L, omega, delay=delay)
-    with plt.rc_context(PAPER_STYLE):
-        fig = plt.figure(figsize=(10, 3.4), constrained_layout=True)
-        ax_g, ax_p, ax_n = (fig.add_subplot(1, 3, k) for k in (1, 2, 3))
-        for i, lam in enumerate(loci.loci):
-            ax_g.semilogx(loci.omega, 20 * np.log10(np.abs(lam)), label=f"λ{i + 1}")
-            ax_p.semilogx(loci.omega, _phase_deg(lam, wrap=delay > 0), label=f"λ{i + 1}")
-        ax_g.axhline(0.0, color="k", lw=0.6)
-        ax_g.set_xlabel("Frequency (rad/s)")
-        ax_g.set_ylabel("|λ(jω)| (dB)")
-        ax_p.set_xlabel("Frequency (rad/s)")
-        ax_p.set_ylabel("arg λ(jω) (deg)")
-        ax_g.legend()
-        plot_loci(loci, ax=ax_n, title="Nyquist plane (characteristic loci)")
-        ax_n.set_xlim(-3, 3)                 # the neighbourhood of -1 decides the margins
-        ax_n.set_ylim(-3, 3)
-        if title:
-            fig.suptitle(title)
-    return fig
-
-
-def plot_delay_gain(maps: dict[str, Any]):
-    """K*(tau) per delay placement, with the method's two points."""
-    import matplotlib.pyplot as plt
-
-    from etadesign.plotting import PAPER_STYLE
-
-    with plt.rc_context(PAPER_STYLE):
-        fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
-        styles = [("o", "-"), ("s", "--"), ("^", ":"), ("x", "-.")]
-        searched = False
-        for i, (name, d) in enumerate(maps.items()):
-            tau = np.array(d["tau_s"]) * 1e3
-            k = np.array([np.nan if v is None else v for v in d["k_eta_limit"]], float)
-            none = ~np.isfinite(k)
-            marker, ls = styles[i % len(styles)]   # coinciding placements stay visible
-            line, = ax.semilogy(tau[~none], k[~none], marker=marker, linestyle=ls,
-                                mfc="none", label=f"K* ({name})")
-            if np.any(none):
-                ax.semilogy(tau[none], np.full(none.sum(), d["k_max_searched"]), marker,
-                            color=line.get_color(), label=None if searched else
-                            f"stable up to the K = {d['k_max_searched']:g} searched")
-                searched = True
-        for tau, K in PAPER_DELAY_POINTS:
-            ax.plot(tau * 1e3, K, "k*", ms=10)
-            ax.annotate(f"paper (τ = {tau * 1e3:g} ms, K$_\\eta$ = {K:g})", (tau * 1e3, K),
-                        textcoords="offset points", xytext=(6, 4), fontsize=7)
-        ax.set_xlabel("Delay of the remote measurement τ (ms)")
-        ax.set_ylabel("Largest stable K$_\\eta$ (–)")
-        ax.legend(loc="lower left", fontsize=7)
-    return fig

@@ -9,10 +9,18 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from etadesign.comparison import CONTROL_LABELS
-from etadesign.plotting import Panel, plot_time_panels
-from etadesign.report import markdown_table, number_cell, status_cell, tick
-from etadesign.studies import (
+from etadesign.report.delay import delay_section
+from etadesign.report.limits import limits_section
+from etadesign.report.panels import (
+    bus2_voltage,
+    control_label,
+    plot_panels,
+    signal,
+)
+from etadesign.report.progress import tick
+from etadesign.report.rx import rx_section
+from etadesign.report.tables import markdown_table, number_cell, status_cell
+from etadesign.studies.wscc9 import (
     REGFM_I_MAX,
     eta_estimator_sensitivity,
     fault_current_response,
@@ -22,51 +30,11 @@ from etadesign.studies import (
     wscc9_study,
 )
 
-__all__ = ["wscc9_section", "plot_panels", "signal", "bus2_voltage", "WSCC9_STAGES",
-           "study_table"]
-
-_LABELS = {**CONTROL_LABELS, "original": "Original (all SM)"}
+__all__ = ["wscc9_section", "WSCC9_STAGES", "study_table"]
 
 #: Studies the 9-bus section runs (the overall progress count): load step, fault, the
 #: m_p and estimator sensitivities, R/X, current limits, delay.
 WSCC9_STAGES = 7
-
-
-def plot_panels(responses: dict, left: tuple, right: tuple, title: str, *,
-                t_event: float | None = 1.0, t_mu: float | None = 5.0,
-                ibr_only: tuple[bool, bool] = (False, False)) -> plt.Figure:
-    """Two quantities, one line per control: a zoom on the first 2 s beside the whole run.
-
-    ``left``/``right``: (function resp -> array or None, y label with unit); the
-    layout of :func:`etadesign.plotting.plot_time_panels` (the event's spike kept off the
-    y range and stated, ``t_mu`` marked).  ``ibr_only``: leave the all-machine system
-    out of that quantity's axes (it has no IBR).
-    """
-    panels = [Panel(fn, label, ibr_only=only)
-              for (fn, label), only in zip((left, right), ibr_only, strict=True)]
-    return plot_time_panels(responses, panels, t_event=t_event, t_mu=t_mu, title=title,
-                            labels=_LABELS, row_height=1.9)
-
-
-def signal(name: str, scale: float = 1.0):
-    """resp -> the output ``name`` times ``scale`` (None if the response has none)."""
-    def get(r):
-        if name not in r.output_labels:
-            return None
-        return r.outputs[r.output_labels.index(name)] * scale
-    return get
-
-
-_sig = signal
-
-
-def bus2_voltage(r):
-    """|v_2| (pu) of a 9-bus response."""
-    y = dict(zip(r.output_labels, r.outputs, strict=True))
-    return np.hypot(y["v_2_d"], y["v_2_q"])
-
-
-_v2 = bus2_voltage
 
 
 def _sm_power(r):
@@ -94,7 +62,7 @@ def study_table(rows: list, title: str, t_mu: float = 5.0) -> list[str]:
     body = []
     for s in rows:
         r = s.ratios
-        body.append([_LABELS[s.control],
+        body.append([control_label(s.control),
                      *(number_cell(s, r.get(k, float("nan")), ".4g")
                        for k in ("mu_meas_h", "mu_meas", "mu_h", "mu")),
                      number_cell(s, s.nadir_deviation_hz, "+.4f"),
@@ -129,13 +97,13 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
         ev = [res.scenario.events[0].t]
         if study == "fault":
             ev.append(res.scenario.events[0].clear)
-        plot_panels(res.responses, (_v2, "$|v_2|$ (pu)"),
-                    (_sig("omega_meas_2", f), "$f_2$ (Hz, 10 ms meter)"),
+        plot_panels(res.responses, (bus2_voltage, "$|v_2|$ (pu)"),
+                    (signal("omega_meas_2", f), "$f_2$ (Hz, 10 ms meter)"),
                     f"WSCC 9-bus — {res.scenario.name}", t_event=ev,
                     t_mu=min(5.0, res.scenario.t_final)).savefig(out / f"wscc9_{study}_v_f.png")
         figs.append(f"wscc9_{study}_v_f.png")
     plot_panels(load.responses, (_sm_power, "SMs' $P$ (pu)"),
-                (_sig("P"), "IBR $P$ (pu)"),
+                (signal("P"), "IBR $P$ (pu)"),
                 "WSCC 9-bus — load step: active power", t_mu=t_mu,
                 ibr_only=(False, True)).savefig(out / "wscc9_load_step_P.png")
     fault_ev = [fault.scenario.events[0].t, fault.scenario.events[0].clear]
@@ -181,7 +149,7 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
           "### Paper vs toolkit (μ normalised to Standard)", "",
           *markdown_table(
               ["study", "quantity", "control", "variant", "paper", "toolkit", "ratio", "note"],
-              [[r["study"], r["quantity"], _LABELS[r["control"]], r["variant"],
+              [[r["study"], r["quantity"], control_label(r["control"]), r["variant"],
                 f"{r['paper']:g}", number_cell(r, r["toolkit"], ".4g"),
                 number_cell(r, r["ratio"], ".3g"), r["note"]]
                for r in rows]), "",
@@ -193,7 +161,7 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
           "fault ratios; the published runs state no REGFM_A1 limit.", "",
           *_fault_current_lines(currents), *(
               ["Not in the fault-current table (the run is not normal): " + "; ".join(
-                  f"{_LABELS[c]} {n}" for c, n in not_read.items()) + "."] if not_read
+                  f"{control_label(c)} {n}" for c, n in not_read.items()) + "."] if not_read
               else []), "",
           "REGFM_A1 sensitivity to m_p (load step, measured μ@5s / Standard): " + "; ".join(
               f"m_p = {s['m_p']:g} (M = {s['inertia_M_s']:.0f} s): "
@@ -202,13 +170,12 @@ def wscc9_section(out: Path, *, t_load: float = 30.0, t_fault: float = 5.0,
           + ".", "",
           *_estimator_lines(est), ""]
     md += [f"![{name}]({name})" for name in figs] + [""]
-    from etadesign.study_rx import rx_section  # the R/X study (reuses the base load step)
+    # the R/X study (reuses the base load step)
     data["wscc9"]["rx"], md_rx, figs_rx = rx_section(out, t_final=t_load, progress=progress,
                                                      base=load)
     tick(overall, "R/X")
     md, figs = md + md_rx, figs + figs_rx
-    from etadesign.study_delay import delay_section  # the method's study 4
-    from etadesign.study_limits import limits_section  # the method's study 3
+    # the method's studies 3 (current limits) and 4 (delay)
     data["wscc9"]["current_limits"], md_lim, figs_lim = limits_section(
         out, t_final=t_load, progress=progress)
     tick(overall, "current limits")
@@ -248,7 +215,7 @@ def _estimator_lines(est: list[dict[str, Any]]) -> list[str]:
 
 def _fault_current_lines(currents: dict[str, dict[str, float]]) -> list[str]:
     """The fault-current table in both frames and what it shows about the method's claim."""
-    body = [[_LABELS[c], f"{v['delta_i_d']:+.3f}", f"{v['delta_i_q']:+.3f}",
+    body = [[control_label(c), f"{v['delta_i_d']:+.3f}", f"{v['delta_i_q']:+.3f}",
              f"{v['delta_i_d_fixed']:+.3f}", f"{v['delta_i_q_fixed']:+.3f}",
              f"{v['angle_swing_deg']:+.2f}"] for c, v in currents.items()]
     lines = ["Change of the IBR currents during the fault (mean over the fault minus the "
@@ -262,7 +229,7 @@ def _fault_current_lines(currents: dict[str, dict[str, float]]) -> list[str]:
         return lines
 
     def frame_text(key):
-        return ", ".join(f"{_LABELS[c]} {'raises' if v[key] > 0 else 'lowers'} it "
+        return ", ".join(f"{control_label(c)} {'raises' if v[key] > 0 else 'lowers'} it "
                          f"({v[key]:+.3f})" for c, v in currents.items())
 
     std, eta = currents["standard"], currents["eta"]

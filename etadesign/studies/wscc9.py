@@ -17,7 +17,11 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from etadesign.comparison import (
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import wscc9_plant
+from etadesign.scenario import Fault, LoadStep, Scenario
+from etadesign.simulate import SimulationWarning, simulate
+from etadesign.studies.comparison import (
     CONTROL_LABELS,
     ControlSummary,
     normalise_to_standard,
@@ -25,10 +29,6 @@ from etadesign.comparison import (
     summarise,
     with_status,
 )
-from etadesign.ibr import IBRConfig, build_closed_loop
-from etadesign.plants import wscc9_plant
-from etadesign.scenario import Fault, LoadStep, Scenario
-from etadesign.simulate import SimulationWarning, simulate
 
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
            "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
@@ -143,7 +143,7 @@ def wscc9_study(study: str = "load_step", controls: Sequence[str] = STUDY_CONTRO
     tolerances and is 30-100x slower here).  Returns the
     responses and summaries; ``summary.ratios`` normalise mu to the Standard
     control (when it ran; NaN against an abnormal run,
-    :func:`~etadesign.comparison.normalise_to_standard`).  Each summary carries its
+    :func:`~etadesign.studies.normalise_to_standard`).  Each summary carries its
     run's ``status``; an abnormal run's figures are withheld (NaN) and its warning is
     issued as usual.
     """
@@ -438,7 +438,7 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
 
     Returns per limit: the reserve, mu@5s (both variants), the largest |i|, the
     largest |i_eta| and the time with the limit active, and the run's ``status``,
-    ``normal``, ``status_note`` (:func:`~etadesign.comparison.run_status`; the figures
+    ``normal``, ``status_note`` (:func:`~etadesign.studies.run_status`; the figures
     of an abnormal run are NaN, withheld); and the responses.
     """
     out, responses = [], {}

@@ -1,0 +1,129 @@
+"""The report: render only (figures, one section per study, Markdown/HTML/JSON/CSV).
+
+:func:`write_report` writes a case's report; each study of :mod:`etadesign.studies` has
+its section here (:mod:`~etadesign.report.wscc9`, :mod:`~etadesign.report.rx`,
+:mod:`~etadesign.report.limits`, :mod:`~etadesign.report.delay`,
+:mod:`~etadesign.report.design`), with the shared figures (:mod:`~etadesign.report.
+plotting`, :mod:`~etadesign.report.panels`), tables (:mod:`~etadesign.report.tables`),
+verdict (:mod:`~etadesign.report.verdict`) and HTML page (:mod:`~etadesign.report.page`).
+"""
+
+from etadesign.report.delay import (
+    delay_section,
+    delay_table,
+    plot_delay_runs,
+    point_label,
+)
+from etadesign.report.design import (
+    delayed_loop_figure_name,
+    loop_figures,
+    plot_delay_gain,
+    plot_loop,
+)
+from etadesign.report.limits import (
+    limits_section,
+    limits_table,
+    plot_limits,
+)
+from etadesign.report.page import (
+    html_page,
+)
+from etadesign.report.panels import (
+    CONTROL_AND_ORIGINAL_LABELS,
+    bus2_voltage,
+    control_label,
+    plot_panels,
+    signal,
+)
+from etadesign.report.plotting import (
+    PAPER_STYLE,
+    SPIKE_S,
+    Panel,
+    plot_comparison,
+    plot_time_panels,
+    robust_limits,
+)
+from etadesign.report.progress import (
+    stages,
+    tick,
+)
+from etadesign.report.rx import (
+    plot_rx_panels,
+    rx_section,
+)
+from etadesign.report.tables import (
+    comparison_markdown,
+    escape_cell,
+    markdown_table,
+    number_cell,
+    status_cell,
+)
+from etadesign.report.verdict import (
+    abnormal_runs,
+    default_k_eta,
+    gap_sentence,
+    mu_variant_gap,
+    report_verdict,
+    verdict_markdown,
+)
+from etadesign.report.writer import (
+    SCHEMA_VERSION,
+    STATUS_COLUMNS,
+    TABLE_COLUMNS,
+    schema_path,
+    write_report,
+)
+from etadesign.report.wscc9 import (
+    WSCC9_STAGES,
+    study_table,
+    wscc9_section,
+)
+
+__all__ = [
+    "delay_section",
+    "delay_table",
+    "plot_delay_runs",
+    "point_label",
+    "delayed_loop_figure_name",
+    "loop_figures",
+    "plot_delay_gain",
+    "plot_loop",
+    "limits_section",
+    "limits_table",
+    "plot_limits",
+    "html_page",
+    "CONTROL_AND_ORIGINAL_LABELS",
+    "bus2_voltage",
+    "control_label",
+    "plot_panels",
+    "signal",
+    "PAPER_STYLE",
+    "SPIKE_S",
+    "Panel",
+    "plot_comparison",
+    "plot_time_panels",
+    "robust_limits",
+    "stages",
+    "tick",
+    "plot_rx_panels",
+    "rx_section",
+    "comparison_markdown",
+    "escape_cell",
+    "markdown_table",
+    "number_cell",
+    "status_cell",
+    "abnormal_runs",
+    "default_k_eta",
+    "gap_sentence",
+    "mu_variant_gap",
+    "report_verdict",
+    "verdict_markdown",
+    "SCHEMA_VERSION",
+    "STATUS_COLUMNS",
+    "TABLE_COLUMNS",
+    "schema_path",
+    "write_report",
+    "WSCC9_STAGES",
+    "study_table",
+    "wscc9_section",
+]

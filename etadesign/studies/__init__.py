@@ -1,0 +1,161 @@
+"""The studies: compute only (no figures, no Markdown).
+
+Each study is a function of :mod:`etadesign.studies` returning its numbers (the report
+renders them, :mod:`etadesign.report`):
+
+* :mod:`~etadesign.studies.comparison`: the three controls on the Thevenin plant, the
+  run status and the summaries every study shares;
+* :mod:`~etadesign.studies.wscc9`: the method's 9-bus studies (load step, fault, the
+  sensitivities, the current limits);
+* :mod:`~etadesign.studies.rx`: the R/X study;
+* :mod:`~etadesign.studies.design`: the linear design study (modes, margins, delay-gain
+  map, damping sweep);
+* :mod:`~etadesign.studies.delayed`: the exact-delay simulation; :mod:`~etadesign.studies.
+  delay`: the delay study on it.
+"""
+
+from etadesign.studies.comparison import (
+    CONTROL_LABELS,
+    METER_SETTLE_S,
+    MU_FIELDS,
+    STATUS_WORDS,
+    WITHHELD_FIELDS,
+    ControlSummary,
+    compare_controls,
+    normalise_to_standard,
+    run_status,
+    status_note,
+    summarise,
+    with_status,
+)
+from etadesign.studies.delay import (
+    GROWTH_TOL,
+    PLANTS,
+    delay_study,
+    envelope_growth_rate,
+    network_plant_supported,
+    oscillation_envelope,
+    plant_name,
+    time_domain_verdict,
+)
+from etadesign.studies.delayed import (
+    DELAY_METHODS,
+    INTERPOLATIONS,
+    STABILITY_CHECK_MAX_STATES,
+    DelayedLink,
+    delayed_links,
+    simulate_delayed,
+)
+from etadesign.studies.design import (
+    DELAY_PLACEMENTS,
+    ETA_CURRENT,
+    ETA_LAWS,
+    MAP_PLACEMENTS,
+    MARGIN_OMEGA,
+    MARGIN_PLACEMENT,
+    PAPER_DELAY_POINTS,
+    DelayPlacement,
+    damping_sweep,
+    delay_gain_maps,
+    design_study,
+    eta_loop_factory,
+    margin_omega,
+    margins_table,
+    with_computed_branch_current,
+    wscc9_plant_with_damping,
+)
+from etadesign.studies.rx import (
+    RX_RATIOS,
+    SETTLE_S,
+    RXStudyResult,
+    power_flow_summary,
+    rx_key,
+    rx_label,
+    rx_study,
+)
+from etadesign.studies.wscc9 import (
+    PAPER_TABLES,
+    REGFM_I_MAX,
+    STUDY_CONTROLS,
+    StudyResult,
+    current_limit_study,
+    estimator_note,
+    eta_estimator_sensitivity,
+    fault_current_response,
+    governor_droop_sum,
+    ibr_currents,
+    pair_status,
+    paper_comparison,
+    regfm_sensitivity,
+    reserve_of_limit,
+    study_closed_loop,
+    wscc9_study,
+)
+
+__all__ = [
+    "CONTROL_LABELS",
+    "METER_SETTLE_S",
+    "MU_FIELDS",
+    "STATUS_WORDS",
+    "WITHHELD_FIELDS",
+    "compare_controls",
+    "ControlSummary",
+    "normalise_to_standard",
+    "run_status",
+    "status_note",
+    "summarise",
+    "with_status",
+    "GROWTH_TOL",
+    "PLANTS",
+    "delay_study",
+    "envelope_growth_rate",
+    "network_plant_supported",
+    "oscillation_envelope",
+    "plant_name",
+    "time_domain_verdict",
+    "DELAY_METHODS",
+    "INTERPOLATIONS",
+    "STABILITY_CHECK_MAX_STATES",
+    "delayed_links",
+    "DelayedLink",
+    "simulate_delayed",
+    "DELAY_PLACEMENTS",
+    "ETA_CURRENT",
+    "ETA_LAWS",
+    "MAP_PLACEMENTS",
+    "MARGIN_OMEGA",
+    "MARGIN_PLACEMENT",
+    "PAPER_DELAY_POINTS",
+    "damping_sweep",
+    "delay_gain_maps",
+    "DelayPlacement",
+    "design_study",
+    "eta_loop_factory",
+    "margin_omega",
+    "margins_table",
+    "with_computed_branch_current",
+    "wscc9_plant_with_damping",
+    "RX_RATIOS",
+    "SETTLE_S",
+    "power_flow_summary",
+    "rx_key",
+    "rx_label",
+    "rx_study",
+    "RXStudyResult",
+    "PAPER_TABLES",
+    "REGFM_I_MAX",
+    "STUDY_CONTROLS",
+    "current_limit_study",
+    "estimator_note",
+    "eta_estimator_sensitivity",
+    "fault_current_response",
+    "governor_droop_sum",
+    "ibr_currents",
+    "pair_status",
+    "paper_comparison",
+    "regfm_sensitivity",
+    "reserve_of_limit",
+    "study_closed_loop",
+    "StudyResult",
+    "wscc9_study",
+]
