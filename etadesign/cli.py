@@ -293,7 +293,7 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         _user_error(parser, err, "argument --event/--tf: ")
     out = _prepare_out(parser, args.out, "result.csv, run.json")
 
-    from etadesign.comparison import status_note
+    from etadesign.studies import status_note
     from etadesign.export import column_units, result_columns, write_columns_csv
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.plants import imported_plant, wscc9_plant
