@@ -61,7 +61,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-__all__ = ["METHODS", "CASES", "Requirements", "ControllerModel", "DiscreteController",
+__all__ = ["METHODS", "CASES", "SamplingRequirements", "ControllerModel", "DiscreteController",
            "RateAssessment", "DiscretisationResult", "controller_model", "discretise",
            "assess_rate", "continuous_assessment", "lowest_rate", "discretisation_study",
            "closed_loop_for_case",
@@ -98,7 +98,7 @@ def _check_method(owner: str, method: Any) -> str:
 
 
 @dataclass(frozen=True)
-class Requirements:
+class SamplingRequirements:
     """What a sample rate must keep.
 
     Parameters
@@ -121,8 +121,8 @@ class Requirements:
             v = getattr(self, name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
                     or not (math.isfinite(float(v)) and lo <= float(v) <= hi):
-                raise ValueError(f"Requirements: parameter {name!r} = {v!r} is outside the "
-                                 f"accepted range [{lo:g}, {hi:g}]")
+                raise ValueError(f"SamplingRequirements: parameter {name!r} = {v!r} is "
+                                 f"outside the accepted range [{lo:g}, {hi:g}]")
 
     def to_dict(self) -> dict[str, float]:
         return {"zeta_min": float(self.zeta_min),
@@ -156,9 +156,6 @@ class ControllerModel:
         Label of the plant.
     params : dict
         The block parameters the closed loop was built with (``"<block>.<param>"``).
-    closed_loop_eigenvalues : ndarray
-        Eigenvalues of the exact linearisation of the whole closed loop (the oracle of
-        :meth:`continuous_loop`).
     """
 
     pre: ct.StateSpace
@@ -173,7 +170,6 @@ class ControllerModel:
     outputs: tuple[str, ...]
     case: str = ""
     params: Mapping[str, float] = field(default_factory=dict)
-    closed_loop_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_meas(self) -> int:
@@ -182,18 +178,15 @@ class ControllerModel:
     def limiter_jacobian(self) -> np.ndarray:
         """d(i_lim, i_wu)/d(i_ref, i_eta) of the limiter at the operating point (4 x 4).
 
-        Central differences of the block's output (it is piecewise smooth; at an operating
-        point inside the circle the identity on ``i_lim`` and zero on ``i_wu``, exact to
-        rounding since the branch is linear there).
+        Differentiated on the limiter block's trace (sympy; the branch of the piecewise
+        sigma that holds at the point), so exact: inside the circle the identity on
+        ``i_lim`` and zero on ``i_wu``.
         """
-        J = np.zeros((4, 4))
-        for j in range(4):
-            h = 1e-6 * max(1.0, abs(self.z0[j]))
-            e = np.zeros(4)
-            e[j] = h
-            J[:, j] = (_limiter_eval(self.limiter, self.z0 + e)[:4]
-                       - _limiter_eval(self.limiter, self.z0 - e)[:4]) / (2 * h)
-        return J
+        import sympy as sp
+
+        tr = self.limiter.trace
+        at = dict(zip(tr.u, (sp.Float(float(v), 17) for v in self.z0), strict=True))
+        return np.array([[float(sp.diff(g, u).subs(at)) for u in tr.u] for g in tr.g[:4]])
 
     def linear_controller(self) -> ct.StateSpace:
         """K(s): measurements -> plant current input, limiter linearised (continuous)."""
@@ -353,10 +346,6 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
     G = ct.ss(plant_lin.A, plant_lin.B[:, i_u], plant_lin.C[i_y], plant_lin.D[np.ix_(i_y, i_u)],
               inputs=[p.split(".", 1)[1] for p in plant_in],
               outputs=[m.split(".", 1)[1] for m in meas], name="plant")
-    full = linearise(cl)
-    # the closed loop without its observers: the meters' states are the last ones
-    keep = [i for i, lab in enumerate(cl.state_labels) if not lab.startswith("meters_")]
-    eig_cl = np.linalg.eigvals(np.asarray(full.A)[np.ix_(keep, keep)])
     params = {p.name: p.value for p in cl.parameters()
               if p.name.split(".")[0] in ctrl and p.kind == "real"}
     return ControllerModel(
@@ -365,8 +354,7 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
         l0=np.array([sig[p] for p in post_in + wu]), u0=np.array([sig[src_of[d]] for d in
                                                                    plant_in]),
         measurements=tuple(m.split(".", 1)[1] for m in meas),
-        outputs=tuple(p.split(".", 1)[1] for p in plant_in), case=case, params=params,
-        closed_loop_eigenvalues=eig_cl)
+        outputs=tuple(p.split(".", 1)[1] for p in plant_in), case=case, params=params)
 
 
 def _state_slice(cl: Any, block: str) -> slice:
@@ -587,7 +575,7 @@ class RateAssessment:
 
 
 def _assess(L: ct.StateSpace, CL: ct.StateSpace, dt: float | None, method: str,
-            rate: float | None, req: Requirements | None) -> RateAssessment:
+            rate: float | None, req: SamplingRequirements | None) -> RateAssessment:
     from etadesign.analysis.margins import mimo_margins
 
     eigs = np.linalg.eigvals(np.asarray(CL.A, dtype=float))
@@ -608,7 +596,10 @@ def _assess(L: ct.StateSpace, CL: ct.StateSpace, dt: float | None, method: str,
     right = complex(s[np.argmax(s.real)])
     gm = pm = wc = dm = math.nan
     if stable:
-        mg = mimo_margins(L, rightmost_root=root, zero_tol=0.0)
+        # the controller's integrators put poles of L at s = 0 (z = 1): keep the grid off them
+        w_hi = 0.999 * math.pi / dt if dt else 1e5
+        mg = mimo_margins(L, rightmost_root=root, zero_tol=0.0,
+                          omega=np.logspace(-2, math.log10(w_hi), 1500))
         gm, pm = mg.gain_margin_db, mg.phase_margin_deg
         wc, dm = mg.gain_crossover_frequency, mg.delay_margin
     meets = None
@@ -619,7 +610,7 @@ def _assess(L: ct.StateSpace, CL: ct.StateSpace, dt: float | None, method: str,
                           float(gm), float(pm), float(wc), float(dm), meets)
 
 
-def continuous_assessment(model: ControllerModel, requirements: Requirements | None = None
+def continuous_assessment(model: ControllerModel, requirements: SamplingRequirements | None = None
                           ) -> RateAssessment:
     """Stability, damping and margins of the continuous loop (no delay)."""
     K = model.linear_controller()
@@ -628,7 +619,7 @@ def continuous_assessment(model: ControllerModel, requirements: Requirements | N
 
 
 def assess_rate(model: ControllerModel, rate_hz: float, method: str = "tustin",
-                requirements: Requirements | None = None) -> RateAssessment:
+                requirements: SamplingRequirements | None = None) -> RateAssessment:
     """Stability, damping and margins of the sampled-data loop at ``rate_hz``.
 
     The plant discretised by ZOH at T = 1/rate_hz, the controller by ``method`` with one
@@ -643,7 +634,7 @@ def assess_rate(model: ControllerModel, rate_hz: float, method: str = "tustin",
 
 
 def lowest_rate(model: ControllerModel, method: str = "tustin",
-                requirements: Requirements | None = None, *, low_hz: float = 100.0,
+                requirements: SamplingRequirements | None = None, *, low_hz: float = 100.0,
                 high_hz: float = 100e3, rtol: float = 0.01
                 ) -> tuple[float | None, list[RateAssessment]]:
     """Lowest sample rate that meets ``requirements``, by bisection on log(rate).
@@ -659,7 +650,7 @@ def lowest_rate(model: ControllerModel, method: str = "tustin",
     trail : list of RateAssessment
         Every rate evaluated, in order.
     """
-    req = requirements or Requirements()
+    req = requirements or SamplingRequirements()
     lo = _check_rate("lowest_rate", low_hz, "low_hz")
     hi = _check_rate("lowest_rate", high_hz, "high_hz")
     if not lo < hi:
@@ -689,7 +680,7 @@ class DiscretisationResult:
 
     case: str
     method: str
-    requirements: Requirements
+    requirements: SamplingRequirements
     continuous: RateAssessment
     rates: tuple[RateAssessment, ...]
     lowest_rate_hz: float | None
@@ -706,11 +697,12 @@ class DiscretisationResult:
 
 
 def discretisation_study(model: ControllerModel, rates: Sequence[float],
-                         method: str = "tustin", requirements: Requirements | None = None, *,
+                         method: str = "tustin",
+                         requirements: SamplingRequirements | None = None, *,
                          low_hz: float = 100.0, high_hz: float = 100e3, rtol: float = 0.01
                          ) -> DiscretisationResult:
     """Assess each rate and find the lowest one meeting ``requirements``."""
-    req = requirements or Requirements()
+    req = requirements or SamplingRequirements()
     method = _check_method("discretisation_study", method)
     rs = [_check_rate("discretisation_study", r) for r in rates]
     if not rs:
@@ -813,9 +805,9 @@ def discretise_command(args: argparse.Namespace, parser: argparse.ArgumentParser
     from etadesign.design.codegen import write_outputs
 
     try:
-        req = Requirements(args.zeta_min, args.gm_min, args.pm_min)
+        req = SamplingRequirements(args.zeta_min, args.gm_min, args.pm_min)
     except ValueError as e:
-        parser.error(str(e).replace("Requirements: parameter ", "argument --").replace(
+        parser.error(str(e).replace("SamplingRequirements: parameter ", "argument --").replace(
             "'zeta_min'", "zeta-min").replace("'gain_margin_db_min'", "gm-min").replace(
             "'phase_margin_deg_min'", "pm-min"))
     out = Path(args.out)
