@@ -1,0 +1,120 @@
+"""Rendering of the CF-estimator comparison: Markdown tables and a figure (no computing)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from etadesign.estimator_study import EstimatorComparison, EtaLoopFigures
+
+__all__ = ["estimator_table_markdown", "loop_table_markdown", "estimator_figure",
+           "estimator_markdown"]
+
+
+def _cell(v: Any, spec: str) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return format(v, spec)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    def esc(c: Any) -> str:
+        return str(c).replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(esc(h) for h in header) + " |", "|" + "---|" * len(header)]
+    return lines + ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+
+
+def estimator_table_markdown(res: EstimatorComparison) -> str:
+    """One row per estimator: bandwidth, bias, lag (measured / analytic), noise std."""
+    head = ["estimator", "bandwidth ρ / ω (rad/s)", "bias ρ (1/s)", "bias ω (rad/s)",
+            "lag ρ (ms)", "lag ω (ms)", "lag analytic ρ / ω (ms)",
+            "noise std ρ (1/s)", "noise std ω (rad/s)", "noise std exact (linear) ρ / ω"]
+    rows = []
+    for r in res.rows:
+        ana = ("–" if r.lag_rho_analytic_s is None else
+               f"{1e3 * r.lag_rho_analytic_s:.4g} / {1e3 * r.lag_omega_analytic_s:.4g}")
+        rows.append([r.label,
+                     f"{_cell(r.bandwidth_rho_rad_s, '.4g')} / "
+                     f"{_cell(r.bandwidth_omega_rad_s, '.4g')}",
+                     _cell(r.bias_rho, '.2e'), _cell(r.bias_omega, '.2e'),
+                     _cell(1e3 * r.lag_rho_s, '.4g'), _cell(1e3 * r.lag_omega_s, '.4g'), ana,
+                     _cell(r.noise_std_rho, '.4g'), _cell(r.noise_std_omega, '.4g'),
+                     f"{_cell(r.noise_std_rho_linear, '.4g')} / "
+                     f"{_cell(r.noise_std_omega_linear, '.4g')}"])
+    return "\n".join(_table(head, rows))
+
+
+def loop_table_markdown(res: EtaLoopFigures) -> str:
+    """One row per (plant, estimator): states, rightmost mode, margins (stable loops only)."""
+    head = ["plant", "estimator", "states", "equilibrium max|dx/dt|", "rightmost root (1/s)",
+            "damping", "dominant states", "GM", "PM (deg) @ ω_c (rad/s)", "delay margin (ms)",
+            "stability margin"]
+    rows = []
+    for r in res.rows:
+        z = r.rightmost_root
+        m = r.margins
+        stable = bool(m.get("closed_loop_stable"))
+        dom = ", ".join(f"{n} {p:.2f}" for n, p in r.rightmost_dominant[:3]) or "–"
+        if stable:
+            pm = (f"{_cell(m.get('phase_margin_deg'), '.3g')} @ "
+                  f"{_cell(m.get('gain_crossover_frequency'), '.4g')}")
+            dm = m.get("delay_margin")
+            margins = [_cell(m.get("gain_margin"), ".3g"), pm,
+                       "–" if dm is None else _cell(1e3 * dm, ".3g"),
+                       _cell(m.get("stability_margin"), ".3g")]
+        else:
+            margins = ["unstable"] * 4
+        rows.append([r.plant, r.label or r.estimator, str(r.nstates), f"{r.residual:.1e}",
+                     f"{z.real:+.4g} {z.imag:+.4g}j", f"{r.rightmost_damping:+.4f}", dom,
+                     *margins])
+    return "\n".join(_table(head, rows))
+
+
+def estimator_figure(res: EstimatorComparison) -> Figure:
+    """Left: omega estimate on a frequency ramp (and the truth); right: a noise window.
+
+    A ``matplotlib.figure.Figure`` (no pyplot: the backend is left alone).
+    """
+    fig = Figure(figsize=(11, 4), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    tr = res.traces
+    t = np.asarray(tr["t_ramp"])
+    ax1.plot(t, tr["omega_ramp_true"], "k--", lw=1, label="true")
+    for r in res.rows:
+        ax1.plot(t, tr[f"omega_ramp_{r.kind}"], lw=1, label=r.label)
+    ax1.set_xlabel("t (s)")
+    ax1.set_ylabel("ω − ω_o (rad/s)")
+    ax1.set_title(f"Frequency ramp {res.a_omega / (2 * math.pi):g} Hz/s")
+    ax1.legend(fontsize=7)
+    tn = np.asarray(tr["t_noise"])
+    for r in res.rows:
+        ax2.plot(1e3 * tn, tr[f"omega_noise_{r.kind}"], lw=0.7, label=r.label)
+    ax2.set_yscale("symlog", linthresh=1e-3)
+    ax2.set_xlabel("t (ms)")
+    ax2.set_ylabel("ω̂ − ω (rad/s)")
+    ax2.set_title(f"White (d, q) noise σ = {res.sigma:g} pu, T_s = {1e3 * res.T_s:g} ms")
+    return fig
+
+
+def estimator_markdown(res: EstimatorComparison, loops: EtaLoopFigures | None = None, *,
+                       figure: str | None = None) -> str:
+    """The section: settings, the estimator table, the loops' table, the figure's link."""
+    lines = ["## CF estimators: bias, lag and noise", "",
+             f"Bias: constant CF offset ρ₀ = {res.rho0:g} 1/s, Δω₀ = {res.domega0:g} rad/s, "
+             f"error read at {res.t_settle:g} s. Lag: steady error over the ramp rate "
+             f"(ρ ramp {res.a_rho:g} 1/s², ω ramp {res.a_omega:.4g} rad/s², run apart). "
+             f"Noise: white noise σ = {res.sigma:g} pu on each of v_d, v_q, held over "
+             f"T_s = {1e3 * res.T_s:g} ms, on v = 1; std over {res.t_noise:g} s of the "
+             f"nonlinear block (RK4, {res.substeps} steps per sample, seed {res.seed}) and "
+             "exact for its linearisation.", "", estimator_table_markdown(res)]
+    if loops is not None:
+        lines += ["", "### The eta loops with each estimator", "",
+                  "Loop opened at the eta current; margins only for a stable closed loop.",
+                  "", loop_table_markdown(loops)]
+    if figure:
+        lines += ["", f"![CF estimators on a frequency ramp and under noise]({figure})"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,63 @@
+"""The estimator comparison's Markdown tables parse with the right cells; the figure draws."""
+
+import matplotlib
+import pytest
+from markdown_it import MarkdownIt
+
+from etadesign.estimator_report import estimator_figure, estimator_markdown
+from etadesign.estimator_study import EtaLoopFigures, LoopRow, compare_estimators
+
+
+def _cells(text):
+    """(header cells, data cells per row) of every GFM table."""
+    out, cur, head = [], None, False
+    for tok in MarkdownIt("commonmark").enable("table").parse(text):
+        if tok.type == "table_open":
+            cur = [0, []]
+        elif tok.type in ("thead_open", "thead_close"):
+            head = tok.type == "thead_open"
+        elif tok.type == "tr_open" and not head:
+            cur[1].append(0)
+        elif tok.type == "th_open":
+            cur[0] += 1
+        elif tok.type == "td_open":
+            cur[1][-1] += 1
+        elif tok.type == "table_close":
+            out.append((cur[0], cur[1]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def small():
+    return compare_estimators(("kalman",), t_noise=0.2, t_noise_skip=0.01,
+                              t_settle=0.5, substeps=1)
+
+
+def _loop_row(stable):
+    m = {"closed_loop_stable": stable, "gain_margin": 1.8 if stable else None,
+         "phase_margin_deg": 0.7 if stable else None, "gain_crossover_frequency": 5.87,
+         "delay_margin": 4.8e-4 if stable else None, "stability_margin": 0.012}
+    return LoopRow(plant="thevenin", estimator="kalman", estimator_params={}, nstates=23,
+                   residual=3e-11, rightmost_root=complex(-0.01 if stable else 0.2, 5.87),
+                   rightmost_damping=0.0018, rightmost_frequency_hz=0.93,
+                   rightmost_dominant=(("plant_omega", 0.39), ("a|b", 0.1)),
+                   estimator_poles=(), closed_loop_stable=stable, margins=m,
+                   label="kalman | defaults")
+
+
+def test_tables_parse_with_every_cell(small):
+    loops = EtaLoopFigures((_loop_row(True), _loop_row(False)))
+    text = estimator_markdown(small, loops, figure="estimators.png")
+    tabs = _cells(text)
+    assert tabs == [(10, [10]), (11, [11, 11])]
+    assert "unstable" in text and "a\\|b" in text and "![" in text
+    assert small.to_dict()["rows"][0]["kind"] == "kalman"
+    assert "traces" in small.to_dict(traces=True)
+
+
+def test_figure_keeps_the_backend_and_draws_each_estimator(small):
+    backend = matplotlib.get_backend()
+    fig = estimator_figure(small)
+    ax1, ax2 = fig.axes
+    assert len(ax1.lines) == 1 + len(small.rows) and len(ax2.lines) == len(small.rows)
+    assert matplotlib.get_backend() == backend
