@@ -50,6 +50,7 @@ characteristic loci (:func:`etadesign.analysis.margins.mimo_margins`).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import numbers
@@ -175,6 +176,11 @@ class ControllerModel:
     def n_meas(self) -> int:
         return len(self.measurements)
 
+    @functools.cached_property
+    def limiter_jacobian_matrix(self) -> np.ndarray:
+        """:meth:`limiter_jacobian`, computed once."""
+        return self.limiter_jacobian()
+
     def limiter_jacobian(self) -> np.ndarray:
         """d(i_lim, i_wu)/d(i_ref, i_eta) of the limiter at the operating point (4 x 4).
 
@@ -190,7 +196,7 @@ class ControllerModel:
 
     def linear_controller(self) -> ct.StateSpace:
         """K(s): measurements -> plant current input, limiter linearised (continuous)."""
-        return _close_limiter(self.pre, self.post, self.limiter_jacobian(), self.n_meas,
+        return _close_limiter(self.pre, self.post, self.limiter_jacobian_matrix, self.n_meas,
                               self.measurements, self.outputs, dt=0)
 
     def continuous_loop(self) -> ct.StateSpace:
@@ -392,7 +398,7 @@ class DiscreteController:
     def linear(self, *, delay: bool = True) -> ct.StateSpace:
         """K_d(z): measurements -> current input, limiter linearised, z^-1 if ``delay``."""
         m = self.model
-        K = _close_limiter(self.pre, self.post, m.limiter_jacobian(), m.n_meas,
+        K = _close_limiter(self.pre, self.post, m.limiter_jacobian_matrix, m.n_meas,
                            m.measurements, m.outputs, dt=self.dt)
         if not delay:
             return K
@@ -599,7 +605,7 @@ def _assess(L: ct.StateSpace, CL: ct.StateSpace, dt: float | None, method: str,
         # the controller's integrators put poles of L at s = 0 (z = 1): keep the grid off them
         w_hi = 0.999 * math.pi / dt if dt else 1e5
         mg = mimo_margins(L, rightmost_root=root, zero_tol=0.0,
-                          omega=np.logspace(-2, math.log10(w_hi), 1500))
+                          omega=np.logspace(-2, math.log10(w_hi), 600))
         gm, pm = mg.gain_margin_db, mg.phase_margin_deg
         wc, dm = mg.gain_crossover_frequency, mg.delay_margin
     meets = None

@@ -150,12 +150,12 @@ def test_sampled_loop_against_the_continuous_margins(model):
 
 def test_lowest_rate_is_the_edge_of_the_requirements(model):
     req = SamplingRequirements(zeta_min=0.0, gain_margin_db_min=6.0, phase_margin_deg_min=0.0)
-    rate, trail = lowest_rate(model, "tustin", req, low_hz=1000.0, high_hz=20000.0, rtol=0.05)
-    assert rate is not None and 1000.0 < rate < 20000.0
+    rate, trail = lowest_rate(model, "tustin", req, low_hz=1500.0, high_hz=4000.0, rtol=0.05)
+    assert rate is not None and 1500.0 < rate < 4000.0
     assert assess_rate(model, rate, "tustin", req).meets
     below = assess_rate(model, rate / 1.05, "tustin", req)
     assert not below.meets
-    assert trail[0].rate_hz == 20000.0 and trail[0].meets
+    assert trail[0].rate_hz == 4000.0 and trail[0].meets and not trail[1].meets
     none, _ = lowest_rate(model, "tustin", SamplingRequirements(phase_margin_deg_min=30.0),
                           low_hz=1000.0, high_hz=20000.0)
     assert none is None     # the continuous loop's PM is 0.85 deg: no rate reaches 30
