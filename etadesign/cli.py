@@ -497,6 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "(etadesign verify [--json FILE])", **fmt)
     ver.add_argument("--json", metavar="FILE", help="write the checks as JSON to FILE")
     ver.set_defaults(command_parser=ver)
+
+    from etadesign.design.discrete import add_cli_parser as add_discretise_parser
+
+    add_discretise_parser(sub, _Formatter)
     return parser
 
 
