@@ -27,12 +27,16 @@ __all__ = ["MODEL_CACHE_SIZE", "worker_model", "clear_worker_models", "execute_p
 #: How many models one process keeps (least recently used dropped first).
 MODEL_CACHE_SIZE = 8
 
-_MODELS: OrderedDict[str, Any] = OrderedDict()
+_MODELS: OrderedDict[tuple[str, int], Any] = OrderedDict()
 _LOCK = threading.RLock()
 
 
 def worker_model(key: str, build: Callable[[], Any]) -> Any:
     """The model of ``key`` in this process, built by ``build()`` on first use.
+
+    One model per key and thread: a run changes its model's parameters for its duration,
+    so two threads of one worker (an existing cluster started with several threads per
+    worker) never share one.  The runner's own clusters have one thread per process.
 
     Parameters
     ----------
@@ -45,12 +49,13 @@ def worker_model(key: str, build: Callable[[], Any]) -> Any:
     """
     if not isinstance(key, str) or not key:
         raise TypeError(f"worker_model: parameter 'key' = {key!r} is not a non-empty str")
+    slot = (key, threading.get_ident())      # a model is not shared between threads
     with _LOCK:
-        if key in _MODELS:
-            _MODELS.move_to_end(key)
-            return _MODELS[key]
+        if slot in _MODELS:
+            _MODELS.move_to_end(slot)
+            return _MODELS[slot]
         model = build()
-        _MODELS[key] = model
+        _MODELS[slot] = model
         while len(_MODELS) > MODEL_CACHE_SIZE:
             _MODELS.popitem(last=False)
         return model

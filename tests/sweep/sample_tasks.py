@@ -66,3 +66,25 @@ def draw_factory(spec) -> DrawTask:
     reject_unknown_options(spec, ("fail_at",))
     fail = option_number(spec, "fail_at", 0.0) if "fail_at" in spec.options else None
     return DrawTask(fail_at=fail)
+
+
+_BUILDS = []
+
+
+@dataclass(frozen=True)
+class ModelTask:
+    """Returns the token of the model :func:`~etadesign.sweep.worker_model` gave it: a
+    token is ``<pid>:<builds so far in this process>``."""
+
+    name: str = "model"
+    cache_key: str = "model-task"
+
+    def build(self) -> str:
+        _BUILDS.append(1)
+        return f"{os.getpid()}:{len(_BUILDS)}"
+
+    def __call__(self, point: dict) -> dict:
+        from etadesign.sweep import worker_model
+
+        time.sleep(0.05)
+        return {"token": worker_model(self.cache_key, self.build)}

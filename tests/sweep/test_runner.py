@@ -17,7 +17,7 @@ from etadesign.sweep import (
     point_id,
     run_sweep,
 )
-from tests.sweep.sample_tasks import DieOnceTask, DrawTask
+from tests.sweep.sample_tasks import DieOnceTask, DrawTask, ModelTask
 
 
 def _calls(log_dir: Path) -> list[str]:
@@ -122,6 +122,19 @@ def test_serial_and_distributed_give_identical_records(tmp_path, cluster):
     assert _without_run(ser.records) == _without_run(dist.records)
     assert len({r["run"]["worker"] for r in dist}) >= 1
     assert ser.rows()[0]["a"] == 0.5 and ser.rows()[0]["draw"] == ser[0]["results"]["draw"]
+
+
+def test_each_worker_builds_its_model_once(tmp_path, cluster):
+    res = run_sweep(ModelTask(), grid_points({"a": [float(a) for a in range(12)]}),
+                    store=tmp_path / "m", scheduler=cluster, progress=False)
+    by_worker: dict[str, set] = {}
+    for r in res:
+        by_worker.setdefault(r["run"]["worker"], set()).add(r["results"]["token"])
+    assert all(len(tokens) == 1 for tokens in by_worker.values()), by_worker
+    # in this process too (serial): one build for every point
+    ser = run_sweep(ModelTask(), grid_points({"a": [1.0, 2.0, 3.0]}), store=tmp_path / "s",
+                    scheduler="serial", progress=False)
+    assert len({r["results"]["token"] for r in ser}) == 1
 
 
 def test_a_killed_worker_loses_no_finished_point_and_its_point_is_retried(tmp_path):

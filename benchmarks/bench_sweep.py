@@ -1,0 +1,116 @@
+"""Benchmark: one sweep serial and on a two-process local dask cluster, in one run.
+
+The sweep: the 9-bus eta-control load step (+16 % of the total load at 1 s) over a K_eta
+grid, ``T_FINAL`` = 100 s per point (the horizon of the stochastic runs; a deterministic run
+of the same model and length stands in for them), through
+:func:`etadesign.sweep.run_sweep`.  The model is compiled (or loaded) once before timing.
+
+Rows (printed as JSON, one per line, and written with ``--json OUT.json``):
+
+* ``serial``: every point in this process (the model already built here);
+* ``distributed_steady``: the same points on a LocalCluster of ``--workers`` processes
+  (one thread each) already started, each worker's model built beforehand
+  (``client.run``): the sweep's own cost;
+* ``distributed_cold``: the same points with ``workers=N`` (the runner starts and closes its
+  own cluster; the workers import the package, build the loop and load it from the disk
+  cache): the cost a user sees end to end;
+* ``startup``: the cluster start and the workers' model build of the steady row.
+
+``ratio`` is serial wall time over the row's (target >= 1.8 on 2 free cores for the steady
+row).  The records of the serial and distributed runs are compared (``identical``: the
+results of every point equal).  The model cache goes to a fresh temporary directory unless
+``--warm``.
+
+Usage::
+
+    python benchmarks/bench_sweep.py [--points 16] [--workers 2] [--tf 100] [--warm]
+                                     [--json OUT.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import tempfile
+import time
+from pathlib import Path
+
+T_FINAL = 100.0
+
+
+def _warm(task) -> int:
+    """Build this worker's model and run it once (kernels loaded)."""
+    task.prepare()
+    task({"params": {}, "seed": None})
+    return os.getpid()
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=16)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--tf", type=float, default=T_FINAL)
+    ap.add_argument("--warm", action="store_true", help="use the existing model cache")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    if not args.warm:
+        os.environ["ETADESIGN_CACHE_DIR"] = tempfile.mkdtemp(prefix="etadesign-bench-")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+    import numpy as np
+    from distributed import Client, LocalCluster
+
+    from etadesign.sweep import LoadStepMuTask, grid_points, run_sweep
+
+    task = LoadStepMuTask(case="wscc9", control="eta", t_final=args.tf)
+    pts = grid_points({"eta.K_eta": [float(k) for k in np.linspace(0.3, 1.0, args.points)]})
+    base = Path(tempfile.mkdtemp(prefix="etadesign-bench-sweep-"))
+    t = time.perf_counter()
+    _warm(task)                                   # compile (or load) once, here
+    t_prepare = time.perf_counter() - t
+    rows = []
+
+    t = time.perf_counter()
+    ser = run_sweep(task, pts, store=base / "serial", scheduler="serial", progress=False)
+    t_ser = time.perf_counter() - t
+    rows.append({"mode": "serial", "points": len(pts), "workers": 1, "wall_s": t_ser,
+                 "per_point_s": t_ser / len(pts), "ratio": 1.0, "ok": ser.n_ok,
+                 "prepare_s": t_prepare})
+
+    t = time.perf_counter()
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
+            Client(cluster) as client:
+        client.run(_warm, task)
+        t_start = time.perf_counter() - t
+        t = time.perf_counter()
+        dist = run_sweep(task, pts, store=base / "steady", scheduler=cluster.scheduler_address,
+                         progress=False)
+        t_dist = time.perf_counter() - t
+    rows.append({"mode": "startup", "workers": args.workers, "wall_s": t_start})
+    strip = [{k: v for k, v in r.items() if k != "run"} for r in ser]
+    rows.append({"mode": "distributed_steady", "points": len(pts), "workers": args.workers,
+                 "wall_s": t_dist, "per_point_s": t_dist / len(pts), "ratio": t_ser / t_dist,
+                 "ok": dist.n_ok, "identical": strip == [{k: v for k, v in r.items()
+                                                           if k != "run"} for r in dist],
+                 "workers_used": len({r["run"]["worker"] for r in dist})})
+
+    t = time.perf_counter()
+    cold = run_sweep(task, pts, store=base / "cold", workers=args.workers, progress=False)
+    t_cold = time.perf_counter() - t
+    rows.append({"mode": "distributed_cold", "points": len(pts), "workers": args.workers,
+                 "wall_s": t_cold, "per_point_s": t_cold / len(pts), "ratio": t_ser / t_cold,
+                 "ok": cold.n_ok, "identical": strip == [{k: v for k, v in r.items()
+                                                           if k != "run"} for r in cold]})
+    for r in rows:
+        print(json.dumps({"case": "wscc9_eta_load_step", "t_final_s": args.tf, **r}))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=2)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
