@@ -65,6 +65,7 @@ from etadesign.fast.integrate import (
     BudgetExceeded,
     check_tolerances,
 )
+from etadesign.fast.differences import central_jacobians
 from etadesign.ibr import ClosedLoop
 from etadesign.metrics import complex_frequency, cumulative_mu, log_voltage
 from etadesign.scenario import Scenario
@@ -74,6 +75,7 @@ __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning
            "output_grid", "output_rate", "derived_outputs", "restore", "ENGINES",
            "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
            "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode",
+           "rightmost_of",
            "no_solution_error", "warn_flagged", "FAST_METHODS"]
 
 ENGINES = ("python-control", "fast")
@@ -366,20 +368,26 @@ def angle_states(rhs: Callable[[np.ndarray, np.ndarray], np.ndarray], x0: np.nda
     return np.asarray(out, dtype=int)
 
 
-def rightmost_mode(A: np.ndarray, zero_tol: float = ZERO_MODE_TOL) -> complex:
-    """Rightmost eigenvalue of ``A``, the structural zero modes (``|s| < zero_tol``) excluded.
+def rightmost_of(roots: np.ndarray, zero_tol: float = ZERO_MODE_TOL) -> complex:
+    """The root of largest real part, the structural zero modes (``|s| < zero_tol``) left out.
 
-    See :func:`etadesign.analysis.delay_gain.rightmost_root` (the same rule,
-    no delay); NaN when only zero modes are left.
+    NaN when only zero modes (or none) are left.  The one rule of the stability verdicts:
+    of a run's start (:func:`rightmost_mode`) and of the delayed loops
+    (:func:`etadesign.analysis.delay_gain.rightmost_root`).
     """
-    from etadesign.analysis.delay_gain import rightmost_root
+    roots = np.asarray(roots)
+    roots = roots[np.abs(roots) >= zero_tol]
+    if not roots.size:
+        return complex(math.nan, math.nan)
+    return complex(roots[np.argmax(roots.real)])
 
+
+def rightmost_mode(A: np.ndarray, zero_tol: float = ZERO_MODE_TOL) -> complex:
+    """Rightmost eigenvalue of ``A``, the structural zero modes (``|s| < zero_tol``) excluded
+    (:func:`rightmost_of`); NaN when only zero modes are left."""
     if A.size == 0:
         return complex(math.nan, math.nan)
-    try:
-        return rightmost_root(A, np.zeros_like(A), 0.0, zero_tol=zero_tol)
-    except RuntimeError:
-        return complex(math.nan, math.nan)
+    return rightmost_of(np.linalg.eigvals(A), zero_tol)
 
 
 def _divergence(xs: np.ndarray, x0: np.ndarray, movable: np.ndarray, b: float) -> int:
@@ -590,9 +598,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         if fused is not None:
             A = fused.jac_x(x, u)
         else:
-            from etadesign.analysis.linear import jacobians
-
-            A = jacobians(sys, x, u, method="central-difference")[0]   # no compiler here
+            A = central_jacobians(sys, x, u)[0]        # no compiler here
         lam = rightmost_mode(A)
     unstable = bool(lam.real > UNSTABLE_REAL_PART)
     if fused is not None:       # the checks moved the algebraic solve's warm start
