@@ -58,6 +58,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from etadesign.fast.differences import central_jacobians
 from etadesign.fast.integrate import (
     IVP_METHODS,
     Budget,
@@ -65,7 +66,6 @@ from etadesign.fast.integrate import (
     BudgetExceeded,
     check_tolerances,
 )
-from etadesign.fast.differences import central_jacobians
 from etadesign.ibr import ClosedLoop
 from etadesign.metrics import complex_frequency, cumulative_mu, log_voltage
 from etadesign.scenario import Scenario
