@@ -390,7 +390,7 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
             if remote:  # i_eta = +K_eta Y dv_h: positive feedback through the network
                 import warnings
 
-                from etadesign.analysis.remote_eta import (
+                from etadesign.plants.remote_eta import (
                     RemoteEtaGainWarning,
                     remote_eta_gain_bound,
                 )
