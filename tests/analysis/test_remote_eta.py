@@ -22,13 +22,13 @@ import sympy as sp
 
 from blocks.outer import OMEGA_O
 from etadesign.analysis.linear import jacobians
-from etadesign.analysis.remote_eta import (
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import thevenin_plant
+from etadesign.plants.remote_eta import (
     RemoteEtaGainWarning,
     driving_point_impedance,
     remote_eta_gain_bound,
 )
-from etadesign.ibr import IBRConfig, build_closed_loop
-from etadesign.plants import thevenin_plant
 
 
 def _remote(K, plant, **cfg):

@@ -38,6 +38,9 @@ voltage PI off, a fixed frame, a stiff and purely reactive Thevenin grid the eig
 change sign at 0.275795 against the bound 0.275789; with the default Thevenin data and a
 stiff grid the full closed loop (voltage PI, aligned frame) loses stability at K_eta = 0.292
 (bound 0.335; the lag-pair formula 0.323).  On the 9-bus network the bound is 0.2545.
+
+A property of the plant (its driving-point impedance), so it lives with the plants: the
+closed-loop assembly (:mod:`etadesign.ibr`) warns with it.
 """
 
 from __future__ import annotations
