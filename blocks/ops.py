@@ -14,7 +14,7 @@ from typing import Any
 
 import sympy as sp
 
-from blocks.core import Cx, J
+from blocks.cx import Cx, J
 
 __all__ = ["EPS2", "Cx", "J", "sqrt", "exp", "log", "sin", "cos", "atan2",
            "minimum", "maximum", "where", "abs2", "mag", "safe_div", "pi"]
