@@ -181,8 +181,9 @@ def cf_kalman():
     i.e. 1 % noise per component sampled at 1 ms; q_rho = q_omega = 1e5,
     q_ell = q_theta = 0): :math:`\omega_n = 1000` rad/s, the bandwidth of
     :func:`blocks.estimators.cf_filter`'s default (the eta loops need it:
-    their lightly damped electromechanical mode goes unstable below about
-    450 rad/s on the Thevenin plant), damping 0.707, ramp lag
+    their lightly damped electromechanical mode goes unstable below
+    omega_n = 400 rad/s on the Thevenin plant, 128 rad/s on the 9-bus
+    system), damping 0.707, ramp lag
     :math:`k_1/k_2 = 1.41` ms, zero steady error to
     a constant CF.  Same ports as :func:`blocks.estimators.cf_filter`.
 

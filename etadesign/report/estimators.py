@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from etadesign.estimator_study import EstimatorComparison, EtaLoopFigures
+from etadesign.report.tables import markdown_table
+from etadesign.studies.estimators import EstimatorComparison, EtaLoopFigures
 
 __all__ = ["estimator_table_markdown", "loop_table_markdown", "estimator_figure",
            "estimator_markdown"]
@@ -18,14 +19,6 @@ def _cell(v: Any, spec: str) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
     return format(v, spec)
-
-
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    def esc(c: Any) -> str:
-        return str(c).replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(esc(h) for h in header) + " |", "|" + "---|" * len(header)]
-    return lines + ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
 
 
 def estimator_table_markdown(res: EstimatorComparison) -> str:
@@ -45,14 +38,14 @@ def estimator_table_markdown(res: EstimatorComparison) -> str:
                      _cell(r.noise_std_rho, '.4g'), _cell(r.noise_std_omega, '.4g'),
                      f"{_cell(r.noise_std_rho_linear, '.4g')} / "
                      f"{_cell(r.noise_std_omega_linear, '.4g')}"])
-    return "\n".join(_table(head, rows))
+    return "\n".join(markdown_table(head, rows))
 
 
 def loop_table_markdown(res: EtaLoopFigures) -> str:
     """One row per (plant, estimator): states, rightmost mode, margins (stable loops only)."""
     head = ["plant", "estimator", "states", "equilibrium max|dx/dt|", "rightmost root (1/s)",
-            "damping", "dominant states", "GM", "PM (deg) @ ω_c (rad/s)", "delay margin (ms)",
-            "stability margin"]
+            "damping", "dominant states", "GM @ ω_pc (rad/s)", "PM (deg) @ ω_c (rad/s)",
+            "delay margin (ms)", "stability margin"]
     rows = []
     for r in res.rows:
         z = r.rightmost_root
@@ -63,7 +56,9 @@ def loop_table_markdown(res: EtaLoopFigures) -> str:
             pm = (f"{_cell(m.get('phase_margin_deg'), '.3g')} @ "
                   f"{_cell(m.get('gain_crossover_frequency'), '.4g')}")
             dm = m.get("delay_margin")
-            margins = [_cell(m.get("gain_margin"), ".3g"), pm,
+            gm = (f"{_cell(m.get('gain_margin'), '.3g')} @ "
+                  f"{_cell(m.get('phase_crossover_frequency'), '.4g')}")
+            margins = [gm, pm,
                        "–" if dm is None else _cell(1e3 * dm, ".3g"),
                        _cell(m.get("stability_margin"), ".3g")]
         else:
@@ -71,11 +66,11 @@ def loop_table_markdown(res: EtaLoopFigures) -> str:
         rows.append([r.plant, r.label or r.estimator, str(r.nstates), f"{r.residual:.1e}",
                      f"{z.real:+.4g} {z.imag:+.4g}j", f"{r.rightmost_damping:+.4f}", dom,
                      *margins])
-    return "\n".join(_table(head, rows))
+    return "\n".join(markdown_table(head, rows))
 
 
 def estimator_figure(res: EstimatorComparison) -> Figure:
-    """Left: omega estimate on a frequency ramp (and the truth); right: a noise window.
+    """Left: the omega error on a frequency ramp; right: noise std against steady lag.
 
     A ``matplotlib.figure.Figure`` (no pyplot: the backend is left alone).
     """
@@ -83,19 +78,22 @@ def estimator_figure(res: EstimatorComparison) -> Figure:
     ax1, ax2 = fig.subplots(1, 2)
     tr = res.traces
     t = np.asarray(tr["t_ramp"])
-    ax1.plot(t, tr["omega_ramp_true"], "k--", lw=1, label="true")
+    true = np.asarray(tr["omega_ramp_true"])
     for r in res.rows:
-        ax1.plot(t, tr[f"omega_ramp_{r.kind}"], lw=1, label=r.label)
+        ax1.plot(t, np.asarray(tr[f"omega_ramp_{r.kind}"]) - true, lw=1, label=r.label)
+    ax1.set_yscale("symlog", linthresh=1e-4)
     ax1.set_xlabel("t (s)")
-    ax1.set_ylabel("ω − ω_o (rad/s)")
-    ax1.set_title(f"Frequency ramp {res.a_omega / (2 * math.pi):g} Hz/s")
+    ax1.set_ylabel("ω̂ − ω (rad/s)")
+    ax1.set_title(f"Error on a frequency ramp of {res.a_omega / (2 * math.pi):g} Hz/s")
     ax1.legend(fontsize=7)
-    tn = np.asarray(tr["t_noise"])
     for r in res.rows:
-        ax2.plot(1e3 * tn, tr[f"omega_noise_{r.kind}"], lw=0.7, label=r.label)
-    ax2.set_yscale("symlog", linthresh=1e-3)
-    ax2.set_xlabel("t (ms)")
-    ax2.set_ylabel("ω̂ − ω (rad/s)")
+        ax2.plot([1e3 * r.lag_omega_s], [r.noise_std_omega], "o")
+        ax2.annotate(r.label, (1e3 * r.lag_omega_s, r.noise_std_omega), fontsize=7,
+                     xytext=(4, 4), textcoords="offset points")
+    ax2.set_xscale("symlog", linthresh=1e-2)
+    ax2.set_yscale("log")
+    ax2.set_xlabel("steady lag on the ramp (ms)")
+    ax2.set_ylabel("ω̂ noise std (rad/s)")
     ax2.set_title(f"White (d, q) noise σ = {res.sigma:g} pu, T_s = {1e3 * res.T_s:g} ms")
     return fig
 

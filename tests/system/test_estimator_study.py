@@ -8,14 +8,14 @@ import pytest
 from blocks.estimators import cf_pll
 from blocks.kalman import steady_state_gain
 from etadesign.analysis.linear import jacobians, linearise
-from etadesign.estimator_study import (
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.plants import thevenin_plant
+from etadesign.studies.estimators import (
     compare_estimators,
     eta_loop_figures,
     kalman_matched_to_pll,
     make_estimator,
 )
-from etadesign.ibr import IBRConfig, build_closed_loop
-from etadesign.plants import thevenin_plant
 
 
 @pytest.fixture(scope="module")

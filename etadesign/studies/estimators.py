@@ -48,15 +48,14 @@ from blocks.outer import OMEGA_O
 from etadesign.analysis.linear import jacobians, linearise, open_loop_at
 from etadesign.analysis.margins import json_safe, mimo_margins
 from etadesign.analysis.modes import mode_table
+from etadesign.studies.design import ETA_CURRENT, MARGIN_OMEGA
 
 __all__ = ["ESTIMATOR_KINDS", "EstimatorRow", "EstimatorComparison", "LoopRow",
            "EtaLoopFigures", "kalman_matched_to_pll", "make_estimator", "compare_estimators",
-           "eta_loop_figures"]
+           "eta_loop_figures", "KalmanThreshold", "kalman_stability_threshold"]
 
 ESTIMATOR_KINDS = ("kalman", "kalman_pll", "pll", "filter")
 
-#: The eta-control current whose loop the margins open (both components).
-ETA_CURRENT = ("eta.i_eta_d", "eta.i_eta_q")
 
 _LABELS = {"kalman": "Kalman (defaults, ω_n = 1000 rad/s)",
            "kalman_pll": "Kalman tuned to the SRF-PLL poles",
@@ -411,10 +410,6 @@ class EtaLoopFigures:
         return json_safe({"rows": [asdict(r) for r in self.rows]})
 
 
-#: The margins' frequency grid (rad/s): below 0.1 rad/s the structural zero modes dominate.
-MARGIN_OMEGA = np.logspace(-1, 4, 1500)
-
-
 def eta_loop_figures(plants: Sequence[str] = ("thevenin", "wscc9"),
                      estimators: Sequence[tuple[str, str, Mapping[str, Any]]] = (
                          ("filter", "filter", {}), ("pll", "pll", {}),
@@ -435,7 +430,8 @@ def eta_loop_figures(plants: Sequence[str] = ("thevenin", "wscc9"),
         mode (structural zero modes |s| < 1e-3 left out) with its damping, frequency
         and dominant states, the poles of the estimator states' own block (est_k),
         and the margins of the loop opened at the eta current
-        (:func:`etadesign.analysis.margins.mimo_margins`, gated on stability).
+        (:func:`etadesign.analysis.margins.mimo_margins` on the design study's grid
+        :data:`etadesign.studies.design.MARGIN_OMEGA`, gated on stability).
     """
     from etadesign.ibr import ESTIMATORS, IBRConfig, build_closed_loop
     from etadesign.plants import thevenin_plant, wscc9_plant
@@ -488,3 +484,88 @@ def eta_loop_figures(plants: Sequence[str] = ("thevenin", "wscc9"),
                 mode_warnings=tuple(str(w.message) for w in caught),
                 margins=m.as_dict()))
     return EtaLoopFigures(tuple(rows))
+
+
+# --------------------------------------------------------------------------- bandwidth
+@dataclass(frozen=True)
+class KalmanThreshold:
+    """Result of :func:`kalman_stability_threshold`.
+
+    Attributes
+    ----------
+    plant : str
+    omega_n : tuple of float
+        The natural frequencies tried (rad/s), in the order tried.
+    rightmost_real : tuple of float
+        The eta loop's rightmost real part at each (1/s; structural zero modes left out).
+    threshold_rad_s : float
+        The smallest omega_n found stable (the bracket's upper end).
+    bracket_rad_s : tuple of float
+        (unstable, stable) natural frequencies around the threshold.
+    """
+
+    plant: str
+    omega_n: tuple[float, ...]
+    rightmost_real: tuple[float, ...]
+    threshold_rad_s: float
+    bracket_rad_s: tuple[float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return json_safe(asdict(self))
+
+
+def kalman_stability_threshold(plant: str = "thevenin", *, r: float = 1e-7,
+                               low: float = 10.0, high: float = 1e4,
+                               rel_tol: float = 0.02) -> KalmanThreshold:
+    r"""Smallest Kalman natural frequency that keeps the eta loop stable (bisection).
+
+    The Kalman estimator with :math:`q_\rho = q_\omega = r\,\omega_n^4` (damping
+    :math:`1/\sqrt 2`) replaces both estimators of the eta assembly; the loop is
+    linearised (central differences) and its rightmost root, the structural zero modes
+    left out, decides.  Bisection in :math:`\log\omega_n` until the bracket is narrower
+    than ``rel_tol``.
+
+    Raises
+    ------
+    ValueError
+        Unknown plant, bad bounds, or no sign change between ``low`` and ``high``.
+    """
+    from etadesign.ibr import IBRConfig, build_closed_loop
+    from etadesign.plants import thevenin_plant, wscc9_plant
+
+    makers = {"thevenin": thevenin_plant, "wscc9": wscc9_plant}
+    if plant not in makers:
+        raise ValueError(f"kalman_stability_threshold: parameter 'plant' = {plant!r} is not "
+                         f"one of {sorted(makers)}")
+    r = _check("kalman_stability_threshold", "r", r, 0.0)
+    low = _check("kalman_stability_threshold", "low", low, 0.0)
+    high = _check("kalman_stability_threshold", "high", high, low)
+    rel_tol = _check("kalman_stability_threshold", "rel_tol", rel_tol, 0.0)
+    pl = makers[plant]()
+    tried: list[tuple[float, float]] = []
+
+    def right(wn: float) -> float:
+        q = r * wn**4
+        cl = build_closed_loop(pl, IBRConfig(control="eta", estimator="kalman",
+                                             estimator_params={"r": r, "q_rho": q,
+                                                               "q_omega": q}))
+        ev = np.linalg.eigvals(linearise(cl, method="central-difference").A)
+        val = float(ev[np.abs(ev) >= 1e-3].real.max())
+        tried.append((wn, val))
+        return val
+
+    lo_v, hi_v = right(low), right(high)
+    if not (lo_v >= 0 > hi_v):
+        raise ValueError(f"kalman_stability_threshold: no stability change between 'low' = "
+                         f"{low:g} (rightmost {lo_v:+.3g}) and 'high' = {high:g} (rightmost "
+                         f"{hi_v:+.3g}) rad/s")
+    while high / low > 1 + rel_tol:
+        mid = math.sqrt(low * high)
+        if right(mid) < 0:
+            high = mid
+        else:
+            low = mid
+    return KalmanThreshold(plant=plant, omega_n=tuple(w for w, _ in tried),
+                           rightmost_real=tuple(v for _, v in tried), threshold_rad_s=high,
+                           bracket_rad_s=(low, high))

@@ -4,8 +4,8 @@ import matplotlib
 import pytest
 from markdown_it import MarkdownIt
 
-from etadesign.estimator_report import estimator_figure, estimator_markdown
-from etadesign.estimator_study import EtaLoopFigures, LoopRow, compare_estimators
+from etadesign.report.estimators import estimator_figure, estimator_markdown
+from etadesign.studies.estimators import EtaLoopFigures, LoopRow, compare_estimators
 
 
 def _cells(text):
@@ -59,5 +59,5 @@ def test_figure_keeps_the_backend_and_draws_each_estimator(small):
     backend = matplotlib.get_backend()
     fig = estimator_figure(small)
     ax1, ax2 = fig.axes
-    assert len(ax1.lines) == 1 + len(small.rows) and len(ax2.lines) == len(small.rows)
+    assert len(ax1.lines) == len(ax2.lines) == len(small.rows)
     assert matplotlib.get_backend() == backend
