@@ -9,8 +9,8 @@ Rows (printed as JSON, one per line, and written with ``--json OUT.json``):
 
 * ``serial``: every point in this process (the model already built here);
 * ``distributed_steady``: the same points on a LocalCluster of ``--workers`` processes
-  (one thread each) already started, each worker's model built beforehand
-  (``client.run``): the sweep's own cost;
+  (one thread each) already started, each worker's model built beforehand (one warm-up
+  task pinned to each worker): the sweep's own cost;
 * ``distributed_cold``: the same points with ``workers=N`` (the runner starts and closes its
   own cluster; the workers import the package, build the loop and load it from the disk
   cache): the cost a user sees end to end;
@@ -83,7 +83,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                       dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
             Client(cluster) as client:
-        client.run(_warm, task)
+        # each worker builds its model in its task thread (worker_model keys on the thread)
+        client.gather([client.submit(_warm, task, workers=[w], allow_other_workers=False,
+                                     pure=False)
+                       for w in client.scheduler_info()["workers"]])
         t_start = time.perf_counter() - t
         t = time.perf_counter()
         dist = run_sweep(task, pts, store=base / "steady", scheduler=cluster.scheduler_address,

@@ -177,3 +177,17 @@ def test_cli_sweep_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     assert exc.value.code == 2 and err.count("\n") == 1
     assert "options.t_mu = 9.0 is outside the accepted range [0, 3] s" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_shipped_example_specs_parse():
+    import etadesign.sweep
+
+    examples = Path(etadesign.sweep.__file__).parent / "examples"
+    big = load_spec(examples / "wscc9_keta_imax.toml")
+    assert len(big.points()) == 12
+    assert big.task() == LoadStepMuTask(case="wscc9", t_final=30.0, t_mu=5.0)
+    assert big.grid["eta.K_eta"] == (0.25, 0.5, 0.75, 1.0)
+    small = load_spec(examples / "thevenin_keta.toml")
+    task = small.task()
+    task.check(small.points())                 # the names and values are the loop's
+    assert len(small.points()) == 10 and task.t_final == 10.0
