@@ -20,6 +20,12 @@ from etadesign.report.design import (
     plot_delay_gain,
     plot_loop,
 )
+from etadesign.report.estimators import (
+    estimator_figure,
+    estimator_markdown,
+    estimator_table_markdown,
+    loop_table_markdown,
+)
 from etadesign.report.limits import (
     limits_section,
     limits_table,
@@ -88,6 +94,10 @@ __all__ = [
     "loop_figures",
     "plot_delay_gain",
     "plot_loop",
+    "estimator_figure",
+    "estimator_markdown",
+    "estimator_table_markdown",
+    "loop_table_markdown",
     "limits_section",
     "limits_table",
     "plot_limits",
