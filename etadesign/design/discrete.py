@@ -102,23 +102,34 @@ def _check_method(owner: str, method: Any) -> str:
 class SamplingRequirements:
     """What a sample rate must keep.
 
+    The defaults ask only for what sampling takes away from any stable design: stability,
+    no negatively damped mode and 6 dB of gain margin (the continuous eta loop at
+    K_eta = 1 has no phase crossover, its phase margin of 0.85 deg is set by its barely
+    damped electromechanical mode, which sampling does not move much).  State damping and
+    phase margin for a tuned design.
+
     Parameters
     ----------
-    zeta_min : float, default 0.03
-        Smallest damping ratio of every (non-structural) mode of the sampled-data loop.
+    zeta_min : float, default 0.0
+        Smallest damping ratio of every (non-structural) mode of the sampled-data loop,
+        in [-1, 1].
     gain_margin_db_min : float, default 6.0
-        Smallest gain margin (dB) of the loop opened at the plant's current input.
-    phase_margin_deg_min : float, default 30.0
-        Smallest phase margin (deg) there.
+        Smallest gain margin (dB) of the loop opened at the plant's current input, in
+        [0, 60].
+    phase_margin_deg_min : float, default 0.0
+        Smallest phase margin (deg) there, in [0, 90].
     """
 
-    zeta_min: float = 0.03
+    zeta_min: float = 0.0
     gain_margin_db_min: float = 6.0
-    phase_margin_deg_min: float = 30.0
+    phase_margin_deg_min: float = 0.0
+
+    #: Accepted range of each field.
+    RANGES = {"zeta_min": (-1.0, 1.0), "gain_margin_db_min": (0.0, 60.0),
+              "phase_margin_deg_min": (0.0, 90.0)}
 
     def __post_init__(self) -> None:
-        for name, (lo, hi) in (("zeta_min", (-1.0, 1.0)), ("gain_margin_db_min", (0.0, 60.0)),
-                               ("phase_margin_deg_min", (0.0, 90.0))):
+        for name, (lo, hi) in self.RANGES.items():
             v = getattr(self, name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
                     or not (math.isfinite(float(v)) and lo <= float(v) <= hi):
@@ -726,6 +737,11 @@ def closed_loop_for_case(case: str, params: Mapping[str, Any] | None = None) -> 
     Blocks: ``eta``, ``droop``, ``vpi``, ``limiter``, ``inner``, and ``est_h``/``est_k``
     (both estimators take the value).
     """
+    from blocks.converter import inner_current_loop
+    from blocks.estimators import cf_filter
+    from blocks.eta import eta_control
+    from blocks.limiter import circle_limiter
+    from blocks.outer import frequency_droop, voltage_pi
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.plants import thevenin_plant, wscc9_plant
 
@@ -742,6 +758,12 @@ def closed_loop_for_case(case: str, params: Mapping[str, Any] | None = None) -> 
                              "'<block>.<param>' with block one of "
                              "['eta', 'droop', 'vpi', 'limiter', 'inner', 'est_h', 'est_k']")
         parts[target][name] = value
+    specs = {"eta": eta_control.spec(), "droop": frequency_droop.spec(),
+             "vpi": voltage_pi.spec(), "limiter": circle_limiter.spec(backcalc="eta"),
+             "inner": inner_current_loop.spec(), "estimator_params": cf_filter.spec()}
+    for part, values in parts.items():      # names and ranges, before any model is built
+        specs[part].resolve(values, owner="est_h/est_k" if part == "estimator_params"
+                            else part)
     plant = thevenin_plant() if case == "thevenin" else wscc9_plant()
     return build_closed_loop(plant, IBRConfig(control="eta", **parts), meters=False)
 
@@ -791,16 +813,20 @@ def add_cli_parser(sub: Any, formatter_class: Any) -> argparse.ArgumentParser:
                     "DIR/discrete.json (stability and margins per rate beside the continuous "
                     "loop, the lowest rate meeting the requirements).")
     p.add_argument("--case", default="thevenin", choices=list(CASES), help="plant")
-    p.add_argument("--rate", type=_rates, default=[10000.0], metavar="HZ[,HZ...]",
+    p.add_argument("--rate", type=_rates, default="10000,5000,2000,1000", metavar="HZ[,HZ...]",
                    help="sample rates in Hz, comma-separated; the first is exported")
     p.add_argument("--method", default="tustin", choices=list(METHODS),
                    help="discretisation of the controller's linear parts")
     p.add_argument("--params", type=_read_params, default=None, metavar="JSON",
                    help="block parameters '<block>.<param>' (a JSON file or object), e.g. "
                         "tuned values")
-    p.add_argument("--zeta-min", type=float, default=0.03, help="required damping ratio")
-    p.add_argument("--gm-min", type=float, default=6.0, help="required gain margin (dB)")
-    p.add_argument("--pm-min", type=float, default=30.0, help="required phase margin (deg)")
+    d = SamplingRequirements()
+    p.add_argument("--zeta-min", type=float, default=d.zeta_min,
+                   help="required damping ratio of every mode, in [-1, 1]")
+    p.add_argument("--gm-min", type=float, default=d.gain_margin_db_min,
+                   help="required gain margin (dB), in [0, 60]")
+    p.add_argument("--pm-min", type=float, default=d.phase_margin_deg_min,
+                   help="required phase margin (deg), in [0, 90]")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     p.set_defaults(func=discretise_command, command_parser=p)
     return p
@@ -810,12 +836,15 @@ def discretise_command(args: argparse.Namespace, parser: argparse.ArgumentParser
     """Handler of ``etadesign discretise`` (checks first, then the model)."""
     from etadesign.design.codegen import write_outputs
 
-    try:
-        req = SamplingRequirements(args.zeta_min, args.gm_min, args.pm_min)
-    except ValueError as e:
-        parser.error(str(e).replace("SamplingRequirements: parameter ", "argument --").replace(
-            "'zeta_min'", "zeta-min").replace("'gain_margin_db_min'", "gm-min").replace(
-            "'phase_margin_deg_min'", "pm-min"))
+    flags = {"zeta_min": "--zeta-min", "gain_margin_db_min": "--gm-min",
+             "phase_margin_deg_min": "--pm-min"}
+    values = {"zeta_min": args.zeta_min, "gain_margin_db_min": args.gm_min,
+              "phase_margin_deg_min": args.pm_min}
+    for name, (lo, hi) in SamplingRequirements.RANGES.items():
+        if not (math.isfinite(values[name]) and lo <= values[name] <= hi):
+            parser.error(f"argument {flags[name]}: {values[name]!r} is outside the accepted "
+                         f"range [{lo:g}, {hi:g}]")
+    req = SamplingRequirements(**values)
     out = Path(args.out)
     if not str(args.out).strip() or (out.exists() and not out.is_dir()):
         parser.error(f"argument --out: cannot write to {args.out!r}")
