@@ -90,7 +90,7 @@ from blocks.outer import OMEGA_O
 
 __all__ = ["cf_kalman", "KALMAN_STATES", "KalmanModel", "process_model", "steady_state_gain",
            "discrete_model", "discrete_steady_state_gain", "measurement_density",
-           "DiscreteKalmanCF", "DiscreteRun"]
+           "bandwidth_tuning", "DiscreteKalmanCF", "DiscreteRun"]
 
 #: State order of the estimator: [ln|v|, theta, rho, omega - omega_o].
 KALMAN_STATES = ("ell", "theta", "rho", "dw")
@@ -256,6 +256,35 @@ def measurement_density(sigma: float, T_s: float, v_mag: float = 1.0) -> float:
     for name, val in (("sigma", sigma), ("T_s", T_s), ("v_mag", v_mag)):
         _check_positive("measurement_density", name, val)
     return float(sigma) ** 2 * float(T_s) / float(v_mag) ** 2
+
+
+def bandwidth_tuning(omega_n: float, *, r: float = 1e-7,
+                     omega_n_rho: float | None = None) -> dict[str, float]:
+    r"""Noise densities giving the error poles :math:`\omega_n` with damping :math:`1/\sqrt2`.
+
+    With :math:`q_\ell = q_\theta = 0` the closed-form gain gives
+    :math:`k_2 = \sqrt{q/r} = \omega_n^2`, :math:`k_1 = \sqrt{2k_2} = \sqrt2\,\omega_n`,
+    so :math:`q = r\,\omega_n^4`.
+
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency of the omega pair (rad/s), > 0.
+    r : float
+        Measurement-noise density (s), > 0.
+    omega_n_rho : float, optional
+        Natural frequency of the rho pair (rad/s), > 0; default ``omega_n``.
+
+    Returns
+    -------
+    dict
+        ``{"r", "q_rho", "q_omega", "q_ell", "q_theta"}``, parameters of :func:`cf_kalman`.
+    """
+    w = _check_positive("bandwidth_tuning", "omega_n", omega_n)
+    wr = w if omega_n_rho is None else _check_positive("bandwidth_tuning", "omega_n_rho",
+                                                       omega_n_rho)
+    r = _check_positive("bandwidth_tuning", "r", r)
+    return {"r": r, "q_rho": r * wr**4, "q_omega": r * w**4, "q_ell": 0.0, "q_theta": 0.0}
 
 
 def _check_positive(owner: str, name: str, val: Any) -> float:

@@ -43,7 +43,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from blocks.estimators import cf_filter, cf_pll
-from blocks.kalman import cf_kalman, measurement_density, steady_state_gain
+from blocks.kalman import bandwidth_tuning, cf_kalman, measurement_density, steady_state_gain
 from blocks.outer import OMEGA_O
 from etadesign.analysis.linear import jacobians, linearise, open_loop_at
 from etadesign.analysis.margins import json_safe, mimo_margins
@@ -57,7 +57,7 @@ __all__ = ["ESTIMATOR_KINDS", "EstimatorRow", "EstimatorComparison", "LoopRow",
 ESTIMATOR_KINDS = ("kalman", "kalman_pll", "pll", "filter")
 
 
-_LABELS = {"kalman": "Kalman (defaults, ω_n = 1000 rad/s)",
+_LABELS = {"kalman": "Kalman",
            "kalman_pll": "Kalman tuned to the SRF-PLL poles",
            "pll": "SRF-PLL pair (defaults)", "filter": "derivative filter (T_m = 1 ms)"}
 
@@ -99,8 +99,13 @@ def kalman_matched_to_pll(r: float, **pll_values: Any) -> dict[str, float]:
     return out
 
 
-def make_estimator(kind: str, *, r: float = 1e-7, name: str | None = None, **values: Any):
-    """The block of an estimator kind (``ESTIMATOR_KINDS``); ``r`` sets ``"kalman_pll"``'s."""
+def make_estimator(kind: str, *, noise_density: float = 1e-7, name: str | None = None,
+                   **values: Any):
+    """The block of an estimator kind (:data:`ESTIMATOR_KINDS`) with parameters ``values``.
+
+    ``noise_density`` is the r of ``"kalman_pll"`` (:func:`kalman_matched_to_pll`, whose
+    ``values`` are the PLL's).
+    """
     if kind not in ESTIMATOR_KINDS:
         raise ValueError(f"make_estimator: parameter 'kind' = {kind!r} is not one of "
                          f"{list(ESTIMATOR_KINDS)}")
@@ -108,7 +113,7 @@ def make_estimator(kind: str, *, r: float = 1e-7, name: str | None = None, **val
     if kind == "kalman":
         return cf_kalman(name=name, **values)
     if kind == "kalman_pll":
-        return cf_kalman(name=name, **kalman_matched_to_pll(r, **values))
+        return cf_kalman(name=name, **kalman_matched_to_pll(noise_density, **values))
     if kind == "pll":
         return cf_pll(name=name, **values)
     return cf_filter(name=name, **values)
@@ -260,6 +265,13 @@ def _analytic_lag(kind: str, blk) -> tuple[float | None, float | None]:
     return None, None
 
 
+def _label(kind: str, blk) -> str:
+    if kind != "kalman":
+        return _LABELS[kind]
+    K = steady_state_gain(**blk.values)
+    return f"Kalman (ω_n = {math.sqrt(K[3, 1]):.4g} rad/s)"
+
+
 def _check(owner: str, name: str, value: Any, low: float, *, strict: bool = True) -> float:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
         and math.isfinite(value) and (value > low if strict else value >= low)
@@ -275,6 +287,7 @@ def compare_estimators(kinds: Sequence[str] = ESTIMATOR_KINDS, *, sigma: float =
                        t_noise_skip: float = 1.0, rho0: float = 0.05, domega0: float = 1.0,
                        a_rho: float = 0.01, a_omega: float = 0.2 * math.pi,
                        t_settle: float = 12.0, seed: int = 0,
+                       kalman: Mapping[str, Any] | None = None,
                        progress: Callable[[str], None] | None = None) -> EstimatorComparison:
     """Bias, lag, noise and bandwidth of the CF estimators (module docstring).
 
@@ -299,6 +312,9 @@ def compare_estimators(kinds: Sequence[str] = ESTIMATOR_KINDS, *, sigma: float =
         Length of the bias and lag runs (s); the error is read at its end.
     seed : int
         Seed of the noise (``numpy.random.default_rng``).
+    kalman : mapping, optional
+        Parameters of the ``"kalman"`` estimator (:func:`blocks.kalman.cf_kalman`;
+        defaults otherwise), checked before any run.
 
     Returns
     -------
@@ -332,6 +348,8 @@ def compare_estimators(kinds: Sequence[str] = ESTIMATOR_KINDS, *, sigma: float =
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val != 0):
             raise ValueError(f"{owner}: parameter {name!r} = {val!r} must be finite and "
                              "nonzero")
+    kalman = dict(kalman or {})
+    cf_kalman.spec().resolve(kalman, owner=f"{owner}: kalman")
     r = measurement_density(sigma, T_s)
     n_skip, n_stat = int(round(t_noise_skip / T_s)), int(round(t_noise / T_s))
     rng = np.random.default_rng(seed)
@@ -344,7 +362,7 @@ def compare_estimators(kinds: Sequence[str] = ESTIMATOR_KINDS, *, sigma: float =
     for kind in kinds:
         if progress is not None:
             progress(kind)
-        blk = make_estimator(kind, r=r)
+        blk = make_estimator(kind, noise_density=r, **(kalman if kind == "kalman" else {}))
         x0 = blk.initial_state([1.0, 0.0])
         yb = _drive(blk, lambda tt, lam=lam: np.exp(lam * tt), t_run, x0)
         bias = (yb[-1, 0] - rho0, yb[-1, 1] - OMEGA_O - domega0)
@@ -361,7 +379,7 @@ def compare_estimators(kinds: Sequence[str] = ESTIMATOR_KINDS, *, sigma: float =
         std_lin = _zoh_output_std(A, B, C, D, sigma, T_s)
         lag_a = _analytic_lag(kind, blk)
         rows.append(EstimatorRow(
-            kind=kind, label=_LABELS[kind], values=dict(blk.values),
+            kind=kind, label=_label(kind, blk), values=dict(blk.values),
             bandwidth_rho_rad_s=_bandwidth(A, B, C, D, 0, 0),
             bandwidth_omega_rad_s=_bandwidth(A, B, C, D, 1, 1),
             bias_rho=float(bias[0]), bias_omega=float(bias[1]),
@@ -521,10 +539,10 @@ def kalman_stability_threshold(plant: str = "thevenin", *, r: float = 1e-7,
     r"""Smallest Kalman natural frequency that keeps the eta loop stable (bisection).
 
     The Kalman estimator with :math:`q_\rho = q_\omega = r\,\omega_n^4` (damping
-    :math:`1/\sqrt 2`) replaces both estimators of the eta assembly; the loop is
-    linearised (central differences) and its rightmost root, the structural zero modes
-    left out, decides.  Bisection in :math:`\log\omega_n` until the bracket is narrower
-    than ``rel_tol``.
+    :math:`1/\sqrt 2`, :func:`blocks.kalman.bandwidth_tuning`) replaces both estimators
+    of the eta assembly; the loop is linearised (central differences) and its rightmost
+    root, the structural zero modes left out, decides.  Bisection in
+    :math:`\log\omega_n` until the bracket is narrower than ``rel_tol``.
 
     Raises
     ------
@@ -546,10 +564,8 @@ def kalman_stability_threshold(plant: str = "thevenin", *, r: float = 1e-7,
     tried: list[tuple[float, float]] = []
 
     def right(wn: float) -> float:
-        q = r * wn**4
         cl = build_closed_loop(pl, IBRConfig(control="eta", estimator="kalman",
-                                             estimator_params={"r": r, "q_rho": q,
-                                                               "q_omega": q}))
+                                             estimator_params=bandwidth_tuning(wn, r=r)))
         ev = np.linalg.eigvals(linearise(cl, method="central-difference").A)
         val = float(ev[np.abs(ev) >= 1e-3].real.max())
         tried.append((wn, val))

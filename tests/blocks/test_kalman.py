@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 
 from blocks.kalman import (
     DiscreteKalmanCF,
+    bandwidth_tuning,
     cf_kalman,
     discrete_model,
     discrete_steady_state_gain,
@@ -204,3 +205,13 @@ def test_measurement_density_and_refusals():
         measurement_density(-0.1, 1e-3)
     with pytest.raises(ValueError, match="'v'"):
         DiscreteKalmanCF(1e-3).run([1.0, 0.0])
+
+
+def test_bandwidth_tuning_places_the_error_poles():
+    p = bandwidth_tuning(250.0, r=3e-6, omega_n_rho=40.0)
+    K = steady_state_gain(**p)
+    np.testing.assert_allclose([K[1, 1], K[3, 1]], [math.sqrt(2) * 250.0, 250.0**2],
+                               rtol=1e-12)
+    np.testing.assert_allclose([K[0, 0], K[2, 0]], [math.sqrt(2) * 40.0, 40.0**2], rtol=1e-12)
+    with pytest.raises(ValueError, match="'omega_n' = 0"):
+        bandwidth_tuning(0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from blocks.estimators import cf_pll
-from blocks.kalman import steady_state_gain
+from blocks.kalman import bandwidth_tuning, steady_state_gain
 from etadesign.analysis.linear import jacobians, linearise
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import thevenin_plant
@@ -14,6 +14,7 @@ from etadesign.studies.estimators import (
     compare_estimators,
     eta_loop_figures,
     kalman_matched_to_pll,
+    kalman_stability_threshold,
     make_estimator,
 )
 
@@ -60,8 +61,25 @@ def test_pll_omega_noise_is_at_least_its_proportional_feedthrough(comparison):
     assert floor <= lin < 1.05 * floor
 
 
+def test_exact_zoh_noise_tends_to_the_continuous_h2_value():
+    """Kalman pair, q_x = 0: the rate estimate's response to ln v noise is k2 s/(s^2 + k1 s +
+    k2), whose H2 norm^2 is k2^2/(2 k1) = omega_n^3/(2 sqrt 2); ZOH noise of variance
+    sigma^2 per sample has density sigma^2 T_s.  At omega_n T_s = 0.01 the sampled value is
+    within (omega_n T_s)^2/8 = 1.25e-5 of it (relative)."""
+    wn, T_s, sigma = 100.0, 1e-4, 0.01
+    res = compare_estimators(("kalman",), kalman=bandwidth_tuning(wn), T_s=T_s, sigma=sigma,
+                             t_noise=0.05, t_noise_skip=0.0, t_settle=0.2, substeps=1)
+    row = res.rows[0]
+    want = math.sqrt(sigma**2 * T_s * wn**3 / (2 * math.sqrt(2)))
+    assert row.noise_std_rho_linear == pytest.approx(want, rel=5e-5)
+    assert row.noise_std_omega_linear == pytest.approx(want, rel=5e-5)
+    assert row.label == "Kalman (ω_n = 100 rad/s)"
+    with pytest.raises(ValueError, match="'q_rho' = -1"):
+        compare_estimators(("kalman",), kalman={"q_rho": -1.0})
+
+
 def test_kalman_matched_to_pll_has_the_pll_poles():
-    blk = make_estimator("kalman_pll", r=1e-7)
+    blk = make_estimator("kalman_pll", noise_density=1e-7)
     A = jacobians(blk, blk.initial_state([1.0, 0.0]), np.array([1.0, 0.0]),
                   method="central-difference")[0]
     p = cf_pll.spec().resolve({})
@@ -122,3 +140,16 @@ def test_eta_loop_figures_on_both_plants():
     d = res.to_dict()
     r0 = res.rows[0]
     assert d["rows"][0]["rightmost_root"] == [r0.rightmost_root.real, r0.rightmost_root.imag]
+
+
+@pytest.mark.slow
+def test_kalman_stability_threshold_brackets_the_sign_change():
+    """Thevenin eta loop: unstable just below the threshold, stable at and above it."""
+    res = kalman_stability_threshold("thevenin", rel_tol=0.05)
+    lo, hi = res.bracket_rad_s
+    assert hi / lo <= 1.05 and res.threshold_rad_s == hi
+    seen = dict(zip(res.omega_n, res.rightmost_real, strict=True))
+    assert seen[lo] >= 0 > seen[hi]
+    assert 100.0 < hi < 1000.0               # the defaults (1000 rad/s) are stable
+    with pytest.raises(ValueError, match="no stability change"):
+        kalman_stability_threshold("thevenin", low=2000.0, high=4000.0)
