@@ -498,7 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--json", metavar="FILE", help="write the checks as JSON to FILE")
     ver.set_defaults(command_parser=ver)
 
-    from etadesign.design.discrete import add_cli_parser as add_discretise_parser
+    from etadesign.design.command import add_cli_parser as add_discretise_parser
 
     add_discretise_parser(sub, _Formatter)
     return parser
