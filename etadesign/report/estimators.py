@@ -3,16 +3,30 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from etadesign.report.tables import markdown_table
-from etadesign.studies.estimators import EstimatorComparison, EtaLoopFigures
+from etadesign.studies.estimators import (
+    ESTIMATOR_KINDS,
+    EstimatorComparison,
+    EtaLoopFigures,
+    KalmanThreshold,
+    compare_estimators,
+    eta_loop_figures,
+    kalman_matched_to_pll,
+    kalman_stability_threshold,
+)
 
 __all__ = ["estimator_table_markdown", "loop_table_markdown", "estimator_figure",
-           "estimator_markdown"]
+           "estimator_markdown", "estimator_section", "ESTIMATOR_FIGURE"]
+
+#: File name of the section's figure.
+ESTIMATOR_FIGURE = "estimators.png"
 
 
 def _cell(v: Any, spec: str) -> str:
@@ -99,7 +113,8 @@ def estimator_figure(res: EstimatorComparison) -> Figure:
 
 
 def estimator_markdown(res: EstimatorComparison, loops: EtaLoopFigures | None = None, *,
-                       figure: str | None = None) -> str:
+                       figure: str | None = None,
+                       thresholds: Sequence[KalmanThreshold] = ()) -> str:
     """The section: settings, the estimator table, the loops' table, the figure's link."""
     lines = ["## CF estimators: bias, lag and noise", "",
              f"Bias: constant CF offset ρ₀ = {res.rho0:g} 1/s, Δω₀ = {res.domega0:g} rad/s, "
@@ -113,6 +128,53 @@ def estimator_markdown(res: EstimatorComparison, loops: EtaLoopFigures | None = 
         lines += ["", "### The eta loops with each estimator", "",
                   "Loop opened at the eta current; margins only for a stable closed loop.",
                   "", loop_table_markdown(loops)]
+    for th in thresholds:
+        lo, hi = th.bracket_rad_s
+        lines += ["", f"Smallest Kalman ω_n keeping the {th.plant} eta loop stable: "
+                  f"{hi:.4g} rad/s (unstable at {lo:.4g} rad/s; {len(th.omega_n)} loops "
+                  "linearised)."]
     if figure:
         lines += ["", f"![CF estimators on a frequency ramp and under noise]({figure})"]
     return "\n".join(lines) + "\n"
+
+
+def estimator_section(out: Path | str, *, plants: Sequence[str] = ("thevenin", "wscc9"),
+                      kinds: Sequence[str] = ESTIMATOR_KINDS, loops: bool = True,
+                      thresholds: bool = True, noise_density: float = 1e-7,
+                      **options: Any) -> tuple[dict[str, Any], list[str], list[str]]:
+    """Run the estimator comparison (and the loops) and write its figure to ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        Directory of the figure (:data:`ESTIMATOR_FIGURE`); created if missing.
+    plants : sequence of str
+        Plants of the loops' table and of the thresholds.
+    kinds : sequence of str
+        Estimators of the comparison (:data:`etadesign.studies.ESTIMATOR_KINDS`).
+    loops, thresholds : bool
+        Whether to add the eta loops' table (filter, SRF-PLL, Kalman, PLL-matched Kalman
+        with r = ``noise_density``) and the threshold bandwidths.
+    **options
+        Keywords of :func:`etadesign.studies.compare_estimators` (``sigma``, ``T_s``, ...).
+
+    Returns
+    -------
+    tuple
+        (json data, markdown lines, figure names).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = compare_estimators(kinds, **options)
+    loop_res = eta_loop_figures(plants, (
+        ("filter", "filter", {}), ("pll", "pll", {}), ("kalman", "kalman", {}),
+        ("kalman_pll", "kalman", kalman_matched_to_pll(noise_density)))) if loops else None
+    ths = [kalman_stability_threshold(p, r=noise_density) for p in plants] if thresholds \
+        else []
+    fig = estimator_figure(res)
+    fig.savefig(out / ESTIMATOR_FIGURE, dpi=110)
+    md = estimator_markdown(res, loop_res, figure=ESTIMATOR_FIGURE, thresholds=ths)
+    data = {"comparison": res.to_dict(),
+            "loops": None if loop_res is None else loop_res.to_dict(),
+            "thresholds": [t.to_dict() for t in ths]}
+    return data, md.splitlines(), [ESTIMATOR_FIGURE]

@@ -1,10 +1,17 @@
 """The estimator comparison's Markdown tables parse with the right cells; the figure draws."""
 
+import math
+
 import matplotlib
 import pytest
 from markdown_it import MarkdownIt
 
-from etadesign.report.estimators import estimator_figure, estimator_markdown
+from etadesign.report.estimators import (
+    ESTIMATOR_FIGURE,
+    estimator_figure,
+    estimator_markdown,
+    estimator_section,
+)
 from etadesign.studies.estimators import EtaLoopFigures, LoopRow, compare_estimators
 
 
@@ -61,3 +68,24 @@ def test_figure_keeps_the_backend_and_draws_each_estimator(small):
     ax1, ax2 = fig.axes
     assert len(ax1.lines) == len(ax2.lines) == len(small.rows)
     assert matplotlib.get_backend() == backend
+
+
+def test_section_writes_its_figure_and_table(tmp_path):
+    data, lines, figs = estimator_section(tmp_path / "out", kinds=("kalman",), loops=False,
+                                          thresholds=False, t_noise=0.1, t_settle=0.3,
+                                          substeps=1)
+    assert figs == [ESTIMATOR_FIGURE] and (tmp_path / "out" / ESTIMATOR_FIGURE).is_file()
+    assert _cells("\n".join(lines)) == [(10, [10])]
+    assert data["loops"] is None and data["thresholds"] == []
+    assert data["comparison"]["rows"][0]["lag_omega_analytic_s"] == pytest.approx(
+        math.sqrt(2) / 1000.0, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_section_with_the_loops_and_threshold(tmp_path):
+    data, lines, _ = estimator_section(tmp_path, plants=("thevenin",), t_noise=1.0)
+    text = "\n".join(lines)
+    assert _cells(text) == [(10, [10] * 4), (11, [11] * 4)]
+    assert "Smallest Kalman ω_n keeping the thevenin eta loop stable" in text
+    th = data["thresholds"][0]
+    assert th["bracket_rad_s"][0] < th["threshold_rad_s"] < 1000.0
