@@ -21,8 +21,10 @@ from etadesign.report.design import (
     plot_loop,
 )
 from etadesign.report.estimators import (
+    ESTIMATOR_FIGURE,
     estimator_figure,
     estimator_markdown,
+    estimator_section,
     estimator_table_markdown,
     loop_table_markdown,
 )
@@ -94,8 +96,10 @@ __all__ = [
     "loop_figures",
     "plot_delay_gain",
     "plot_loop",
+    "ESTIMATOR_FIGURE",
     "estimator_figure",
     "estimator_markdown",
+    "estimator_section",
     "estimator_table_markdown",
     "loop_table_markdown",
     "limits_section",
