@@ -242,3 +242,23 @@ def test_c_source_holds_the_limiter_once_from_its_trace(model):
     assert source.count("p_i_max") >= 2 and "malloc" not in source
     with pytest.raises(ValueError, match="'prefix' = '1x' is not a C identifier"):
         c_sources(discretise(model, 2000.0, "zoh"), prefix="1x")
+
+
+@pytest.mark.slow
+def test_wscc9_controller_split_and_sampled_loop():
+    from etadesign.design.discrete import closed_loop_for_case
+
+    cl = closed_loop_for_case("wscc9")
+    model = controller_model(cl, case="wscc9")
+    mine = np.linalg.eigvals(model.continuous_loop().A)
+    ref = np.linalg.eigvals(linearise(cl, method="central-difference").A)
+    assert mine.size == ref.size == cl.nstates
+    zero = np.abs(ref) < 1e-3
+    assert np.sum(np.abs(mine) < 1e-3) == np.sum(zero)
+    for r in ref[(np.abs(ref + 1000.0) > 1.0) & ~zero]:
+        assert np.min(np.abs(mine - r)) <= 1e-6 * max(1.0, abs(r))
+    c = continuous_assessment(model)
+    for method in ("tustin", "zoh"):
+        fast = assess_rate(model, 4 / c.delay_margin_s, method)
+        assert fast.stable and fast.phase_margin_deg <= c.phase_margin_deg + 1e-6
+        assert assess_rate(model, 1000.0, method).stable is False
