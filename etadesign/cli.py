@@ -501,6 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
     from etadesign.design.command import add_cli_parser as add_discretise_parser
 
     add_discretise_parser(sub, _Formatter)
+
+    from etadesign.design.tune_command import add_tune_parser
+
+    add_tune_parser(sub, _Formatter)
     return parser
 
 
