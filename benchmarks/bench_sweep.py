@@ -17,7 +17,11 @@ Rows (printed as JSON, one per line, and written with ``--json OUT.json``):
 * ``startup``: the cluster start and the workers' model build of the steady row.
 
 ``ratio`` is serial wall time over the row's (target >= 1.8 on 2 free cores for the steady
-row).  The records of the serial and distributed runs are compared (``identical``: the
+row).  On a machine shared with other work the wall times say little about two cores, so
+the steady row also gives ``ratio_cpu``: the serial sweep's CPU time over the wall time two
+free cores would need for the distributed one (the larger of the busiest worker's CPU time
+and the CPU time of the workers and this process -- scheduler and client -- spread over
+the workers).  The records of the serial and distributed runs are compared (``identical``: the
 results of every point equal).  The model cache goes to a fresh temporary directory unless
 ``--warm``.
 
@@ -72,12 +76,12 @@ def main(argv: list[str] | None = None) -> list[dict]:
     t_prepare = time.perf_counter() - t
     rows = []
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     ser = run_sweep(task, pts, store=base / "serial", scheduler="serial", progress=False)
-    t_ser = time.perf_counter() - t
+    t_ser, c_ser = time.perf_counter() - t, time.process_time() - c
     rows.append({"mode": "serial", "points": len(pts), "workers": 1, "wall_s": t_ser,
-                 "per_point_s": t_ser / len(pts), "ratio": 1.0, "ok": ser.n_ok,
-                 "prepare_s": t_prepare})
+                 "cpu_s": c_ser, "per_point_s": t_ser / len(pts), "ratio": 1.0,
+                 "ok": ser.n_ok, "prepare_s": t_prepare})
 
     t = time.perf_counter()
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
@@ -88,16 +92,24 @@ def main(argv: list[str] | None = None) -> list[dict]:
                                      pure=False)
                        for w in client.scheduler_info()["workers"]])
         t_start = time.perf_counter() - t
+        cpu0, c0 = client.run(time.process_time), time.process_time()
         t = time.perf_counter()
         dist = run_sweep(task, pts, store=base / "steady", scheduler=cluster.scheduler_address,
                          progress=False)
         t_dist = time.perf_counter() - t
+        c_client = time.process_time() - c0
+        cpu1 = client.run(time.process_time)
+    worker_cpu = [cpu1[w] - cpu0[w] for w in cpu1]
+    # what 2 free cores would give: the busiest worker's CPU, or all the CPU spread evenly
+    free_core_wall = max(max(worker_cpu), (sum(worker_cpu) + c_client) / args.workers)
     rows.append({"mode": "startup", "workers": args.workers, "wall_s": t_start})
     strip = [{k: v for k, v in r.items() if k != "run"} for r in ser]
     rows.append({"mode": "distributed_steady", "points": len(pts), "workers": args.workers,
                  "wall_s": t_dist, "per_point_s": t_dist / len(pts), "ratio": t_ser / t_dist,
-                 "ok": dist.n_ok, "identical": strip == [{k: v for k, v in r.items()
-                                                           if k != "run"} for r in dist],
+                 "worker_cpu_s": worker_cpu, "client_cpu_s": c_client,
+                 "ratio_cpu": c_ser / free_core_wall, "ok": dist.n_ok,
+                 "identical": strip == [{k: v for k, v in r.items() if k != "run"}
+                                        for r in dist],
                  "workers_used": len({r["run"]["worker"] for r in dist})})
 
     t = time.perf_counter()

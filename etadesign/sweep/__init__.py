@@ -43,8 +43,8 @@ A task is a **picklable callable** ``task(point) -> dict`` with:
 A point's record (one JSON file in ``STORE/points/<id>.json``): ``id`` (digest of params
 and seed), ``index``, ``params``, ``seed``, ``status`` (``"ok"``/``"error"``), ``error``
 (None or ``{type, message, where}``), ``results`` (the task's dict) and ``run``
-(``wall_s``, ``started_utc``, ``worker``): only ``run`` differs between two evaluations of
-a point, serial or distributed.
+(``wall_s``, ``cpu_s``, ``started_utc``, ``worker``): only ``run`` differs between two
+evaluations of a point, serial or distributed.
 
 Guarantees: a re-run with the same store skips the finished points (``rerun_errors=True``
 retries the failed ones); records are written by the calling process as they arrive, so a

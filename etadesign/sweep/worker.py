@@ -74,7 +74,8 @@ def base_record(point: Mapping[str, Any]) -> dict[str, Any]:
             "seed": point["seed"]}
 
 
-def error_record(point: Mapping[str, Any], err: BaseException, *, wall_s: float = 0.0,
+def error_record(point: Mapping[str, Any], err: BaseException, *,
+                 wall_s: float | None = None, cpu_s: float | None = None,
                  started: str | None = None, worker: str | None = None) -> dict[str, Any]:
     """The record of a point whose task raised ``err`` (or whose worker was lost)."""
     frames = traceback.extract_tb(err.__traceback__)
@@ -83,7 +84,8 @@ def error_record(point: Mapping[str, Any], err: BaseException, *, wall_s: float 
             "error": {"type": type(err).__name__, "message": " ".join(str(err).split()),
                       "where": where},
             "results": None,
-            "run": {"wall_s": wall_s, "started_utc": started, "worker": worker}}
+            "run": {"wall_s": wall_s, "cpu_s": cpu_s, "started_utc": started,
+                    "worker": worker}}
 
 
 def execute_point(task: Callable[[dict], Mapping[str, Any]],
@@ -93,21 +95,21 @@ def execute_point(task: Callable[[dict], Mapping[str, Any]],
     ``task`` receives ``{"params": {...}, "seed": seed}`` (a fresh dict); its result must
     be JSON data (:func:`~etadesign.sweep.store.to_jsonable`).  The record: ``id``,
     ``index``, ``params``, ``seed``, ``status`` (``"ok"`` or ``"error"``), ``error`` (None or
-    ``{type, message, where}``), ``results`` and ``run`` (``wall_s``, ``started_utc``,
-    ``worker``: the host and process), the only fields that differ between two runs of the
-    same point.
+    ``{type, message, where}``), ``results`` and ``run`` (``wall_s``, ``cpu_s``: the
+    process's CPU time, ``started_utc``, ``worker``: the host and process), the only fields
+    that differ between two runs of the same point.
     """
     worker = f"{socket.gethostname()}:{os.getpid()}"
     started = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         out = task({"params": dict(point["params"]), "seed": point["seed"]})
         if not isinstance(out, Mapping):
             raise TypeError(f"the task returned {type(out).__name__}, not a dict of results")
         results = to_jsonable(dict(out))
     except Exception as err:                      # the point fails, the sweep goes on
-        return error_record(point, err, wall_s=time.perf_counter() - t0, started=started,
-                            worker=worker)
+        return error_record(point, err, wall_s=time.perf_counter() - t0,
+                            cpu_s=time.process_time() - c0, started=started, worker=worker)
     return {**base_record(point), "status": "ok", "error": None, "results": results,
-            "run": {"wall_s": time.perf_counter() - t0, "started_utc": started,
-                    "worker": worker}}
+            "run": {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+                    "started_utc": started, "worker": worker}}

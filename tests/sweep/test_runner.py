@@ -81,7 +81,7 @@ def test_serial_sweep_records_and_resume(tmp_path):
     assert rec["results"]["y"] == 2.0
     assert rec["results"]["draw"] == np.random.default_rng(1).standard_normal()
     assert rec["results"]["vec"] == [0.0, 1.0, 2.0] and rec["results"]["nan"] is None
-    assert set(rec["run"]) == {"wall_s", "started_utc", "worker"}
+    assert set(rec["run"]) == {"wall_s", "cpu_s", "started_utc", "worker"}
     on_disk = json.loads((tmp_path / "s" / "points" / f"{rec['id']}.json").read_text())
     assert on_disk == rec
     # the whole grid with the same store: the 4 finished points are skipped
