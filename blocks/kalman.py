@@ -85,7 +85,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from blocks.core import BlockSpec, Cx, Param, factory
-from blocks.ops import abs2
+from blocks.ops import EPS2, abs2
 from blocks.outer import OMEGA_O
 
 __all__ = ["cf_kalman", "KALMAN_STATES", "KalmanModel", "process_model", "steady_state_gain",
@@ -151,8 +151,9 @@ def _kalman_spec() -> BlockSpec:
         return {"rho": x.rho, "omega": p.omega_o + x.dw, "v_mag": m.mag(u.cx("v"))}
 
     def init(u, p):
-        return {"ell": 0.5 * math.log(u.v_d**2 + u.v_q**2), "theta": math.atan2(u.v_q, u.v_d),
-                "rho": 0.0, "dw": 0.0}
+        # the regularised |v|^2 of the dynamics: the exact rest point, finite at v = 0
+        return {"ell": 0.5 * math.log(u.v_d**2 + u.v_q**2 + EPS2),
+                "theta": math.atan2(u.v_q, u.v_d), "rho": 0.0, "dw": 0.0}
 
     return BlockSpec(
         name="cf_kalman", states=KALMAN_STATES, inputs=("v_d", "v_q"),

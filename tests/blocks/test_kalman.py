@@ -177,6 +177,10 @@ def test_zero_steady_error_to_a_constant_cf_and_finite_at_zero_voltage():
     assert sol.y[3, -1] == pytest.approx(lam.imag, rel=1e-7)
     dx, y = blk.evaluate(np.zeros(4), np.zeros(2))
     assert np.all(np.isfinite(dx)) and np.all(np.isfinite(y))
+    x0 = blk.initial_state([0.0, 0.0])             # the rest point at zero voltage: finite
+    assert np.all(np.isfinite(x0))
+    # rest to rounding: k1 |ell| = 1414 * 27.6 = 3.9e4 cancels in the first row
+    np.testing.assert_allclose(blk.evaluate(x0, np.zeros(2))[0], 0.0, atol=1e-15 * 4e5)
 
 
 def test_theta_innovation_is_wrap_free():
