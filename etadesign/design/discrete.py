@@ -284,8 +284,9 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
     TypeError
         ``cl`` is not a closed loop.
     ValueError
-        Its control has no circle limiter (``regfm_a1``, ``none``), or a signal crosses
-        from ``pre`` to the plant or ``post`` other than through the limiter.
+        Its control has no circle limiter (``regfm_a1``, ``none``), it has a measurement
+        delay (``IBRConfig.delay > 0``), or a signal crosses from ``pre`` to the plant or
+        ``post`` other than through the limiter.
     """
     from etadesign.analysis.linear import linearise
     from etadesign.ibr import ClosedLoop
@@ -297,6 +298,11 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
         raise ValueError(f"controller_model: parameter 'cl' has control "
                          f"{cl.config.control!r}; accepted: 'eta', 'standard' (a current "
                          "reference through the circle limiter)")
+    if cl.config.delay > 0:
+        raise ValueError(f"controller_model: parameter 'cl' has a measurement delay of "
+                         f"{cl.config.delay!r} s (a Pade filter of the continuous loop); "
+                         "accepted: delay = 0 (a sampled delay is a number of samples, not a "
+                         "filter to discretise)")
     names = [s.name for s in cl.systems]
     by_name = dict(zip(names, cl.systems, strict=True))
     ctrl = [n for n in names if n not in ("plant", "meters")]
@@ -330,7 +336,8 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
                          "the limiter")
     sig = _operating_signals(cl)
 
-    def sub(blocks: list[str], ins: list[str], outs: list[str], name: str) -> tuple:
+    def sub(blocks: list[str], ins: list[str], outs: list[str], out_names: list[str],
+            name: str) -> tuple:
         systems = [by_name[b] for b in blocks]
         conn = [[d, s] for d, s in cl.connections
                 if d.split(".")[0] in blocks and s.split(".")[0] in blocks]
@@ -338,7 +345,7 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
                    for src in ins]
         sys = ct.interconnect(systems, connections=conn or False, inplist=inplist,
                               inputs=[s.split(".", 1)[1] for s in ins], outlist=outs,
-                              outputs=[o.split(".", 1)[1] for o in outs], name=name,
+                              outputs=out_names, name=name,
                               check_unused=False)
         x0 = np.concatenate([cl.x0[_state_slice(cl, b)] for b in blocks]) if blocks \
             else np.zeros(0)
@@ -346,9 +353,11 @@ def controller_model(cl: Any, *, case: str = "") -> ControllerModel:
         return sys, x0, u0
 
     wu = [s for s in (f"{lim}.i_wu_d", f"{lim}.i_wu_q")]
-    pre_sys, xp0, up0 = sub(pre, meas + wu, [src_of[d] for d in lim_in], "pre")
+    pre_sys, xp0, up0 = sub(pre, meas + wu, [src_of[d] for d in lim_in],
+                            [d.split(".", 1)[1] for d in lim_in], "pre")
     post_in = [f"{lim}.i_lim_d", f"{lim}.i_lim_q"]
-    post_sys, xq0, uq0 = sub(post, post_in, [src_of[d] for d in plant_in], "post")
+    post_sys, xq0, uq0 = sub(post, post_in, [src_of[d] for d in plant_in],
+                             [d.split(".", 1)[1] for d in plant_in], "post")
     pre_lin = linearise(pre_sys, xp0, up0)
     post_lin = linearise(post_sys, xq0, uq0)
     xpl = cl.x0[_state_slice(cl, "plant")]
@@ -382,7 +391,28 @@ def _state_slice(cl: Any, block: str) -> slice:
 # --------------------------------------------------------------------------- c2d
 @dataclass(frozen=True)
 class DiscreteController:
-    """The sampled controller: discrete linear parts, the limiter, one sample of delay.
+    r"""The sampled controller: discrete linear parts, the limiter, one sample of delay.
+
+    .. math::
+
+        z_k = z_0 + C_p x_{p,k} + D_{py}\Delta y_k, \quad
+        (l_k, w_k, \sigma_k) = \mathrm{lim}(z_k), \quad
+        \hat u_k = u_0 + C_q x_{q,k} + D_q (l_k - l_0), \quad u_{k+1} = \hat u_k,
+
+        x_{p,k+1} = A_p x_{p,k} + B_{py}\Delta y_k + B_{pw}(w_k - w_0), \quad
+        x_{q,k+1} = A_q x_{q,k} + B_q (l_k - l_0).
+
+    Ports
+    -----
+    =========  ==============================================================
+    input      ``model.measurements``: v_h_d, v_h_q, v_h_mag, v_k_d, v_k_q,
+               i_hk_d, i_hk_q, cos, sin (pu, network frame; cos, sin of the
+               control-frame angle)
+    output     ``model.outputs``: i_d, i_q (pu, control frame), applied over
+               the next sample interval
+    internal   z = (i_ref_d, i_ref_q, i_eta_d, i_eta_q); limiter outputs
+               (i_lim_d, i_lim_q, i_wu_d, i_wu_q, sigma)
+    =========  ==============================================================
 
     Attributes
     ----------

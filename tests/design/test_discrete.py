@@ -191,6 +191,19 @@ def test_update_step_saturates_on_the_circle(model):
                                rtol=1e-14, atol=1e-300)
 
 
+def test_loops_without_a_sampled_form_are_refused(loop):
+    import dataclasses
+
+    with pytest.raises(TypeError, match="'cl' = 'thevenin' has type str"):
+        controller_model("thevenin")
+    delayed = dataclasses.replace(loop, config=IBRConfig(control="eta", delay=0.01))
+    with pytest.raises(ValueError, match="measurement delay of 0.01 s"):
+        controller_model(delayed)
+    gfm = dataclasses.replace(loop, config=IBRConfig(control="regfm_a1"))
+    with pytest.raises(ValueError, match="control 'regfm_a1'; accepted: 'eta', 'standard'"):
+        controller_model(gfm)
+
+
 def test_bad_arguments_are_refused(model):
     with pytest.raises(ValueError, match="'rate_hz' = 5.0 is outside the accepted range"):
         discretise(model, 5.0)
