@@ -24,39 +24,30 @@ angle zero at the operating point: the power-flow angles minus the angle of bus 
 
 Network solution
 ----------------
-Kirchhoff's current law at every bus, :math:`Y_{net} V = I_{dev}(V) - Y_{sh} V`, with the
-shunts :math:`Y_{sh}` (constant-impedance loads, fault impedances) and the device injections
-:math:`I_{dev}` of the machines and the IBR.
+The network is written once, as the residual of the plant's DAE form
+(:mod:`etadesign.plants.network_trace`): Kirchhoff's current law at every bus,
+:math:`Y_{net} V = I_{dev}(V) - Y_{sh} V`, with the shunts :math:`Y_{sh}` (constant-impedance
+loads, fault impedances) and the device injections :math:`I_{dev}` of the machines and the
+IBR, in its port form :math:`h = z_p - W_{pp} J_p(x, u, z) = 0` (the unknowns :math:`z` the
+port voltages, :math:`W = A^{-1}E_p` the columns of the augmented matrix at the ports).  The
+compiled engine compiles that residual; this plant's python-control update and output
+functions evaluate the same expressions, lambdified once, and solve :math:`z` by the same
+Newton iteration (:func:`~etadesign.plants.network_trace.newton_solve`: dense Jacobian
+:math:`\partial h/\partial z` from the symbolic derivative, step halving, to
+:math:`\max|h| < 10^{-12}` pu) from the operating point's solution.  No second numeric copy
+of the network equations exists.
 
-* A machine's stator equations are affine in its terminal voltage, so its current is
-  :math:`\bar\imath = \bar\imath_0(x) + a(x)\,\bar v + b(x)\,\bar v^*` exactly, with
-  :math:`\bar\imath_0` and the real 2x2 Jacobian (:math:`a`, :math:`b` its complex-linear and
-  anti-linear parts) read from the machine block's trace (symbolic derivative, lambdified
-  once; the plant checks the affinity symbolically).  Saliency :math:`x'_d \ne x'_q` is the
-  :math:`b\,\bar v^*` term, :math:`|b| \propto x'_q - x'_d`, turning with :math:`2\delta`.
-  The rotor-invariant part :math:`-a` (the dq-symmetric Norton admittance,
-  :math:`1/(\jmath x'')` with :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) is
-  folded into the matrix; the remainder, :math:`\bar\imath_0 + b\bar v^*` ("dq-aware Norton
-  with a saliency correction") is an injection.
+* A machine's stator equations are affine in its terminal voltage (checked symbolically on
+  the block's trace); the rotor-invariant part :math:`-a` of its Norton admittance
+  (:math:`1/(\jmath x'')` with :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) is folded
+  into the matrix, the remainder (saliency included) stays in the residual, so the split is
+  exact.
 * The augmented matrix :math:`A = Y_{net} + Y_{sh} - \mathrm{diag}(a)` keeps every bus (no
-  Kron reduction).  It is factorised by ``scipy.sparse.linalg.splu`` once per topology
-  (construction and every event), and the factors give its columns at the *port* buses --
-  the buses where an injection is not folded into A: machines, the IBR, the load input bus
-  and, for voltage-dependent load models, the load buses.  With :math:`W = A^{-1}E_p`,
-  every bus voltage is :math:`V = W J_p`, where :math:`J_p` are the port injections.
-* The port injections depend on the port voltages (saliency, the IBR, the loads), so
-  :math:`V_p = W_{pp} J_p(V_p)` is solved in real form (size twice the number of ports).
-  Without a nonlinear injection (constant-impedance loads, a fixed-frame current source or
-  a voltage source) the problem is real-linear and one direct solve is exact: the saliency
-  correction is solved exactly, not iterated.  With the voltage-aligned current source and
-  constant-impedance loads the other port voltages are affine in the IBR injection, which
-  leaves a two-dimensional problem at the IBR bus, solved by Newton's method (analytic
-  Jacobian, step halving) from the closed-form solution of its non-salient part (the
-  Thevenin plant's formula, high-voltage root), so the result does not depend on the
-  call history.  With voltage-dependent loads the
-  whole port problem goes to Newton's method.  Both stop at
-  :math:`\max|V_p - W_{pp}J_p(V_p)| < 10^{-12}` pu (in practice 1e-16 after two or three
-  iterations).  Then :math:`V = W J_p` at every bus, which satisfies KCL to rounding.
+  Kron reduction).  It is factorised by ``scipy.sparse.linalg.splu`` once per network state
+  (:class:`NetworkState`; cached), and the factors give its columns at the *port* buses --
+  machines, the IBR, the load input bus and, for voltage-dependent load models, the load
+  buses -- which are parameters of the DAE form, with the in-service flags and the load
+  data.  Every bus voltage is :math:`V = W J_p`.
 
 The IBR:
 
@@ -92,12 +83,9 @@ The inputs ``dG_load``, ``dB_load`` add an admittance :math:`\Delta G + \jmath\D
 
 Fused form
 ----------
-:meth:`NetworkPlant.algebraic_trace` writes the same plant as a semi-explicit DAE over the
-device traces (port voltages as algebraic unknowns, the event-dependent matrices as
-parameters; :mod:`etadesign.plants.network_trace`), which
-:func:`etadesign.fast.compile_system` compiles with the rest of the closed loop.  The two
-evaluations are independent and tested equal (relative 1e-10) at random states, inputs and
-after every kind of event.
+:meth:`NetworkPlant.algebraic_trace` is that DAE form (port voltages as algebraic unknowns,
+the network-state-dependent matrices as parameters), which
+:func:`etadesign.fast.compile_system` compiles with the rest of the closed loop.
 
 Events
 ------
@@ -150,9 +138,9 @@ from blocks.machines import (
     two_axis_initial_conditions,
     two_axis_machine,
 )
-from blocks.ops import EPS2
 from etadesign.network import Case, PowerFlowError, PowerFlowResult, solve_power_flow
 from etadesign.network.ybus import branch_admittances, build_ybus
+from etadesign.plants.network_trace import NEWTON_TOL, V_BREAK, newton_solve
 
 __all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
            "BlockData", "LOAD_MODELS", "V_BREAK", "MACHINE_BLOCKS", "EXCITER_BLOCKS",
@@ -162,13 +150,10 @@ FRAMES = ("voltage", "fixed")
 SOURCES = ("current", "voltage")
 LOAD_MODELS = ("impedance", "power", "zip")
 
-#: Voltage (pu) below which constant-power load parts turn into constant impedance.
-V_BREAK = 0.7
-#: Convergence tolerance of the port problem (pu voltage).
-NETWORK_TOL = 1e-12
+#: Convergence tolerance of the network solution, max |h| of the DAE form's residual (pu).
+NETWORK_TOL = NEWTON_TOL
 #: Largest residual max|dx/dt| accepted at the operating point.
 EQUILIBRIUM_TOL = 1e-8
-_MAX_NEWTON = 50
 
 #: Machine model -> (block factory, initial conditions ``(values, v, s) -> (states, inputs)``).
 MACHINE_BLOCKS: Mapping[str, tuple[Any, Any]] = {
@@ -316,7 +301,6 @@ class _Slot:
     model: str
     block: Block
     xs: slice
-    norton: Any
     a_fold: complex
     H: float
     T_M0: float
@@ -340,32 +324,22 @@ class _Topology:
 
     ybus: sps.csr_matrix
     shunt: np.ndarray
-    ports: np.ndarray
     W: np.ndarray
-    Wr: np.ndarray
-    machine_port: dict[str, int]
-    ibr_port: int
-    load_port: int
-    nl_loads: list[tuple[int, complex, float, complex]]
     c_hk: tuple[complex, complex]
-    version: int
-    eye: np.ndarray
     branches: tuple[int, ...] = field(default_factory=tuple)
 
 
-def _real_block(z: complex) -> np.ndarray:
-    """Real 2x2 form of multiplication by the complex number z."""
-    return np.array([[z.real, -z.imag], [z.imag, z.real]])
+class _NumericForm:
+    """The DAE form's residual, its z-Jacobian and the right-hand side, outputs and device
+    currents, lambdified from the expressions the compiled engine compiles."""
 
-
-def _real_matrix(W: np.ndarray) -> np.ndarray:
-    n = W.shape[0]
-    out = np.empty((2 * n, 2 * n))
-    out[0::2, 0::2] = W.real
-    out[0::2, 1::2] = -W.imag
-    out[1::2, 0::2] = W.imag
-    out[1::2, 1::2] = W.real
-    return out
+    def __init__(self, tr: Any) -> None:
+        args = [tr.x, tr.u, tr.z, tr.p]
+        self.h = sp.lambdify(args, list(tr.h), modules="math", cse=True)
+        self.h_z = sp.lambdify(args, list(sp.Matrix(tr.h).jacobian(tr.z)), modules="math",
+                               cse=True)
+        self.fgx = sp.lambdify(args + [[tr.ok]], list(tr.f) + list(tr.g) + list(tr.aux),
+                               modules="math", cse=True)
 
 
 # --------------------------------------------------------------------------- the plant
@@ -546,9 +520,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
             start = len(x0)
             x0 += [st[s] for s in blk.spec.states]
             state_names += [f"{nm}_{s}" for s in blk.spec.states]
-            norton, a_fold = _norton(blk, np.array([st[s] for s in blk.spec.states]))
+            a_fold = _norton(blk, np.array([st[s] for s in blk.spec.states]))
             slot = _Slot(name=nm, bus=gen.bus, row=row, model=model, block=blk,
-                         xs=slice(start, len(x0)), norton=norton, a_fold=a_fold,
+                         xs=slice(start, len(x0)), a_fold=a_fold,
                          H=blk.values["H"], T_M0=ins["T_M"], E_fd0=e_fd0,
                          out={o: j for j, o in enumerate(blk.spec.outputs)})
             ed = ex_data.get(nm) if isinstance(ex_data, Mapping) else ex_data
@@ -693,7 +667,6 @@ class NetworkPlant(ct.NonlinearIOSystem):
         self._in_service = [True] * len(case.branches)
         self._faults: dict[int, complex] = {}
         self._version = 0
-        self._v_last = v0.copy()
         self._cache_key: tuple | None = None
         self._cache_val: tuple | None = None
         self.events: list[tuple] = []
@@ -703,6 +676,12 @@ class NetworkPlant(ct.NonlinearIOSystem):
                          states=state_names, name=name)
         self.x0 = np.array(x0, dtype=float)
         self.u0 = np.array(u_ibr + [0.0, 0.0], dtype=float)
+        # the DAE form's unknowns at the operating point: the power-flow port voltages
+        vp = v0[self._fast_ports()]
+        zp = np.empty(2 * vp.size)
+        zp[0::2], zp[1::2] = vp.real, vp.imag
+        self._z_op = np.concatenate([zp] * (2 if (has_ibr and source == "voltage") else 1))
+        self._z_last = self._z_op.copy()
         dx = self._evaluate(self.x0, self.u0)[0]
         self.residual = float(np.max(np.abs(dx))) if dx.size else 0.0
         if not self.residual < EQUILIBRIUM_TOL:
@@ -908,7 +887,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
             s.in_service = True
         self._ibr_in_service = self.has_ibr
         self._h_total = sum(s.H for s in self._slots)
-        self._v_last = self._v0.copy()
+        self._z_last = self._z_op.copy()
         self.events.clear()
         self._rebuild()
 
@@ -937,32 +916,15 @@ class NetworkPlant(ct.NonlinearIOSystem):
             shunt[self._index[b]] += self._load_fold(b)
         for b, y in self._faults.items():
             shunt[self._index[b]] += y
-        ports: list[int] = []
-
-        def port(row: int) -> int:
-            if row not in ports:
-                ports.append(row)
-            return ports.index(row)
-
-        machine_port = {}
-        for s in self._slots:
-            if s.in_service:
-                shunt[s.row] -= s.a_fold
-                machine_port[s.name] = port(s.row)
-        ibr_port = port(self._index[self.h]) if self.has_ibr else -1
-        load_port = port(self._index[self.load_input_bus])
-        nl_loads = []
-        if self.load_model != "impedance":
-            for b, s0 in self._load_s0.items():
-                row = self._index[b]
-                nl_loads.append((port(row), s0, self._load_v0[b], self._load_fold(b)))
+        for sl in self._slots:
+            if sl.in_service:
+                shunt[sl.row] -= sl.a_fold
         A = (ybus + sps.diags(shunt)).tocsc()
         try:
             lu = splu(A)
         except RuntimeError as err:
             raise ValueError(f"network matrix is singular: {err}") from err
-        self._lu = lu
-        rows = np.array(ports, dtype=int)
+        rows = np.array(self._fast_ports(), dtype=int)
         E = np.zeros((nb, rows.size), dtype=complex)
         E[rows, np.arange(rows.size)] = 1.0
         W = lu.solve(E)
@@ -980,11 +942,8 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 c_h += ba.ytt[j]
                 c_k += ba.ytf[j]
         self._version += 1
-        self._topo = _Topology(ybus=ybus, shunt=shunt, ports=rows, W=W,
-                               Wr=_real_matrix(W[rows, :]), machine_port=machine_port,
-                               ibr_port=ibr_port, load_port=load_port, nl_loads=nl_loads,
-                               c_hk=(c_h, c_k), version=self._version,
-                               eye=np.eye(2 * rows.size), branches=active)
+        self._topo = _Topology(ybus=ybus, shunt=shunt, W=W, c_hk=(c_h, c_k), branches=active)
+        self._p_list = self._fast_parameters().tolist()
         self._cache_key = None
 
     # ------------------------------------------------------------------ fused form
@@ -1038,12 +997,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
 
     def _fast_parameters(self) -> np.ndarray:
         """Current values of the fused form's parameters (the order of its ``p``)."""
-        ports = self._fast_ports()
-        nb = len(self.bus_numbers)
-        E = np.zeros((nb, len(ports)), dtype=complex)
-        E[ports, np.arange(len(ports))] = 1.0
-        W = self._lu.solve(E)
-        vals = np.empty((nb, len(ports), 2))
+        W = self._topo.W
+        nb = W.shape[0]
+        vals = np.empty((nb, W.shape[1], 2))
         vals[:, :, 0], vals[:, :, 1] = W.real, W.imag
         c_h, c_k = self._topo.c_hk
         out = [vals.ravel(), [c_h.real, c_h.imag, c_k.real, c_k.imag],
@@ -1060,335 +1016,64 @@ class NetworkPlant(ct.NonlinearIOSystem):
             out.append([s0.real, s0.imag, self._load_v0[b], y0.real, y0.imag])
         return np.concatenate([np.asarray(o, dtype=float) for o in out])
 
-    # ------------------------------------------------------------------ network solve
-    def _solve(self, x: np.ndarray, u: np.ndarray, xl: list[float] | None = None) -> tuple:
-        """Port problem and bus voltages; returns (v, i_ibr, iterations, residual)."""
-        if xl is None:
-            xl = x.tolist()
-        topo = self._topo
-        n2 = 2 * topo.ports.size
-        c = np.zeros(n2)
-        D = np.zeros((n2, n2))
-        for s in self._slots:
-            if not s.in_service:
-                continue
-            k = 2 * topo.machine_port[s.name]
-            i0d, i0q, g11, g12, g21, g22 = s.norton(xl[s.xs])
-            ar, ai = s.a_fold.real, s.a_fold.imag
-            c[k] += i0d
-            c[k + 1] += i0q
-            D[k, k] += g11 - ar
-            D[k, k + 1] += g12 + ai
-            D[k + 1, k] += g21 - ai
-            D[k + 1, k + 1] += g22 - ar
-        kl = 2 * topo.load_port
-        dg, db = u[-2], u[-1]
-        if dg or db:
-            D[kl, kl] -= dg
-            D[kl, kl + 1] += db
-            D[kl + 1, kl] -= db
-            D[kl + 1, kl + 1] -= dg
-        kh = 2 * topo.ibr_port
-        ibr_on = self._ibr_in_service
-        aligned = ibr_on and self.source == "current" and self.frame == "voltage"
-        loads = bool(topo.nl_loads)
-        guess = self._v_last[topo.ports]
-        z = np.empty(n2)
-        z[0::2], z[1::2] = guess.real, guess.imag
-        i_ibr = 0j
-        if ibr_on and self.source == "current" and not aligned:
-            i_ibr = complex(u[0], u[1])
-            c[kh] += i_ibr.real
-            c[kh + 1] += i_ibr.imag
-        if ibr_on and self.source == "voltage":
-            y_l = 1 / (1j * self.values["X_L"])
-            e = complex(u[0], u[1])
-            c_u, D_u = c.copy(), D.copy()
-            c_u[kh] += (e * y_l).real
-            c_u[kh + 1] += (e * y_l).imag
-            D_u[kh:kh + 2, kh:kh + 2] -= _real_block(y_l)
-            z, it, res, jn = self._port_newton(z, c_u, D_u, u, False, loads)
-            i_ibr = (e - complex(z[kh], z[kh + 1])) * y_l
-            if abs(i_ibr) > self.values["I_max"]:
-                # REGFM_A1 limit: the same angle, magnitude I_max, injected as a current
-                i_ibr *= self.values["I_max"] / abs(i_ibr)
-                c[kh] += i_ibr.real
-                c[kh + 1] += i_ibr.imag
-                z, it2, res, jn = self._port_newton(z, c, D, u, False, loads)
-                it += it2
-            else:
-                c, D = c_u, D_u
-        elif aligned and not loads:
-            z, it, res, jn = self._aligned_solve(z, c, D, u, kh)
-            vh = complex(z[kh], z[kh + 1])
-            i_ibr = complex(u[0], u[1]) * vh / math.sqrt(abs(vh) ** 2 + EPS2)
-        else:
-            z, it, res, jn = self._port_newton(z, c, D, u, aligned, loads)
-            if aligned:
-                vh = complex(z[kh], z[kh + 1])
-                i_ibr = complex(u[0], u[1]) * vh / math.sqrt(abs(vh) ** 2 + EPS2)
-        j_r = c + D @ z + jn
-        v = topo.W @ (j_r[0::2] + 1j * j_r[1::2])
-        return v, i_ibr, it, res
-
-    def _nonlinear(self, z: np.ndarray, u: np.ndarray, aligned: bool
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        topo = self._topo
-        n2 = z.size
-        jn = np.zeros(n2)
-        Dn = np.zeros((n2, n2))
-        if aligned:
-            k = 2 * topo.ibr_port
-            V = complex(z[k], z[k + 1])
-            r = math.sqrt(V.real**2 + V.imag**2 + EPS2)
-            ic = complex(u[0], u[1])
-            J = ic * V / r
-            jn[k], jn[k + 1] = J.real, J.imag
-            col = ic * V / r**3
-            Dn[k:k + 2, k:k + 2] += _real_block(ic / r) - np.outer([col.real, col.imag],
-                                                                   [V.real, V.imag])
-        if topo.nl_loads:
-            f_z, f_i, f_p = self.zip_fractions
-            for p, s0, v0, y0 in topo.nl_loads:
-                k = 2 * p
-                V = complex(z[k], z[k + 1])
-                r = math.sqrt(V.real**2 + V.imag**2 + EPS2)
-                sc = s0.conjugate()
-                if r >= V_BREAK:
-                    pp, dpp = 1 / r**2, -2 / r**3
-                else:
-                    pp, dpp = 1 / V_BREAK**2, 0.0
-                hval = sc * (f_z / v0**2 + f_i / (v0 * r) + f_p * pp)
-                dh = sc * (-f_i / (v0 * r**2) + f_p * dpp)
-                J = (y0 - hval) * V
-                jn[k] += J.real
-                jn[k + 1] += J.imag
-                col = V * dh / r
-                Dn[k:k + 2, k:k + 2] += _real_block(y0 - hval) - np.outer(
-                    [col.real, col.imag], [V.real, V.imag])
-        return jn, Dn
-
-    def _aligned_solve(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,
-                       kh: int) -> tuple[np.ndarray, int, float, np.ndarray]:
-        r"""Voltage-aligned current source with an otherwise real-linear network.
-
-        With the IBR injection :math:`J_h` as a parameter the port voltages are affine,
-        :math:`z = z_a + S J_h` (one direct solve with three right-hand sides), which leaves
-        the two-dimensional problem at the IBR bus
-        :math:`g(v_h) = v_h - z_{a,h} - S_h\,ar\imath_c v_h/|v_h| = 0`, solved by Newton's
-        method (analytic 2x2 Jacobian, step halving).
-        """
-        Wr = self._topo.Wr
-        M = self._topo.eye - Wr @ D
-        rhs = np.empty((z.size, 3))
-        rhs[:, 0] = Wr @ c
-        rhs[:, 1:] = Wr[:, kh:kh + 2]
-        R = np.linalg.solve(M, rhs)
-        a_d, a_q = float(R[kh, 0]), float(R[kh + 1, 0])
-        s11, s12 = float(R[kh, 1]), float(R[kh, 2])
-        s21, s22 = float(R[kh + 1, 1]), float(R[kh + 1, 2])
-        icd, icq = float(u[0]), float(u[1])
-        # start: the closed-form aligned solution of the complex-linear part of S (the
-        # Thevenin plant's formula, high-voltage root); Newton then adds the anti-linear
-        # (saliency) part.  The start depends on (x, u) only, not on the call history.
-        a = complex(a_d, a_q)
-        zi = complex((s11 + s22) / 2, (s21 - s12) / 2) * complex(icd, icq)
-        r0 = zi.real + math.sqrt(max(abs(a) ** 2 - zi.imag ** 2, 0.0))
-        den = complex(r0, 0) - zi
-        rot0 = a / den if abs(den) > 1e-12 else 1 + 0j
-        rot0 /= abs(rot0) if abs(rot0) > 0 else 1.0
-        p, q = r0 * rot0.real, r0 * rot0.imag
-        if p * p + q * q < 1e-12:
-            p, q = a_d, a_q
-
-        def g(p: float, q: float) -> tuple[float, float, float, float]:
-            r = math.sqrt(p * p + q * q + EPS2)
-            jd, jq = (icd * p - icq * q) / r, (icd * q + icq * p) / r
-            return p - a_d - s11 * jd - s12 * jq, q - a_q - s21 * jd - s22 * jq, jd, jq
-
-        gd, gq, jd, jq = g(p, q)
-        err = max(abs(gd), abs(gq))
-        it = 0
-        while err > 1e-15 and it < _MAX_NEWTON:
-            it += 1
-            r2 = p * p + q * q + EPS2
-            r = math.sqrt(r2)
-            # dJ/dv = [[icd, -icq], [icq, icd]] / r - (J / r) [p, q] / r
-            e11 = icd / r - jd * p / r2
-            e12 = -icq / r - jd * q / r2
-            e21 = icq / r - jq * p / r2
-            e22 = icd / r - jq * q / r2
-            m11 = 1 - (s11 * e11 + s12 * e21)
-            m12 = -(s11 * e12 + s12 * e22)
-            m21 = -(s21 * e11 + s22 * e21)
-            m22 = 1 - (s21 * e12 + s22 * e22)
-            det = m11 * m22 - m12 * m21
-            if det == 0 or not math.isfinite(det):
-                break
-            dp = -(m22 * gd - m12 * gq) / det
-            dq = -(-m21 * gd + m11 * gq) / det
-            t = 1.0
-            for _ in range(30):
-                pn, qn = p + t * dp, q + t * dq
-                gdn, gqn, jdn, jqn = g(pn, qn)
-                errn = max(abs(gdn), abs(gqn))
-                if errn < err:
-                    break
-                t *= 0.5
-            if not errn < err:
-                break
-            p, q, gd, gq, jd, jq, err = pn, qn, gdn, gqn, jdn, jqn, errn
-        jn = np.zeros(z.size)
-        jn[kh], jn[kh + 1] = jd, jq
-        z = R[:, 0] + R[:, 1] * jd + R[:, 2] * jq
-        # the network equations hold for the injection jn by construction; the residual
-        # that decides convergence is the IBR-bus one, |g| (jn consistent with v_h)
-        res = max(err, float(np.max(np.abs(z - Wr @ (c + D @ z + jn)))))
-        return z, it, res, jn
-
-    def _port_newton(self, z: np.ndarray, c: np.ndarray, D: np.ndarray, u: np.ndarray,
-                     aligned: bool, loads: bool) -> tuple[np.ndarray, int, float, np.ndarray]:
-        """Solve z = Wr (c + D z + n(z)) for the port voltages (real form).
-
-        Real-linear problem (no nonlinear injection): one direct solve.  Otherwise Newton
-        with the analytic Jacobian and step halving, from the previous solution, to
-        ``NETWORK_TOL``, plus one polishing step when it still reduces the residual.
-        """
-        Wr = self._topo.Wr
-        n2 = z.size
-        eye = self._topo.eye
-        if not (aligned or loads):
-            z = np.linalg.solve(eye - Wr @ D, Wr @ c)
-            res = float(np.max(np.abs(z - Wr @ (c + D @ z)))) if n2 else 0.0
-            return z, 0, res, np.zeros(n2)
-        jn, Dn = self._nonlinear(z, u, aligned)
-        F = z - Wr @ (c + D @ z + jn)
-        err = float(np.max(np.abs(F)))
-        it = 0
-        polish = True
-        while (err > NETWORK_TOL or polish) and it < _MAX_NEWTON:
-            if err <= NETWORK_TOL:
-                polish = False
-                if err < 1e-15:
-                    break
-            it += 1
-            try:
-                dz = np.linalg.solve(eye - Wr @ (D + Dn), -F)
-            except np.linalg.LinAlgError:
-                break
-            t = 1.0
-            for _ in range(12):
-                z_new = z + t * dz
-                jn_new, Dn_new = self._nonlinear(z_new, u, aligned)
-                F_new = z_new - Wr @ (c + D @ z_new + jn_new)
-                err_new = float(np.max(np.abs(F_new)))
-                if err_new < err:
-                    break
-                t *= 0.5
-            if not err_new < err:
-                break
-            z, jn, Dn, F, err = z_new, jn_new, Dn_new, F_new, err_new
-        return z, it, err, jn
-
     # ------------------------------------------------------------------ evaluation
+    def _numeric(self) -> _NumericForm:
+        """The numeric form of :meth:`algebraic_trace` (built on first use)."""
+        num = self.__dict__.get("_num")
+        if num is None:
+            num = self._num = _NumericForm(self.algebraic_trace())
+        return num
+
+    def _network_z(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, int, float]:
+        """The algebraic unknowns of the DAE form at ``(x, u)``: ``(z, iterations, max|h|)``.
+
+        :func:`~etadesign.plants.network_trace.newton_solve` from the operating point's
+        solution (so that the result depends on ``(x, u)`` and the network only, not on the
+        call history: python-control's sweep evaluates at zero inputs, from where the
+        voltage-aligned problem's low-voltage root is near), restarted from the last
+        solution if that fails.
+        """
+        num = self._numeric()
+        xl, ul, p = x.tolist(), u.tolist(), self._p_list
+
+        def h(z: np.ndarray) -> list:
+            return num.h(xl, ul, z.tolist(), p)
+
+        def h_z(z: np.ndarray) -> list:
+            return num.h_z(xl, ul, z.tolist(), p)
+
+        z, it, err = newton_solve(h, h_z, self._z_op)
+        if not err <= NETWORK_TOL:
+            z2, it2, err2 = newton_solve(h, h_z, self._z_last)
+            it += it2
+            if err2 < err:
+                z, err = z2, err2
+        if err <= NETWORK_TOL:
+            self._z_last = z
+        return z, it, err
+
     def _evaluate(self, x: np.ndarray, u: np.ndarray) -> tuple:
         key = (self._version, x.tobytes(), u.tobytes())
         if key == self._cache_key:
             return self._cache_val
-        xl = x.tolist()
-        v, i_ibr, it, res = self._solve(x, u, xl)
+        num = self._numeric()
+        z, it, res = self._network_z(x, u)
         converged = res <= NETWORK_TOL
-        if converged:
-            self._v_last = v
-        topo = self._topo
-        oi = self._oi
-        vl = v.tolist()
-        dx = [0.0] * len(xl)
-        y = [0.0] * len(oi)
-        w_coi_num = 0.0
-        for s in self._slots:
-            if s.in_service:
-                w_coi_num += s.H * xl[s.xs.start + 1]
-        w_coi = w_coi_num / self._h_total
-        y_agc: list[float] = []
-        if self._agc is not None:
-            fa = _fused(self._agc)(xl[self._xa], [w_coi])
-            dx[self._xa] = fa[:1]
-            y_agc = fa[1:]
-        currents: dict[str, complex] = {}
-        p_e_total = 0.0
-        i_dev_h = 0j
-        for s in self._slots:
-            xm = xl[s.xs]
-            w_m = xm[1]
-            jw, jp, jq, jd = s.oy
-            if not s.in_service:
-                y[jw] = w_m
-                y[jd] = xm[0]
-                y[s.oir[0]] = y[s.oir[1]] = 0.0
-                continue
-            vb = vl[s.row]
-            t_m = s.T_M0
-            if s.governor is not None:
-                p_ref = s.P_ref0 + (y_agc[s.agc_output] if s.agc_output >= 0 else 0.0)
-                fg = _fused(s.governor)(xl[s.xg], [w_m, p_ref])
-                ng = len(s.governor.spec.states)
-                dx[s.xg] = fg[:ng]
-                t_m = fg[ng + s.governor.spec.outputs.index("P_m")]
-            if "E_fd" in s.block.spec.inputs:
-                e_fd = s.E_fd0
-                if s.exciter is not None:
-                    xe = xl[s.xe]
-                    e_fd = xe[s.exciter.spec.states.index("E_fd")]
-                    dx[s.xe] = _fused(s.exciter)(xe, [abs(vb)])[:len(xe)]
-                um = [vb.real, vb.imag, t_m, e_fd]
-            else:
-                um = [vb.real, vb.imag, t_m]
-            fm = _fused(s.block)(xm, um)
-            nx = len(xm)
-            dx[s.xs] = fm[:nx]
-            ki, kq, kp, kr = s.om
-            i_s = complex(fm[nx + ki], fm[nx + kq])
-            currents[s.name] = i_s
-            if s.bus == self.h:
-                i_dev_h += i_s
-            p_e_total += fm[nx + kp]
-            y[jw] = w_m
-            y[jp] = fm[nx + kp]
-            y[jq] = fm[nx + kr]
-            y[jd] = xm[0]
-            y[s.oir[0]], y[s.oir[1]] = fm[nx + s.oir[2]], fm[nx + s.oir[3]]
-        # IBR current and control frame
-        rh = self._index[self.h]
-        vh = vl[rh]
-        rot = 1 + 0j
-        if self.has_ibr:
-            if self.source == "current" and self.frame == "voltage":
-                rot = vh / math.sqrt(abs(vh) ** 2 + EPS2)
-            i_dev_h += i_ibr
-        vk = vl[self._index[self.k]]
-        i_hk = topo.c_hk[0] * vh + topo.c_hk[1] * vk
-        s_h = vh * i_dev_h.conjugate()
-        y[oi["v_h_d"]], y[oi["v_h_q"]] = vh.real, vh.imag
-        y[oi["v_k_d"]], y[oi["v_k_q"]] = vk.real, vk.imag
-        y[oi["i_hk_d"]], y[oi["i_hk_q"]] = i_hk.real, i_hk.imag
-        y[oi["v_h_mag"]] = abs(vh)
-        y[oi["P"]], y[oi["Q"]] = s_h.real, s_h.imag
-        y[oi["i_mag"]] = abs(i_dev_h)
-        y[oi["omega_g"]] = w_coi
-        y[oi["p_e_g"]] = p_e_total
-        y[oi["solvable"]] = 1.0 if (converged and abs(vh) > 1e-6) else 0.0
-        if "cos" in oi:
-            y[oi["cos"]], y[oi["sin"]] = rot.real, rot.imag
-        y[oi["i_inj_d"]], y[oi["i_inj_q"]] = i_dev_h.real, i_dev_h.imag
-        j0 = oi[f"V_{self.bus_numbers[0]}_d"]
-        y[j0:j0 + 2 * len(vl):2] = v.real.tolist()
-        y[j0 + 1:j0 + 2 * len(vl):2] = v.imag.tolist()
-        y[oi["omega_coi"]] = w_coi
+        vals = np.asarray(num.fgx(x.tolist(), u.tolist(), z.tolist(), self._p_list,
+                                  [1.0 if converged else 0.0]), dtype=float)
+        nx, ny = self.nstates, len(self._oi)
+        dx, y, aux = vals[:nx], vals[nx:nx + ny], vals[nx + ny:]
+        j0 = self._oi[f"V_{self.bus_numbers[0]}_d"]
+        v = y[j0:j0 + 2 * len(self.bus_numbers):2] + 1j * y[j0 + 1:j0 + 2 * len(self.bus_numbers):2]
+        currents = {s.name: complex(aux[2 * j], aux[2 * j + 1])
+                    for j, s in enumerate(self._slots) if s.in_service}
+        m = 2 * len(self._slots)
+        i_ibr = complex(aux[m], aux[m + 1]) if self.has_ibr else 0j
+        rot = complex(y[self._oi["cos"]], y[self._oi["sin"]]) if "cos" in self._oi else 1 + 0j
         self._cache_key = key
-        self._cache_val = (np.array(dx), np.array(y),
-                           (v, currents, i_ibr, rot, converged, it, res))
+        self._cache_val = (dx, y, (v, currents, i_ibr, rot, converged, it, res))
         return self._cache_val
+
 
     def _updfcn(self, t: float, x: np.ndarray, u: np.ndarray, params: Any) -> np.ndarray:
         return self._evaluate(np.asarray(x, float), np.asarray(u, float))[0]
@@ -1446,40 +1131,38 @@ def _fused(blk: Block) -> Any:
     return fn
 
 
-def _norton(blk: Block, x0: np.ndarray) -> tuple[Any, complex]:
-    """Affine current law i = i0(x) + G(x) v of a machine block, from its trace.
+def _norton(blk: Block, x0: np.ndarray) -> complex:
+    r"""Complex-linear part ``a`` of a machine's affine current law at ``x0``.
 
-    Returns a function ``x -> [i0_d, i0_q, G11, G12, G21, G22]`` and the complex-linear part
-    ``a`` of ``G`` at ``x0`` (folded into the network matrix; the remainder ``G - a`` is
-    applied as an injection, so the split is exact whatever ``a``).
+    The stator current of the block's trace is :math:`\bar\imath = \bar\imath_0(x) +
+    G(x)\,\bar v` (checked here symbolically: affine in the terminal voltage, no other
+    input); ``a = (G_{11} + G_{22})/2 + \jmath (G_{21} - G_{12})/2`` is folded into the
+    network matrix, the remainder stays in the residual (the split is exact whatever ``a``).
     """
-    cached = getattr(blk, "_network_norton", None)
-    if cached is not None:
-        fn = cached
-        val = fn(x0)
-        return fn, complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
-    tr = blk.trace
-    names_u = list(blk.spec.inputs)
-    vd, vq = tr.u[names_u.index("v_d")], tr.u[names_u.index("v_q")]
-    outs = list(blk.spec.outputs)
-    g = [tr.g[outs.index("i_d")], tr.g[outs.index("i_q")]]
-    G = [sp.diff(e, v) for e in g for v in (vd, vq)]
-    for e in G:
-        for v in (vd, vq):
-            d2 = sp.diff(e, v)
-            if d2 != 0 and sp.simplify(d2) != 0:
-                raise ValueError(f"{blk.name}: stator current is not affine in the terminal "
-                                 "voltage; the network solution needs an affine law")
-    for other in tr.u:
-        if other in (vd, vq):
-            continue
-        if any(sp.diff(e, other) != 0 for e in g):
-            raise ValueError(f"{blk.name}: stator current depends on input {other}")
-    i0 = [e.subs({vd: 0, vq: 0}) for e in g]
-    fn = sp.lambdify([tr.x], i0 + G, modules="math", cse=True)
-    blk._network_norton = fn
-    val = fn(x0)
-    return fn, complex((val[2] + val[5]) / 2, (val[4] - val[3]) / 2)
+    fn = getattr(blk, "_network_norton", None)
+    if fn is None:
+        tr = blk.trace
+        names_u = list(blk.spec.inputs)
+        vd, vq = tr.u[names_u.index("v_d")], tr.u[names_u.index("v_q")]
+        outs = list(blk.spec.outputs)
+        g = [tr.g[outs.index("i_d")], tr.g[outs.index("i_q")]]
+        G = [sp.diff(e, v) for e in g for v in (vd, vq)]
+        for e in G:
+            for v in (vd, vq):
+                d2 = sp.diff(e, v)
+                if d2 != 0 and sp.simplify(d2) != 0:
+                    raise ValueError(f"{blk.name}: stator current is not affine in the "
+                                     "terminal voltage; the network solution needs an affine "
+                                     "law")
+        for other in tr.u:
+            if other in (vd, vq):
+                continue
+            if any(sp.diff(e, other) != 0 for e in g):
+                raise ValueError(f"{blk.name}: stator current depends on input {other}")
+        fn = sp.lambdify([tr.x], G, modules="math", cse=True)
+        blk._network_norton = fn
+    g11, g12, g21, g22 = fn(x0)
+    return complex((g11 + g22) / 2, (g21 - g12) / 2)
 
 
 def network_plant(case: Case, machine_data: Mapping[str, Any], exciter_data: Any = None,

@@ -36,17 +36,25 @@ tested equal at random states.  ``solvable`` is the solver's convergence flag ``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
 from blocks.ops import EPS2
-from etadesign.plants.network import V_BREAK
 
-__all__ = ["AlgebraicTrace", "network_trace", "network_runtime", "network_trace_inputs"]
+__all__ = ["AlgebraicTrace", "network_trace", "network_runtime", "network_trace_inputs",
+           "newton_solve", "NEWTON_TOL", "NEWTON_MAXIT"]
+
+#: Voltage (pu) below which constant-power load parts turn into constant impedance.
+V_BREAK = 0.7
+#: Convergence tolerance of the algebraic solve, max |h| (pu), as in the compiled engine.
+NEWTON_TOL = 1e-12
+#: Newton iterations before the restart from the operating-point solution.
+NEWTON_MAXIT = 30
 
 
 @dataclass
@@ -82,6 +90,7 @@ class AlgebraicTrace:
     h: list[sp.Expr]
     p_values: Callable[[], np.ndarray]
     z_values: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    aux: list[sp.Expr] = field(default_factory=list)
 
 
 class _Params:
@@ -110,6 +119,57 @@ def _device(blk, x: list, u: list) -> tuple[list, list]:
     sub.update(zip(tr.u, u, strict=True))
     return ([sp.sympify(e).xreplace(sub) for e in tr.f],
             [sp.sympify(e).xreplace(sub) for e in tr.g])
+
+
+def newton_solve(h: Callable[[np.ndarray], np.ndarray],
+                 h_z: Callable[[np.ndarray], np.ndarray], z: np.ndarray, *,
+                 tol: float = NEWTON_TOL, maxit: int = NEWTON_MAXIT
+                 ) -> tuple[np.ndarray, int, float]:
+    r"""Newton's method on a residual :math:`h(z) = 0` with its dense Jacobian.
+
+    The iteration of the compiled engine's algebraic solve
+    (:mod:`etadesign.fast.algebraic`): :math:`H_z\,\Delta z = -h` by LU with partial
+    pivoting, the step halved (up to 12 times) until :math:`\max|h|` decreases, stopped at
+    ``max|h| <= tol``, after ``maxit`` steps, or when a step no longer decreases the
+    residual (the best iterate is kept).
+
+    Parameters
+    ----------
+    h, h_z : callable
+        ``z -> h(z)`` (length n) and ``z -> dh/dz`` (n x n, or row-major flat).
+    z : ndarray
+        Start.
+
+    Returns
+    -------
+    (z, iterations, residual) : (ndarray, int, float)
+        The last iterate, the steps taken and its :math:`\max|h|`.
+    """
+    z = np.array(z, dtype=float)
+    n = z.size
+    hv = np.asarray(h(z), dtype=float)
+    err = float(np.max(np.abs(hv))) if n else 0.0
+    it = 0
+    while err > tol and it < maxit:
+        try:
+            dz = np.linalg.solve(np.asarray(h_z(z), dtype=float).reshape(n, n), -hv)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(dz)):
+            break
+        t, errn, zn, hn = 1.0, math.inf, z, hv
+        for _ in range(12):
+            zn = z + t * dz
+            hn = np.asarray(h(zn), dtype=float)
+            errn = float(np.max(np.abs(hn)))
+            if errn < err:
+                break
+            t *= 0.5
+        if not errn < err:
+            break
+        z, hv, err = zn, hn, errn
+        it += 1
+    return z, it, err
 
 
 def network_trace(plant) -> AlgebraicTrace:
@@ -209,7 +269,7 @@ def network_trace(plant) -> AlgebraicTrace:
             h = residual(za, injections(za, i_u))
             mag = sp.sqrt(i_u[0] ** 2 + i_u[1] ** 2)
             i_max = plant.values["I_max"]
-            scale = sp.Piecewise((i_max / mag, mag > i_max), (sp.Integer(1), True))
+            scale = i_max / sp.Max(mag, i_max)          # min(1, I_max/|i_u|), finite at 0
             i_ibr = (i_u[0] * scale, i_u[1] * scale)
     J = injections(zb, i_ibr)
     h = residual(zb, J) + h
@@ -233,6 +293,7 @@ def network_trace(plant) -> AlgebraicTrace:
         y_agc = ga
     p_e_total = sp.Integer(0)
     i_dev_h = (sp.Integer(0), sp.Integer(0))
+    aux: list = []
     for s in slots:
         xm = X[s.xs]
         w_m = xm[1]
@@ -258,6 +319,7 @@ def network_trace(plant) -> AlgebraicTrace:
         fm, gm = _device(s.block, xm, um)
         f[s.xs] = [sw * e for e in fm]
         ki, kq, kp, kr = s.om
+        aux += [sw * gm[ki], sw * gm[kq]]
         if s.bus == plant.h:
             i_dev_h = (i_dev_h[0] + sw * gm[ki], i_dev_h[1] + sw * gm[kq])
         p_e_total += sw * gm[kp]
@@ -270,6 +332,7 @@ def network_trace(plant) -> AlgebraicTrace:
         if plant.source == "current" and plant.frame == "voltage":
             rotation = rot(vh)
         i_dev_h = (i_dev_h[0] + on_ibr * i_ibr[0], i_dev_h[1] + on_ibr * i_ibr[1])
+        aux += [on_ibr * i_ibr[0], on_ibr * i_ibr[1]]
     i_hk = tuple(a + b for a, b in zip(_cx_mul(c_h, vh), _cx_mul(c_k, vk), strict=True))
     s_h = _cx_mul(vh, (i_dev_h[0], -i_dev_h[1]))
     vh_mag = sp.sqrt(vh[0] ** 2 + vh[1] ** 2)
@@ -291,21 +354,15 @@ def network_trace(plant) -> AlgebraicTrace:
 
     p_values, z_values = network_runtime(plant)
     return AlgebraicTrace(x=X, u=U, z=Z, p=P.symbols, ok=ok, f=f, g=y, h=h,
-                          p_values=p_values, z_values=z_values)
+                          p_values=p_values, z_values=z_values, aux=aux)
 
 
 def network_runtime(plant) -> tuple[Callable[[], np.ndarray],
                                     Callable[[np.ndarray, np.ndarray], np.ndarray]]:
     """The DAE form's run-time callables without the form itself: ``(p_values, z_values)``
     (:class:`AlgebraicTrace`), for a compiled form loaded from the cache."""
-    ports = plant._fast_ports()
-    nsets = 2 if (plant.has_ibr and plant.source == "voltage") else 1
-
     def z_values(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        v = plant.network_solution(x, u).v
-        z = np.empty(2 * len(ports))
-        z[0::2], z[1::2] = v[ports].real, v[ports].imag
-        return np.concatenate([z] * nsets)
+        return plant._network_z(np.asarray(x, float), np.asarray(u, float))[0]
 
     return plant._fast_parameters, z_values
 
@@ -321,7 +378,7 @@ TRACE_SLOT_FIELDS = ("name", "bus", "row", "model", "block", "xs", "a_fold", "H"
                      "E_fd0", "out", "exciter", "xe", "governor", "xg", "P_ref0", "agc_output",
                      "oy", "om", "oir")
 #: Plant methods :func:`network_trace` calls (their results, or run-time callables).
-TRACE_PLANT_METHODS = ("_fast_ports", "_fast_loads", "_fast_parameters", "network_solution")
+TRACE_PLANT_METHODS = ("_fast_ports", "_fast_loads", "_fast_parameters", "_network_z")
 
 
 def network_trace_inputs(plant) -> dict:
