@@ -135,7 +135,10 @@ def test_machine_rotor_frame_currents(machine):
 def test_a_flagged_run_is_written_with_its_status(tmp_path, capsys, monkeypatch):
     """A computed run that is not normal: the files are written, run.json carries its status
     and the whole run record, the printed line ends with the status, the exit code is 0."""
-    import etadesign.simulate as sim
+    import importlib
+
+    sim = importlib.import_module("etadesign.simulate")     # the module (etadesign.simulate
+    #                                                       is the curated function)
 
     real = sim.simulate
 

@@ -39,6 +39,7 @@ from scipy.optimize import brentq
 
 from etadesign.analysis.delay import delay_eigenvalues
 from etadesign.analysis.linear import delayed_model
+from etadesign.simulate import rightmost_mode, rightmost_of
 
 __all__ = ["GAIN_LIMIT_METHODS", "GainFamily", "gain_family", "rightmost_root",
            "stable_gain_limit", "DelayGainMap", "delay_gain_map", "simulate_dde", "growth_rate"]
@@ -86,7 +87,8 @@ def gain_family(make_closed_loop: Callable[[float], object], signals: Sequence[s
 
 def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: float = 1e-3,
                    n_roots: int = 8, n_nodes: int = 24, reduced: bool = True) -> complex:
-    """Rightmost characteristic root, the structural zero roots excluded.
+    """Rightmost characteristic root, the structural zero roots excluded
+    (:func:`etadesign.simulate.rightmost_of`, the rule of a run's start too).
 
     ``zero_tol`` (rad/s) must exceed the square root of the Jacobian's error:
     the rotational invariance gives a defective double zero, which a
@@ -96,13 +98,12 @@ def rightmost_root(A0: np.ndarray, A1: np.ndarray, tau: float, *, zero_tol: floa
     """
     for n in (n_roots, 2 * n_roots, 4 * n_roots):
         if tau == 0.0:
-            roots = np.linalg.eigvals(A0 + A1)
+            lam = rightmost_mode(A0 + A1, zero_tol)
         else:
-            roots = delay_eigenvalues(A0, [(A1, tau)], n_roots=n, n_nodes=n_nodes,
-                                      reduced=reduced)
-        roots = roots[np.abs(roots) >= zero_tol]
-        if roots.size:
-            return complex(roots[np.argmax(roots.real)])
+            lam = rightmost_of(delay_eigenvalues(A0, [(A1, tau)], n_roots=n, n_nodes=n_nodes,
+                                                 reduced=reduced), zero_tol)
+        if not np.isnan(lam.real):
+            return lam
     raise RuntimeError("rightmost_root: only structural zero roots were found")
 
 

@@ -76,6 +76,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from etadesign.fast.differences import central_jacobians
+
 __all__ = ["METHODS", "linearise", "OpenLoop", "open_loop_at", "DelayedModel", "delayed_model",
            "jacobians"]
 
@@ -222,34 +224,6 @@ def _exact(owner: str, sys: ct.NonlinearIOSystem, x0: np.ndarray, u0: np.ndarray
     return A.copy(), B.copy(), C.copy(), D.copy()
 
 
-# --------------------------------------------------------------------------- oracle
-def _central(sys: ct.NonlinearIOSystem, x0: np.ndarray, u0: np.ndarray, eps: float
-             ) -> tuple[np.ndarray, ...]:
-    """Central differences of ``sys.dynamics`` and ``sys.output`` (the oracle)."""
-    def f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.asarray(sys.dynamics(0.0, x, u), dtype=float).reshape(-1) if x.size \
-            else np.zeros(0)
-
-    def g(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.asarray(sys.output(0.0, x, u), dtype=float).reshape(-1)
-
-    nx, nu = x0.size, u0.size
-    ny = sys.noutputs
-    A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
-    C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
-    for j in range(nx):
-        e = np.zeros(nx)
-        e[j] = h = eps * max(1.0, abs(x0[j]))
-        A[:, j] = (f(x0 + e, u0) - f(x0 - e, u0)) / (2 * h)
-        C[:, j] = (g(x0 + e, u0) - g(x0 - e, u0)) / (2 * h)
-    for j in range(nu):
-        e = np.zeros(nu)
-        e[j] = h = eps * max(1.0, abs(u0[j]))
-        B[:, j] = (f(x0, u0 + e) - f(x0, u0 - e)) / (2 * h)
-        D[:, j] = (g(x0, u0 + e) - g(x0, u0 - e)) / (2 * h)
-    return A, B, C, D
-
-
 # --------------------------------------------------------------------------- public
 def jacobians(sys: Any, x0: np.ndarray | None = None, u0: np.ndarray | None = None,
               eps: float = 1e-6, *, method: str = "exact") -> tuple[np.ndarray, ...]:
@@ -291,7 +265,7 @@ def jacobians(sys: Any, x0: np.ndarray | None = None, u0: np.ndarray | None = No
     sys, x0, u0 = _resolve("jacobians", sys, x0, u0)
     if method == "exact":
         return _exact("jacobians", sys, x0, u0)
-    return _central(sys, x0, u0, _check_eps("jacobians", eps))
+    return central_jacobians(sys, x0, u0, _check_eps("jacobians", eps))
 
 
 def linearise(sys: Any, x0: np.ndarray | None = None, u0: np.ndarray | None = None, *,
@@ -347,7 +321,8 @@ class OpenLoop:
         if method == "exact":
             A, B, Cz, Dz = _exact("OpenLoop.matrices", self.sys, self.x0, self.u0, self.z)
             return A, B[:, self.w], Cz, Dz[:, self.w]
-        A, B, C, D = _central(self.sys, self.x0, self.u0, _check_eps("OpenLoop.matrices", eps))
+        A, B, C, D = central_jacobians(self.sys, self.x0, self.u0,
+                                       _check_eps("OpenLoop.matrices", eps))
         return A, B[:, self.w], C[self.z, :], D[np.ix_(self.z, self.w)]
 
     def loop_transfer(self, eps: float = 1e-6, *, method: str = "exact") -> ct.StateSpace:
