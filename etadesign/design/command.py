@@ -120,7 +120,7 @@ def discretise_command(args: argparse.Namespace, parser: argparse.ArgumentParser
     model = controller_model(cl, case=args.case)
     result = discretisation_study(model, args.rate, args.method, req)
     dc = discretise(model, args.rate[0], args.method)
-    files = write_outputs(dc, out, study=result.to_dict())
+    files = write_outputs(dc, out, study={**result.to_dict(), "exported_rate_hz": dc.rate_hz})
     low = result.lowest_rate_hz
     print(f"{args.case}, {args.method}: continuous PM {result.continuous.phase_margin_deg:.1f}"
           f" deg, GM {result.continuous.gain_margin_db:.1f} dB; "
