@@ -23,12 +23,12 @@ from etadesign.cli import main
     (["--pm-min", "-1"], "argument --pm-min: -1.0 is outside the accepted range [0, 90]"),
 ])
 def test_refusals_are_one_line_exit_2(args, message, tmp_path, capsys, monkeypatch):
-    import etadesign.design.discrete as discrete
+    import etadesign.design.command as command
 
     def no_model(*a, **k):
         raise AssertionError("a model was built before the arguments were checked")
 
-    monkeypatch.setattr(discrete, "controller_model", no_model)
+    monkeypatch.setattr(command, "controller_model", no_model)
     monkeypatch.setattr("etadesign.plants.thevenin_plant", no_model)
     with pytest.raises(SystemExit) as e:
         main(["discretise", *args, "--out", str(tmp_path / "d")])
@@ -60,6 +60,7 @@ def test_a_run_writes_the_files(tmp_path, capsys):
     assert ctrl["params"]["eta.K_eta"] == 0.0504 and ctrl["params"]["eta.T_wo"] == 5.0
     study = json.loads((out / "discrete.json").read_text())
     assert [r["rate_hz"] for r in study["rates"]] == [10000.0, 1000.0]
+    assert study["exported_rate_hz"] == 10000.0
     assert study["continuous"]["stable"] and study["rates"][0]["stable"]
     low = study["lowest_rate_hz"]
     assert low is not None and 100.0 <= low <= 10000.0
