@@ -185,7 +185,7 @@ def eta_control():
     necessary, not sufficient: a resistive :math:`Z_k` lowers it through the current-loop
     and CF-filter lags, and on a grid of finite inertia the same law is a negative
     synchronising coefficient (unstable for every :math:`K_\eta > 0`).  See
-    :mod:`etadesign.analysis.remote_eta`; ``build_closed_loop`` warns above the bound.
+    :mod:`etadesign.plants.remote_eta`; ``build_closed_loop`` warns above the bound.
 
     ::
 
