@@ -9,8 +9,9 @@ Rows (printed as JSON, one per line, and written with ``--json OUT.json``):
 
 * ``serial``: every point in this process (the model already built here);
 * ``distributed_steady``: the same points on a LocalCluster of ``--workers`` processes
-  (one thread each) already started, each worker's model built beforehand (one warm-up
-  task pinned to each worker): the sweep's own cost;
+  (one thread each, :func:`etadesign.sweep.local_cluster`) already started, each
+  worker's model built beforehand (one warm-up task pinned to each worker): the sweep's
+  own cost;
 * ``distributed_cold``: the same points with ``workers=N`` (the runner starts and closes its
   own cluster; the workers import the package, build the loop and load it from the disk
   cache): the cost a user sees end to end;
@@ -35,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import os
 import tempfile
 import time
@@ -64,9 +64,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
     import numpy as np
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
-    from etadesign.sweep import LoadStepMuTask, grid_points, run_sweep
+    from etadesign.sweep import LoadStepMuTask, grid_points, local_cluster, run_sweep
 
     task = LoadStepMuTask(case="wscc9", control="eta", t_final=args.tf)
     pts = grid_points({"eta.K_eta": [float(k) for k in np.linspace(0.3, 1.0, args.points)]})
@@ -84,9 +84,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                  "ok": ser.n_ok, "prepare_s": t_prepare})
 
     t = time.perf_counter()
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster, \
-            Client(cluster) as client:
+    with local_cluster(args.workers) as cluster, Client(cluster) as client:
         # each worker builds its model in its task thread (worker_model keys on the thread)
         client.gather([client.submit(_warm, task, workers=[w], allow_other_workers=False,
                                      pure=False)

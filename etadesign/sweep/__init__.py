@@ -63,6 +63,7 @@ from etadesign.sweep.runner import (
     SweepResult,
     default_workers,
     grid_points,
+    local_cluster,
     normalise_points,
     run_sweep,
 )
@@ -72,6 +73,7 @@ from etadesign.sweep.tasks import LoadStepMuTask, load_step_mu_task
 from etadesign.sweep.worker import clear_worker_models, execute_point, worker_model
 
 __all__ = ["run_sweep", "SweepResult", "grid_points", "normalise_points", "default_workers",
+           "local_cluster",
            "DEFAULT_RETRIES", "ResultStore", "point_id", "to_jsonable", "worker_model",
            "clear_worker_models", "execute_point", "SweepSpec", "load_spec", "parse_spec",
            "resolve_study", "STUDIES", "LoadStepMuTask", "load_step_mu_task"]

@@ -24,7 +24,8 @@ from etadesign.sweep.store import ResultStore, point_id
 from etadesign.sweep.worker import error_record, execute_point
 
 __all__ = ["SweepResult", "run_sweep", "grid_points", "normalise_points", "task_name",
-           "default_workers", "DEFAULT_RETRIES", "MAX_POINTS"]
+           "default_workers", "local_cluster", "LOCAL_CLUSTER_CONFIG", "DEFAULT_RETRIES",
+           "MAX_POINTS"]
 
 #: How often a point may be retried (its task raised inside dask, or its worker died).
 DEFAULT_RETRIES = 3
@@ -469,28 +470,49 @@ def run_sweep(task: Callable[[dict], Mapping[str, Any]],
                        scheduler=where, workers=n_workers)
 
 
+#: dask settings of the runner's local clusters (passed on to their worker processes): no
+#: statistical profiler (it samples each worker's stack every 10 ms), and the system and
+#: memory monitors and the event-loop tick at 0.5-2 s instead of 20-500 ms: the CPU time
+#: they take is the points'.
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.admin.system-monitor.interval": "2s",
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.admin.tick.interval": "500ms"}
+
+
+def local_cluster(n_workers: int | None = None, *, retries: int = DEFAULT_RETRIES) -> Any:
+    """A ``distributed.LocalCluster`` as :func:`run_sweep` starts one: ``n_workers``
+    processes (default one per core) of one thread, no dashboard, quiet logs,
+    :data:`LOCAL_CLUSTER_CONFIG`, a point retried ``retries`` times when its worker dies."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({**LOCAL_CLUSTER_CONFIG,
+                          "distributed.scheduler.allowed-failures": retries}):
+        return LocalCluster(n_workers=n_workers or default_workers(), threads_per_worker=1,
+                            processes=True, dashboard_address=":0",
+                            silence_logs=logging.CRITICAL)
+
+
 def _run_distributed(task: Any, pending: list[dict[str, Any]], st: ResultStore,
                      done: dict[str, dict[str, Any]], bar: _Progress, scheduler: str | None,
                      n_workers: int, retries: int) -> int:
-    import dask
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     prepare = getattr(task, "prepare", None)
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
-        if scheduler is None:
-            if callable(prepare):        # e.g. fill the on-disk model cache, once
-                prepare()
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as err:
-                raise OSError(f"run_sweep: cannot reach the dask scheduler at "
-                              f"{scheduler!r} ({err})") from None
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    if scheduler is None:
+        if callable(prepare):            # e.g. fill the on-disk model cache, once
+            prepare()
+        cluster = local_cluster(n_workers, retries=retries)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as err:
+            raise OSError(f"run_sweep: cannot reach the dask scheduler at "
+                          f"{scheduler!r} ({err})") from None
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
     try:
         slug = re.sub(r"[^\w.-]+", "_", task_name(task))
         futures = {client.submit(execute_point, task, p, key=f"{slug}-{p['id']}",

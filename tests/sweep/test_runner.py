@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from etadesign.sweep import (
     ResultStore,
     SweepResult,
     grid_points,
+    local_cluster,
     normalise_points,
     point_id,
     run_sweep,
@@ -31,10 +31,7 @@ def _without_run(records):
 @pytest.fixture(scope="module")
 def cluster():
     """A two-process local cluster shared by the distributed tests of this module."""
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.CRITICAL) as c:
+    with local_cluster(2) as c:
         yield c.scheduler_address
 
 
