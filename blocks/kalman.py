@@ -88,12 +88,18 @@ from blocks.core import BlockSpec, Cx, Param, factory
 from blocks.ops import EPS2, abs2
 from blocks.outer import OMEGA_O
 
-__all__ = ["cf_kalman", "KALMAN_STATES", "KalmanModel", "process_model", "steady_state_gain",
-           "discrete_model", "discrete_steady_state_gain", "measurement_density",
-           "bandwidth_tuning", "DiscreteKalmanCF", "DiscreteRun"]
+__all__ = ["cf_kalman", "KALMAN_STATES", "BLOCK_STATES", "KalmanModel", "process_model",
+           "steady_state_gain", "discrete_model", "discrete_steady_state_gain",
+           "measurement_density", "bandwidth_tuning", "DiscreteKalmanCF", "DiscreteRun"]
 
-#: State order of the estimator: [ln|v|, theta, rho, omega - omega_o].
+#: State order of the process model: [ln|v|, theta, rho, omega - omega_o] (1, rad, 1/s,
+#: rad/s), the order of :class:`KalmanModel`, :func:`steady_state_gain` and the sampled filter.
 KALMAN_STATES = ("ell", "theta", "rho", "dw")
+
+#: States of the block: the same, the two rates in pu of omega_o (rho/omega_o and
+#: (omega - omega_o)/omega_o, the SRF-PLL's scale), so that their transients at the voltage
+#: jumps of an RMS network (hundreds of 1/s) stay of order one.
+BLOCK_STATES = ("ell", "theta", "rho_pu", "dw_pu")
 
 #: The process model's structure (written once): d/dt [ell, theta] = [rho, dw], the CF a
 #: random walk; measurement z = [ell, theta].
@@ -140,23 +146,26 @@ _NUMERIC = SimpleNamespace(log=math.log, cos=math.cos, sin=math.sin, atan2=math.
 
 def _kalman_spec() -> BlockSpec:
     def dynamics(x, u, p, m):
-        xs = [getattr(x, n) for n in KALMAN_STATES]
+        # the model's state from the block's (rates from pu), its derivative back to pu
+        scale = (1, 1, p.omega_o, p.omega_o)
+        xs = [getattr(x, n) * c for n, c in zip(BLOCK_STATES, scale, strict=True)]
         e = _innovation(x, u, m)
         K = _gain(p, m.sqrt)
-        return {n: sum(a * s for a, s in zip(_A[i], xs, strict=True))
-                + sum(k * ei for k, ei in zip(K[i], e, strict=True))
-                for i, n in enumerate(KALMAN_STATES)}
+        return {n: (sum(a * s for a, s in zip(_A[i], xs, strict=True))
+                    + sum(k * ei for k, ei in zip(K[i], e, strict=True))) / scale[i]
+                for i, n in enumerate(BLOCK_STATES)}
 
     def output(x, u, p, m):
-        return {"rho": x.rho, "omega": p.omega_o + x.dw, "v_mag": m.mag(u.cx("v"))}
+        return {"rho": p.omega_o * x.rho_pu, "omega": p.omega_o * (1 + x.dw_pu),
+                "v_mag": m.mag(u.cx("v"))}
 
     def init(u, p):
         # the regularised |v|^2 of the dynamics: the exact rest point, finite at v = 0
         return {"ell": 0.5 * math.log(u.v_d**2 + u.v_q**2 + EPS2),
-                "theta": math.atan2(u.v_q, u.v_d), "rho": 0.0, "dw": 0.0}
+                "theta": math.atan2(u.v_q, u.v_d), "rho_pu": 0.0, "dw_pu": 0.0}
 
     return BlockSpec(
-        name="cf_kalman", states=KALMAN_STATES, inputs=("v_d", "v_q"),
+        name="cf_kalman", states=BLOCK_STATES, inputs=("v_d", "v_q"),
         outputs=("rho", "omega", "v_mag"), params=_PARAMS,
         dynamics=dynamics, output=output, init=init,
     )
@@ -174,6 +183,9 @@ def cf_kalman():
         \end{bmatrix},
 
         \hat\rho = \hat x_3, \qquad \hat\omega = \omega_o + \hat x_4,
+
+    the rates held as states in pu of omega_o (``rho_pu`` = :math:`\hat x_3/\omega_o`,
+    ``dw_pu`` = :math:`\hat x_4/\omega_o`; :data:`BLOCK_STATES`),
 
     with the process model and the closed-form gain K of the module
     docstring (:mod:`blocks.kalman`): per pair
@@ -193,6 +205,7 @@ def cf_kalman():
         v --> [ ln(v / v_hat) ] --e--> [ K ] --+--> d/dt [ell, theta, rho, dw]
                    ^                           |             |
                    +--- v_hat = e^{ell + j theta} <----------+--> rho, omega_o + dw
+                                                 (states ell, theta, rho/omega_o, dw/omega_o)
     """
 
 

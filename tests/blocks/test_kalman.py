@@ -40,7 +40,7 @@ def test_steady_state_gain_is_the_continuous_riccati_solution(values):
 
 @pytest.mark.parametrize("values", CASES)
 def test_block_is_the_observer_with_that_gain(values):
-    """Jacobians of the traced equations at v = 1: A_blk = A - K C, B_blk = K.
+    """Jacobians of the traced equations at v = 1: A_blk = T(A - K C)T^-1, B_blk = T K.
 
     (d ln v / d(v_d, v_q) = I at v = 1; the Jacobians are differentiated from the
     block's own trace, exactly.)
@@ -54,9 +54,11 @@ def test_block_is_the_observer_with_that_gain(values):
     A, B, C, D = (np.array(M.subs(at).evalf(), dtype=float) for M in
                   (f.jacobian(tr.x), f.jacobian(tr.u), g.jacobian(tr.x), g.jacobian(tr.u)))
     m, K = process_model(**values), _care_gain(**values)
-    np.testing.assert_allclose(A, m.A - K @ m.C, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(B, K, rtol=1e-9, atol=1e-9)
-    np.testing.assert_array_equal(C[:2], [[0, 0, 1, 0], [0, 0, 0, 1]])
+    T = np.diag([1, 1, 1 / OMEGA_O, 1 / OMEGA_O])       # the block's rates in pu of omega_o
+    np.testing.assert_allclose(A, T @ (m.A - K @ m.C) @ np.linalg.inv(T), rtol=1e-9,
+                               atol=1e-9)
+    np.testing.assert_allclose(B, T @ K, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(C[:2], np.linalg.inv(T)[2:], rtol=1e-15)
     np.testing.assert_array_equal(D[:2], 0.0)     # the estimate has no feedthrough
 
 
@@ -133,7 +135,7 @@ def test_block_ramp_lag_is_k1_over_k2_on_an_exponential_chirp():
                     rtol=1e-11, atol=1e-13, dense_output=True)
     assert sol.success
     T = 0.12                                # 38 time constants of the slower pair (1/(0.707*316))
-    x = sol.sol(T)
+    x = sol.sol(T) * np.array([1, 1, OMEGA_O, OMEGA_O])     # the model's state
     k1r, k2r, k1w, k2w = K[0, 0], K[2, 0], K[1, 1], K[3, 1]
     rho_true, dw_true = 0.5 + a_rho * T, 2.0 + a_w * T
     assert rho_true - x[2] == pytest.approx(a_rho * k1r / k2r, rel=1e-6)
@@ -141,9 +143,11 @@ def test_block_ramp_lag_is_k1_over_k2_on_an_exponential_chirp():
     lv = np.log(_chirp(T))
     assert lv.real - x[0] == pytest.approx(a_rho / k2r, rel=1e-6)
     assert (lv.imag - x[1]) == pytest.approx(a_w / k2w, rel=1e-6)
-    y = dict(zip(blk.output_labels, blk._out(T, x, np.array([_chirp(T).real, _chirp(T).imag])),
+    y = dict(zip(blk.output_labels, blk._out(T, sol.sol(T),
+                                             np.array([_chirp(T).real, _chirp(T).imag])),
                  strict=True))
-    assert y["omega"] - OMEGA_O == pytest.approx(x[3], abs=1e-12)
+    assert y["omega"] - OMEGA_O == pytest.approx(x[3], abs=1e-9)
+    assert y["rho"] == pytest.approx(x[2], rel=1e-14)
 
 
 def test_discrete_ramp_error_is_the_fixed_point_of_the_error_recursion():
@@ -173,8 +177,8 @@ def test_zero_steady_error_to_a_constant_cf_and_finite_at_zero_voltage():
     sol = solve_ivp(lambda tt, x: blk._rhs(tt, x, np.array([v(tt).real, v(tt).imag])),
                     (0, 0.05), blk.initial_state([1.0, 0.0]), method="LSODA", rtol=1e-11,
                     atol=1e-13)
-    assert sol.y[2, -1] == pytest.approx(lam.real, rel=1e-7)
-    assert sol.y[3, -1] == pytest.approx(lam.imag, rel=1e-7)
+    assert OMEGA_O * sol.y[2, -1] == pytest.approx(lam.real, rel=1e-7)
+    assert OMEGA_O * sol.y[3, -1] == pytest.approx(lam.imag, rel=1e-7)
     dx, y = blk.evaluate(np.zeros(4), np.zeros(2))
     assert np.all(np.isfinite(dx)) and np.all(np.isfinite(y))
     x0 = blk.initial_state([0.0, 0.0])             # the rest point at zero voltage: finite

@@ -109,7 +109,7 @@ def test_thevenin_eta_loop_builds_and_linearises_with_the_kalman_estimator():
     cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta", estimator="kalman"))
     assert cl.residual < 1e-9
     assert cl.nstates == 23                  # the filter loop's 19, two more per estimator
-    assert "est_k_rho" in cl.state_labels and "est_h_dw" in cl.state_labels
+    assert "est_k_rho_pu" in cl.state_labels and "est_h_dw_pu" in cl.state_labels
     est = [s for s in cl.sys.syslist if s.name == "est_k"][0]
     A = jacobians(est, est.initial_state([1.0, 0.0]), np.array([1.0, 0.0]),
                   method="central-difference")[0]
