@@ -118,6 +118,62 @@ def test_the_linear_controller_converges(model, method):
     assert np.log2(err[0] / err[1]) == pytest.approx(2 if method == "tustin" else 1, abs=0.01)
 
 
+def test_the_saturating_update_converges_to_the_continuous_controller(model):
+    """Through saturation, the sampled controller -> the continuous one (linear parts + the
+    limiter block, integrated at rtol 1e-10): error O(T), led by the delays the sampling
+    adds, T for Tustin (the computation delay; Tustin has no phase lag to first order) and
+    2T for ZOH (T/2 more for each of its two sampled stages, pre and post)."""
+    from scipy.integrate import solve_ivp
+
+    ny, names = model.n_meas, list(model.measurements)
+    ik, iq = names.index("v_k_d"), names.index("v_k_q")
+    vk0 = complex(model.y0[ik], model.y0[iq])
+
+    def y_of(t: float) -> np.ndarray:       # v_k's frequency rising smoothly by 2 rad/s
+        v = vk0 * np.exp(2.0j * (t - 0.005 * (1 - np.exp(-t / 0.005))))
+        y = model.y0.copy()
+        y[ik], y[iq] = v.real, v.imag
+        return y
+
+    A, B, C, D = (np.asarray(M) for M in (model.pre.A, model.pre.B, model.pre.C, model.pre.D))
+    Aq, Bq, Cq, Dq = (np.asarray(M) for M in (model.post.A, model.post.B, model.post.C,
+                                              model.post.D))
+    n = A.shape[0]
+
+    def limited(t: float, xp: np.ndarray) -> np.ndarray:
+        dy = y_of(t) - model.y0
+        return model.limiter.output(0.0, [], model.z0 + C @ xp + D[:, :ny] @ dy), dy
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        lo, dy = limited(t, x[:n])
+        return np.concatenate([A @ x[:n] + B[:, :ny] @ dy + B[:, ny:] @ (lo[2:4] - model.l0[2:4]),
+                               Aq @ x[n:] + Bq @ (lo[:2] - model.l0[:2])])
+
+    tf = 0.05
+    sol = solve_ivp(rhs, (0, tf), np.zeros(n + Aq.shape[0]), method="Radau", rtol=1e-10,
+                    atol=1e-12, dense_output=True)
+    assert sol.status == 0
+
+    def u_c(t: float) -> np.ndarray:
+        x = sol.sol(t)
+        lo, _ = limited(t, x[:n])
+        return model.u0 + Cq @ x[n:] + Dq @ (lo[:2] - model.l0[:2])
+
+    err = {}
+    for method in ("tustin", "zoh"):
+        err[method] = []
+        for f in (1e4, 2e4, 4e4):
+            dc = discretise(model, f, method)
+            t = np.arange(int(round(tf * f))) / f
+            r = dc.run(np.array([y_of(tk) for tk in t]))
+            assert r["limiter"][:, 4].min() < 0.5
+            err[method].append(np.abs(r["u"] - np.array([u_c(tk) for tk in t])).max())
+        e = err[method]
+        assert e[0] / e[1] == pytest.approx(2.0, abs=0.02)
+        assert e[1] / e[2] == pytest.approx(2.0, abs=0.02)
+    assert err["zoh"][-1] / err["tustin"][-1] == pytest.approx(2.0, rel=0.02)
+
+
 # --------------------------------------------------------------------------- the sampled loop
 @pytest.mark.parametrize("method", ["tustin", "zoh"])
 def test_the_sampled_loop_mode_converges_to_the_continuous_one(model, method):
