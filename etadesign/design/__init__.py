@@ -6,10 +6,23 @@
 * :func:`robustness` (:mod:`etadesign.design.robust`): the worst case of stability, damping
   and mu over an uncertainty box (admittance error of the eta law, estimator bias and
   bandwidth, operating point), by optimisation and on a grid;
-* the sampled (discretised) controller and its code: :mod:`etadesign.design.discrete`.
+* the sampled (discretised) controller and its code: :func:`controller_model`,
+  :func:`discretise`, :func:`discretisation_study` (:mod:`etadesign.design.discrete`), the
+  C99 update step and the coefficients file (:func:`write_outputs`,
+  :mod:`etadesign.design.codegen`).
 """
 
+from etadesign.design.codegen import write_outputs
+from etadesign.design.discrete import (
+    DiscreteController,
+    SamplingRequirements,
+    controller_model,
+    discretisation_study,
+    discretise,
+)
 from etadesign.design.requirements import PLACEMENTS, RequirementError, Requirements
 from etadesign.design.tune import TuneResult, optimise, tune
 
-__all__ = ["PLACEMENTS", "Requirements", "RequirementError", "TuneResult", "optimise", "tune"]
+__all__ = ["PLACEMENTS", "Requirements", "RequirementError", "TuneResult", "optimise", "tune",
+           "DiscreteController", "SamplingRequirements", "controller_model", "discretise",
+           "discretisation_study", "write_outputs"]
