@@ -153,3 +153,20 @@ def test_kalman_stability_threshold_brackets_the_sign_change():
     assert 100.0 < hi < 1000.0               # the defaults (1000 rad/s) are stable
     with pytest.raises(ValueError, match="no stability change"):
         kalman_stability_threshold("thevenin", low=2000.0, high=4000.0)
+
+
+@pytest.mark.slow
+def test_thevenin_eta_load_step_runs_normally_with_the_kalman_estimator():
+    """The RMS load step makes the bus voltages jump; the estimator's rate states (pu of
+    omega_o) stay inside the run bounds.  At 5 s both the Kalman estimate of omega_h and the
+    10 ms meter's follow the lightly damped 5.87 rad/s swing (|omega - omega_o| ~ 5e-4
+    rad/s); they differ by about the swing's rate times their lag difference,
+    5.87 * (10 - 1.41) ms * 5e-4 = 2.5e-5 rad/s: bound 1e-4."""
+    from etadesign.scenario import load_step_scenario
+    from etadesign.simulate import simulate
+
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta", estimator="kalman"))
+    res = simulate(cl, load_step_scenario(t_final=5.0), engine="fast")
+    assert res.status == "normal"
+    w_est, w_meter = res.outputs["omega_ctrl"][-1], res.outputs["omega_meas_h"][-1]
+    assert abs(w_est - w_meter) < 1e-4
