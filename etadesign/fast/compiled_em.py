@@ -7,17 +7,38 @@ the same scheme,
 
 .. math::
 
-    (I - \theta h J_n)\,\Delta x_n = h f(x_n, u_n) + G\,\Delta W_n, \qquad
+    (I - \theta h J_n)\,\Delta x_n = h f(x_n, z_n, u_n) + G\,\Delta W_n, \qquad
     J_n = \partial f/\partial x \text{ refreshed every } k \text{ steps},
 
-runs here as one compiled loop calling the interpreter.  The algebraic unknowns of a
-network plant are solved at every step to the same tolerance as elsewhere: chord
-iterations on :math:`H_z^{-1}` factorised with the Jacobian (one residual evaluation
-each), and the full Newton iteration of :mod:`etadesign.fast.algebraic` when they stall;
-the Jacobian is assembled by the implicit function theorem.  The
-random numbers are drawn beforehand in the Python loop's order, so both loops give the
-same path for the same seed (to rounding).  The loop is
-:func:`etadesign.fast.kernels.euler_maruyama_loop` (compiled once, cached on disk by numba).
+runs here as one compiled loop calling the interpreter
+(:func:`etadesign.fast.kernels.euler_maruyama_loop`, compiled once, cached on disk by
+numba).  The random numbers are drawn beforehand in the Python loop's order, so both loops
+give the same path for the same seed (to the network tolerance).
+
+Per step, on the 9-bus eta loop (49 states, 8 algebraic unknowns):
+
+* the network: the algebraic unknowns :math:`z` solved to ``network_tol`` in
+  :math:`\max|h|` by chord iterations on :math:`H_z` factorised at the last refresh (one
+  residual evaluation each, about 0.9 us), the full Newton iteration of
+  :mod:`etadesign.fast.algebraic` when they stall.  With ``predict`` each solve starts
+  from the first-order prediction
+
+  .. math::
+
+      z^{(0)}_{n} = z_{n-1} + Z_x (x_n - x_{n-1}) + Z_u (u_n - u_{n-1}), \qquad
+      Z = \frac{dz}{d(x, u)} = -H_z^{-1} [H_x\ H_u],
+
+  Z from the last Jacobian refresh (the implicit-function-theorem factor the total
+  Jacobian is built from, :func:`etadesign.fast.kernels.jac_total_z`).  The input jump of
+  the noise, which no extrapolation of z in time can foresee, enters through Z_u.  The
+  prediction is off by about 1e-9-1e-8 pu where z_{n-1} is off by 3e-4: one chord step
+  fewer at 1e-12, about one in all at 1e-9;
+* the right-hand side (2.9 us) and the solve with the factors of
+  :math:`I - \theta h J` (only their nonzeros, :func:`etadesign.fast.kernels.lu_compress`;
+  the same operations as the dense substitution, without the zero terms);
+* every ``jac_every`` steps the refresh: the Jacobian tapes (23 us), the total Jacobian
+  and the dense LU of :math:`I - \theta h J` (22 us).  Any matrix in place of J keeps the
+  scheme first-order consistent (a W-method); a staler one changes the path by O(h).
 """
 
 from __future__ import annotations
@@ -41,9 +62,15 @@ def _coords(p: Any) -> tuple[np.ndarray, np.ndarray]:
 def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.ndarray,
                     a_ou: np.ndarray, b_ou: np.ndarray, st_idx: np.ndarray,
                     st_sig: np.ndarray, noise: np.ndarray, dt: float, n_steps: int,
-                    theta: float, jac_every: int, keep: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, int, int, int]:
-    """Run the compiled loop; returns (X, U, failed_step or -1, jac evaluations, failures)."""
+                    theta: float, jac_every: int, keep: np.ndarray, *,
+                    network_tol: float | None = None, predict: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray, int, int, int, int]:
+    """Run the compiled loop.
+
+    Returns ``(X, U, failed_step or -1, jac evaluations, failed network solves, network
+    iterations)``; ``network_tol`` (default :data:`etadesign.fast.algebraic.NEWTON_TOL`)
+    and ``predict`` as in the module docstring.
+    """
     from etadesign.fast.kernels import euler_maruyama_loop as em
 
     rhs_code, rhs_c = fused.tapes["rhs"]
@@ -61,7 +88,8 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         nz, z_off, ok_idx, z_start = alg.nz, alg.z_off, alg.ok_idx, alg.z_start
         HLU, hpiv, chord = alg.HLU.copy(), alg.hpiv.copy(), alg.chord.copy()
         from etadesign.fast.algebraic import NEWTON_MAXIT, NEWTON_TOL
-        tol, maxit = NEWTON_TOL, NEWTON_MAXIT
+        tol = NEWTON_TOL if network_tol is None else float(network_tol)
+        maxit = NEWTON_MAXIT
     else:
         fx = _coords(fused.jac_pattern_x)
         fu = _coords(fused.jac_pattern_u)
@@ -76,6 +104,7 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
     nkeep = int(np.sum(keep))
     Xs = np.empty((nkeep, fused.nx))
     Us = np.empty((nkeep, fused.nu))
+    counts = np.zeros(1, dtype=np.int64)
     failed, n_jac, n_fail = em(
         rhs_code, rhs_c, jac_code, jac_c, alg is not None, h_code, h_c, hz_code, hz_c,
         hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx[0], fx[1], fu[0], fu[1],
@@ -84,7 +113,7 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         a_ou.astype(float), b_ou.astype(float), st_idx.astype(np.int64),
         st_sig.astype(float), np.ascontiguousarray(noise, dtype=float), float(dt),
         int(n_steps), float(theta), int(jac_every), keep.astype(np.bool_), Xs, Us, HLU, hpiv,
-        chord)
+        chord, bool(predict), counts)
     if alg is not None:
         alg.w[alg.z_off:alg.z_off + alg.nz] = w[alg.z_off:alg.z_off + alg.nz]
-    return Xs, Us, int(failed), int(n_jac), int(n_fail)
+    return Xs, Us, int(failed), int(n_jac), int(n_fail), int(counts[0])

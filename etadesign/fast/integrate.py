@@ -68,6 +68,7 @@ from scipy.integrate import ODEintWarning, odeint, solve_ivp
 from scipy.linalg.lapack import dgetrf, dgetrs
 
 from etadesign.fast.compile import FusedSystem
+from etadesign.fast.ou import ou_coefficients
 
 __all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "Trajectory",
            "IntegrationStats", "StiffnessWarning", "explicit_amplification", "IVP_METHODS",
@@ -210,7 +211,8 @@ class IntegrationStats:
         Accepted steps (fixed-step methods) or returned samples
         (``solve_ivp``, which does not report its step count).
     n_newton : int
-        Newton iterations (fixed-step implicit methods).
+        Newton iterations (fixed-step implicit methods); for the compiled
+        Euler-Maruyama loop, the iterations of its network solves.
     n_out : int
         Output evaluations.
     wall_s : float
@@ -707,9 +709,11 @@ class NoiseSpec:
         Stationary standard deviation of the Ornstein-Uhlenbeck noise added
         to each named input (input units).
     input_tau : float or mapping of str to float
-        Correlation time of that noise (s, > 0).  Sampled exactly:
+        Correlation time of that noise (s, > 0; the inverse of the noise
+        speed).  Sampled exactly (:mod:`etadesign.fast.ou`):
         :math:`\\eta_{n+1} = a\\eta_n + \\sigma\\sqrt{1 - a^2}\\,\\xi_n`,
-        :math:`a = e^{-h/\\tau}`, starting from 0.
+        :math:`a = e^{-h/\\tau}`, starting from 0.  ``inf`` (noise speed 0):
+        the noise stays at 0, a deterministic run on the same draws.
     state_sigma : mapping of str to float
         Diffusion of additive white noise on each named state,
         :math:`dx = f\\,dt + \\sigma\\,dW` (state units per sqrt(s)).
@@ -726,7 +730,8 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
                    scheme: str = "semi-implicit", theta: float = 1.0, jac_every: int = 10,
                    save_every: int = 1, t0: float = 0.0, rtol: float = 1e-6,
                    atol: float = 1e-8, newton_tol: float = 1e-3,
-                   max_newton: int = 6, compiled: bool | None = None) -> Trajectory:
+                   max_newton: int = 6, compiled: bool | None = None,
+                   network_tol: float | None = None, predict: bool = True) -> Trajectory:
     """Fixed-step stochastic integration (see the module docstring for the schemes).
 
     Parameters
@@ -761,6 +766,12 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
         (:mod:`etadesign.fast.compiled_em`; same path for the same seed).
         Default: when the system is on the tape backend and the mean input is
         constant.  ``True`` where that is not possible raises ``ValueError``.
+    network_tol : float, optional
+        Compiled loop: tolerance of the network solve, max |h| (pu, > 0;
+        default ``etadesign.fast.algebraic.NEWTON_TOL``, 1e-12).
+    predict : bool
+        Compiled loop: start each network solve from the first-order
+        prediction of z (:mod:`etadesign.fast.compiled_em`).
 
     Returns
     -------
@@ -786,10 +797,13 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
     in_sig = np.array([float(s) for s in spec.input_sigma.values()])
     taus = np.array([float(spec.input_tau[n]) if isinstance(spec.input_tau, Mapping)
                      else float(spec.input_tau) for n in spec.input_sigma])
-    if np.any(taus <= 0):
-        raise ValueError("euler_maruyama: input_tau must be positive")
-    a_ou = np.exp(-dt / taus)
-    b_ou = in_sig * np.sqrt(1.0 - a_ou ** 2)
+    if not np.all(taus > 0):
+        raise ValueError(f"euler_maruyama: input_tau = {taus.tolist()} is outside the "
+                         "accepted range (0, inf] s")
+    if network_tol is not None and not (network_tol > 0 and math.isfinite(network_tol)):
+        raise ValueError(f"euler_maruyama: network_tol = {network_tol!r} is outside the "
+                         "accepted range (0, inf) pu")
+    a_ou, b_ou = ou_coefficients(1.0 / taus, in_sig, dt) if taus.size else (taus, taus)
     st_idx = [fused.index(n, "state") for n in spec.state_sigma]
     st_sig = np.array([float(s) for s in spec.state_sigma.values()]) * math.sqrt(dt)
 
@@ -819,15 +833,18 @@ def euler_maruyama(fused: FusedSystem, x0: Sequence[float], excitation: Any, dt:
     if compiled and not can_compile:
         raise ValueError("euler_maruyama: compiled=True needs scheme='semi-implicit', a "
                          "system on the numba tape backend and a constant mean input")
+    if network_tol is not None and not (can_compile and compiled is not False):
+        raise ValueError("euler_maruyama: network_tol applies to the compiled loop only")
     if can_compile and compiled is not False:
         n_draw = len(st_idx) + len(in_idx)
         noise = rng.standard_normal((n_steps, n_draw)) if n_draw else np.zeros((n_steps, 0))
         mask = np.zeros(n_steps + 1, dtype=bool)
         mask[keep] = True
-        Xs, Us, failed, n_jac, n_fail = run_compiled_em(
+        Xs, Us, failed, n_jac, n_fail, n_it = run_compiled_em(
             fused, x, umean(t0), np.asarray(in_idx, dtype=np.int64), a_ou, b_ou,
             np.asarray(st_idx, dtype=np.int64), st_sig, noise, dt, n_steps, theta,
-            jac_every, mask)
+            jac_every, mask, network_tol=network_tol, predict=predict)
+        stats.n_newton = n_it
         stats.method += "/compiled"
         slot = Xs.shape[0]
         if failed >= 0:

@@ -41,7 +41,8 @@ except ImportError:  # pragma: no cover - depends on the environment
     numba = None
 
 __all__ = ["tape_vm", "lu_factor", "lu_solve", "newton", "solve_z", "jac_total",
-           "rows", "euler_maruyama_loop", "numba_cache_location", "KERNELS"]
+           "jac_total_z", "rows", "euler_maruyama_loop", "lu_compress", "lu_solve_compressed",
+           "numba_cache_location", "KERNELS"]
 
 _OPTS = dict(error_model="numpy", boundscheck=False)
 
@@ -183,8 +184,14 @@ def tape_vm(code, consts, x, u, out):  # pragma: no cover - compiled
 # --------------------------------------------------------------------------- dense algebra
 @_jit
 def lu_factor(M, piv):  # pragma: no cover - compiled
-    """In-place LU with partial pivoting; False if singular."""
+    """In-place LU with partial pivoting; False if singular.
+
+    The update of the rows below the pivot runs over the nonzeros of the pivot row only
+    (the same operations as the dense update without its zero terms: the Jacobians of the
+    closed loops are sparse, I - h J of the 9-bus eta loop has 363 of 2401 entries).
+    """
     n = M.shape[0]
+    cols = np.empty(n, dtype=np.int64)
     for k in range(n):
         p = k
         big = abs(M[k, k])
@@ -200,11 +207,17 @@ def lu_factor(M, piv):  # pragma: no cover - compiled
                 tmp = M[k, j]
                 M[k, j] = M[p, j]
                 M[p, j] = tmp
+        nc = 0
+        for j in range(k + 1, n):
+            if M[k, j] != 0.0:
+                cols[nc] = j
+                nc += 1
         for i in range(k + 1, n):
             M[i, k] /= M[k, k]
             m = M[i, k]
             if m != 0.0:
-                for j in range(k + 1, n):
+                for e in range(nc):
+                    j = cols[e]
                     M[i, j] -= m * M[k, j]
     return True
 
@@ -327,11 +340,13 @@ def solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start, tol,
 
 
 @_jit
-def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
-              nx, nu, nz, A, B, HLU, hpiv, chord):  # pragma: no cover - compiled
-    """A = F_x - F_z H_z^-1 H_x and B = F_u - F_z H_z^-1 H_u from the sparse values."""
+def jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
+                nx, nu, nz, A, B, HLU, hpiv, chord, Z):  # pragma: no cover - compiled
+    """A = F_x + F_z Z_x and B = F_u + F_z Z_u from the sparse values, with
+    Z = dz/d(x, u) = -H_z^-1 [H_x H_u] written into ``Z`` (shape (nz, nx + nu))."""
     A[:, :] = 0.0
     B[:, :] = 0.0
+    Z[:, :] = 0.0
     m = 0
     for e in range(fx_r.shape[0]):
         A[fx_r[e], fx_c[e]] = fv[m]
@@ -363,6 +378,8 @@ def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, 
         if not nonzero:
             continue
         lu_solve(HLU, hpiv, col)
+        for k in range(nz):
+            Z[k, j] = -col[k]
         for i in range(nx):
             acc = 0.0
             for k in range(nz):
@@ -372,6 +389,14 @@ def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, 
             else:
                 B[i, j - nx] -= acc
     return True
+
+
+@_jit
+def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
+              nx, nu, nz, A, B, HLU, hpiv, chord):  # pragma: no cover - compiled
+    """A = F_x - F_z H_z^-1 H_x and B = F_u - F_z H_z^-1 H_u from the sparse values."""
+    return jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r,
+                       hu_c, nx, nu, nz, A, B, HLU, hpiv, chord, np.empty((nz, nx + nu)))
 
 
 @_jit
@@ -398,13 +423,65 @@ def rows(hcode, hconst, jcode, jconst, code, consts, X, U, w, nu, z_off, nz, ok_
 
 # --------------------------------------------------------------------------- Euler-Maruyama
 @_jit
+def lu_compress(LU, lrow, lcol, lval, uptr, ucol, uval, udiag):  # pragma: no cover
+    """The nonzeros of the factors of :func:`lu_factor`: L (strictly lower, row order)
+    as triplets, U (strictly upper) by rows with its diagonal apart; returns nnz(L)."""
+    n = LU.shape[0]
+    nl = 0
+    for i in range(n):
+        for j in range(i):
+            if LU[i, j] != 0.0:
+                lrow[nl] = i
+                lcol[nl] = j
+                lval[nl] = LU[i, j]
+                nl += 1
+    m = 0
+    for i in range(n):
+        uptr[i] = m
+        for j in range(i + 1, n):
+            if LU[i, j] != 0.0:
+                ucol[m] = j
+                uval[m] = LU[i, j]
+                m += 1
+        udiag[i] = LU[i, i]
+    uptr[n] = m
+    return nl
+
+
+@_jit
+def lu_solve_compressed(piv, nl, lrow, lcol, lval, uptr, ucol, uval, udiag,
+                        b):  # pragma: no cover - compiled
+    """:func:`lu_solve` on the factors kept by :func:`lu_compress` (only their nonzeros)."""
+    n = b.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for e in range(nl):
+        b[lrow[e]] -= lval[e] * b[lcol[e]]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for e in range(uptr[i], uptr[i + 1]):
+            s -= uval[e] * b[ucol[e]]
+        b[i] = s / udiag[i]
+
+
+@_jit
 def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, hz_code,
                         hz_c, hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx_r,
                         fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c, x0, w, nu,
                         umean, in_idx, a_ou, b_ou, st_idx, st_sig, noise, dt, n_steps,
-                        theta, jac_every, keep, Xs, Us, HLU, hpiv,
-                        chord):  # pragma: no cover - compiled
-    """The semi-implicit Euler-Maruyama loop (:mod:`etadesign.fast.compiled_em`)."""
+                        theta, jac_every, keep, Xs, Us, HLU, hpiv, chord, predict,
+                        counts):  # pragma: no cover - compiled
+    """The semi-implicit Euler-Maruyama loop (:mod:`etadesign.fast.compiled_em`).
+
+    ``predict``: start each network solve from the first-order prediction
+    z_n + Z_x (x_n - x_{n-1}) + Z_u (u_n - u_{n-1}) (Z = dz/d(x, u) of the last Jacobian
+    refresh) instead of z_{n-1}.  ``counts[0]`` receives the iterations of the network
+    solves (chord and Newton steps; one residual evaluation each, plus one per solve).
+    """
     nx = x0.shape[0]
     n_in = in_idx.shape[0]
     n_st = st_idx.shape[0]
@@ -419,11 +496,25 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
     B = np.zeros((nx, nu))
     LU = np.eye(nx)
     piv = np.zeros(nx, dtype=np.int64)
+    lrow = np.empty(nx * nx, dtype=np.int64)
+    lcol = np.empty(nx * nx, dtype=np.int64)
+    lval = np.empty(nx * nx)
+    uptr = np.empty(nx + 1, dtype=np.int64)
+    ucol = np.empty(nx * nx, dtype=np.int64)
+    uval = np.empty(nx * nx)
+    udiag = np.empty(nx)
+    nl = 0
+    Z = np.zeros((max(nz, 1), nx + nu))
+    z_prev = np.zeros(max(nz, 1))
+    x_prev = x0.copy()
+    u_prev = umean.copy()
+    have_prev = False
     dW = np.zeros(nx)
     dx = np.empty(nx)
     slot = 0
     n_jac = 0
     n_fail = 0
+    n_it = 0
     for k in range(n_steps + 1):
         if keep[k]:
             Xs[slot, :] = x
@@ -435,14 +526,20 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
             dW[i] = 0.0
         for j in range(n_st):
             dW[st_idx[j]] = st_sig[j] * noise[k, j]
-        eta_new = a_ou * eta
-        for j in range(n_in):
-            eta_new[j] += b_ou[j] * noise[k, n_st + j]
         for i in range(nu):
             w[i] = u[i]
         if has_alg:
+            if predict and have_prev:
+                for r in range(nz):
+                    acc = z_prev[r]
+                    for j in range(nx):
+                        acc += Z[r, j] * (x[j] - x_prev[j])
+                    for j in range(nu):
+                        acc += Z[r, nx + j] * (u[j] - u_prev[j])
+                    w[z_off + r] = acc
             it, err = solve_z(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, ok_idx,
                               z_start, tol, maxit, HLU, hpiv, chord)
+            n_it += it
             if not err <= tol:
                 n_fail += 1
         tape_vm(rhs_code, rhs_c, x, w, f)
@@ -451,8 +548,9 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
             if has_alg:
                 tape_vm(hj_code, hj_c, x, w, hv)
                 tape_vm(hz_code, hz_c, x, w, hz)
-                if not jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r,
-                                 hx_c, hu_r, hu_c, nx, nu, nz, A, B, HLU, hpiv, chord):
+                if not jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r,
+                                   hx_c, hu_r, hu_c, nx, nu, nz, A, B, HLU, hpiv, chord, Z):
+                    counts[0] = n_it
                     return k + 1, n_jac, n_fail + 1
             else:
                 A[:, :] = 0.0
@@ -463,29 +561,44 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
                     LU[i, j] = -theta * dt * A[i, j]
                 LU[i, i] += 1.0
             if not lu_factor(LU, piv):
+                counts[0] = n_it
                 return k + 1, n_jac, n_fail
+            nl = lu_compress(LU, lrow, lcol, lval, uptr, ucol, uval, udiag)
             n_jac += 1
+        if has_alg:
+            for r in range(nz):
+                z_prev[r] = w[z_off + r]
+            for j in range(nx):
+                x_prev[j] = x[j]
+            for j in range(nu):
+                u_prev[j] = u[j]
+            have_prev = True
         for i in range(nx):
             dx[i] = dt * f[i] + dW[i]
-        lu_solve(LU, piv, dx)
+        lu_solve_compressed(piv, nl, lrow, lcol, lval, uptr, ucol, uval, udiag, dx)
         finite = True
         for i in range(nx):
             x[i] += dx[i]
             if not np.isfinite(x[i]):
                 finite = False
         if not finite:
+            counts[0] = n_it
             return k + 1, n_jac, n_fail
-        eta = eta_new
-        u = umean.copy()
+        for i in range(nu):
+            u[i] = umean[i]
         for j in range(n_in):
+            eta[j] = a_ou[j] * eta[j] + b_ou[j] * noise[k, n_st + j]
             u[in_idx[j]] += eta[j]
+    counts[0] = n_it
     return -1, n_jac, n_fail
 
 
 #: Every kernel by name.
 KERNELS = {"tape_vm": tape_vm, "lu_factor": lu_factor, "lu_solve": lu_solve,
            "max_abs": max_abs, "newton": newton, "solve_z": solve_z, "jac_total": jac_total,
-           "rows": rows, "euler_maruyama_loop": euler_maruyama_loop}
+           "rows": rows, "euler_maruyama_loop": euler_maruyama_loop,
+           "jac_total_z": jac_total_z, "lu_compress": lu_compress,
+           "lu_solve_compressed": lu_solve_compressed}
 
 
 # --------------------------------------------------------------------------- caching
