@@ -67,13 +67,15 @@ def loop_table_markdown(res: EtaLoopFigures) -> str:
         stable = bool(m.get("closed_loop_stable"))
         dom = ", ".join(f"{n} {p:.2f}" for n, p in r.rightmost_dominant[:3]) or "–"
         if stable:
-            pm = (f"{_cell(m.get('phase_margin_deg'), '.3g')} @ "
+            # a stable loop's missing margin is an infinite one (no crossover)
+            pm = ("∞ (no gain crossover)" if m.get("phase_margin_deg") is None else
+                  f"{_cell(m.get('phase_margin_deg'), '.3g')} @ "
                   f"{_cell(m.get('gain_crossover_frequency'), '.4g')}")
-            dm = m.get("delay_margin")
-            gm = (f"{_cell(m.get('gain_margin'), '.3g')} @ "
+            gm = ("∞ (no phase crossover)" if m.get("gain_margin") is None else
+                  f"{_cell(m.get('gain_margin'), '.3g')} @ "
                   f"{_cell(m.get('phase_crossover_frequency'), '.4g')}")
-            margins = [gm, pm,
-                       "–" if dm is None else _cell(1e3 * dm, ".3g"),
+            dm = m.get("delay_margin")
+            margins = [gm, pm, "∞" if dm is None else _cell(1e3 * dm, ".3g"),
                        _cell(m.get("stability_margin"), ".3g")]
         else:
             margins = ["unstable"] * 4
@@ -167,8 +169,10 @@ def estimator_section(out: Path | str, *, plants: Sequence[str] = ("thevenin", "
     out.mkdir(parents=True, exist_ok=True)
     res = compare_estimators(kinds, **options)
     loop_res = eta_loop_figures(plants, (
-        ("filter", "filter", {}), ("pll", "pll", {}), ("kalman", "kalman", {}),
-        ("kalman_pll", "kalman", kalman_matched_to_pll(noise_density)))) if loops else None
+        ("derivative filter (T_m = 1 ms)", "filter", {}), ("SRF-PLL pair", "pll", {}),
+        ("Kalman (ω_n = 1000 rad/s)", "kalman", {}),
+        ("Kalman, SRF-PLL poles", "kalman", kalman_matched_to_pll(noise_density)))) \
+        if loops else None
     ths = [kalman_stability_threshold(p, r=noise_density) for p in plants] if thresholds \
         else []
     fig = estimator_figure(res)

@@ -42,6 +42,7 @@ def small():
 
 def _loop_row(stable):
     m = {"closed_loop_stable": stable, "gain_margin": 1.8 if stable else None,
+         "phase_crossover_frequency": 1476.2,
          "phase_margin_deg": 0.7 if stable else None, "gain_crossover_frequency": 5.87,
          "delay_margin": 4.8e-4 if stable else None, "stability_margin": 0.012}
     return LoopRow(plant="thevenin", estimator="kalman", estimator_params={}, nstates=23,
@@ -58,6 +59,12 @@ def test_tables_parse_with_every_cell(small):
     tabs = _cells(text)
     assert tabs == [(10, [10]), (11, [11, 11])]
     assert "unstable" in text and "a\\|b" in text and "![" in text
+    assert "1.8 @ 1476" in text
+    # a stable loop without phase crossover: an infinite gain margin, not a missing one
+    inf = _loop_row(True)
+    inf = LoopRow(**{**inf.__dict__, "margins": {**inf.margins, "gain_margin": None}})
+    text = estimator_markdown(small, EtaLoopFigures((inf,)))
+    assert "∞ (no phase crossover)" in text
     assert small.to_dict()["rows"][0]["kind"] == "kalman"
     assert "traces" in small.to_dict(traces=True)
 
