@@ -316,7 +316,10 @@ def discrete_model(T_s: float, **values: Any) -> tuple[np.ndarray, ...]:
 
     :math:`F = e^{AT_s}`, :math:`Q_d = \int_0^{T_s} e^{A\tau} Q e^{A^T\tau} d\tau`
     (Van Loan's block exponential), :math:`H = C`, :math:`R_d = R/T_s` (white
-    noise of density R averaged over one sample).
+    noise of density R averaged over one sample).  Per pair, :math:`Q_d` is
+    ``filterpy.common.Q_continuous_white_noise(2, T_s, q)`` plus :math:`q_x T_s` on the
+    level; ``Q_discrete_white_noise`` (a rate increment held over each sample) is
+    another process model, not the sampling of this one.
     """
     T_s = _check_positive("discrete_model", "T_s", T_s)
     mod = process_model(**values)
