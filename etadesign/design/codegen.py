@@ -52,10 +52,13 @@ def _num(v: float) -> str:
 
 
 def _array(name: str, a: np.ndarray) -> str:
-    flat = np.asarray(a, dtype=float).reshape(-1)
-    body = ",\n    ".join(", ".join(_num(v) for v in flat[i:i + 4])
-                          for i in range(0, flat.size, 4)) if flat.size else "0.0"
-    return f"static const double {name}[{max(flat.size, 1)}] = {{\n    {body}\n}};\n"
+    """A ``static const double`` array, row-major, one matrix row per line."""
+    m = np.atleast_2d(np.asarray(a, dtype=float))
+    rows = [", ".join(_num(v) for v in row) for row in m] if m.size else ["0.0"]
+    shape = "x".join(str(k) for k in np.shape(a))
+    body = ",\n    ".join(rows)
+    return (f"/* {name}: {shape} */\n"
+            f"static const double {name}[{max(m.size, 1)}] = {{\n    {body}\n}};\n")
 
 
 def _limiter_c(dc: DiscreteController, prefix: str) -> str:
@@ -127,10 +130,10 @@ def c_sources(dc: DiscreteController, prefix: str = "etactl") -> tuple[str, str]
             f" * z[4] (i_ref_d, i_ref_q, i_eta_d, i_eta_q) and lim[{P}_NL] ("
             f"{', '.join(m.limiter.output_labels)}) may be NULL. */",
             f"void {prefix}_step({prefix}_state *s, const double y[{P}_NY], double u[{P}_NU],",
-            f"                   double z[4], double lim[{P}_NL]);", "", "#endif", ""]
+            " " * (len(prefix) + 11) + f"double z[4], double lim[{P}_NL]);", "", "#endif", ""]
     src = [head, "#include <math.h>", "#include <stddef.h>", '#include "controller.h"', ""]
-    for name in C_MATRICES:
-        src.append(_array(name, M[name]))
+    for name in C_MATRICES:       # prefixed: y0 alone is a POSIX <math.h> function
+        src.append(_array(f"{prefix}_{name}", M[name]))
     src.append(_limiter_c(dc, prefix))
     src.append(f"""
 /* acc[i] += sum_j A[i][j] x[j], A row-major nr x nc */
@@ -147,34 +150,37 @@ void {prefix}_init({prefix}_state *s)
 {{
     for (int i = 0; i < {max(nxp, 1)}; ++i) s->xp[i] = 0.0;
     for (int i = 0; i < {max(nxq, 1)}; ++i) s->xq[i] = 0.0;
-    for (int i = 0; i < {nu}; ++i) s->u_next[i] = u0[i];
+    for (int i = 0; i < {nu}; ++i) s->u_next[i] = {prefix}_u0[i];
 }}
 
 void {prefix}_step({prefix}_state *s, const double y[{P}_NY], double u[{P}_NU],
-                   double z[4], double lim[{P}_NL])
+{" " * (len(prefix) + 11)}double z[4], double lim[{P}_NL])
 {{
     double dy[{ny}], zz[4], lo[{nl}], dl[2], dw[2], un[{nu}];
     double xp[{max(nxp, 1)}], xq[{max(nxq, 1)}];
     for (int i = 0; i < {nu}; ++i) u[i] = s->u_next[i];
-    for (int i = 0; i < {ny}; ++i) dy[i] = y[i] - y0[i];
+    for (int i = 0; i < {ny}; ++i) dy[i] = y[i] - {prefix}_y0[i];
     double dz[4] = {{0.0, 0.0, 0.0, 0.0}};
-    mv(4, {nxp}, Cp, s->xp, dz);
-    mv(4, {ny}, Dpy, dy, dz);
-    for (int i = 0; i < 4; ++i) zz[i] = z0[i] + dz[i];
+    mv(4, {nxp}, {prefix}_Cp, s->xp, dz);
+    mv(4, {ny}, {prefix}_Dpy, dy, dz);
+    for (int i = 0; i < 4; ++i) zz[i] = {prefix}_z0[i] + dz[i];
     {prefix}_limiter(zz, lo);
-    for (int i = 0; i < 2; ++i) {{ dl[i] = lo[i] - l0[i]; dw[i] = lo[2 + i] - l0[2 + i]; }}
+    for (int i = 0; i < 2; ++i) {{
+        dl[i] = lo[i] - {prefix}_l0[i];
+        dw[i] = lo[2 + i] - {prefix}_l0[2 + i];
+    }}
     double du[{nu}];
     for (int i = 0; i < {nu}; ++i) du[i] = 0.0;
-    mv({nu}, {nxq}, Cq, s->xq, du);
-    mv({nu}, 2, Dq, dl, du);
-    for (int i = 0; i < {nu}; ++i) un[i] = u0[i] + du[i];
+    mv({nu}, {nxq}, {prefix}_Cq, s->xq, du);
+    mv({nu}, 2, {prefix}_Dq, dl, du);
+    for (int i = 0; i < {nu}; ++i) un[i] = {prefix}_u0[i] + du[i];
     for (int i = 0; i < {nxp}; ++i) xp[i] = 0.0;
-    mv({nxp}, {nxp}, Ap, s->xp, xp);
-    mv({nxp}, {ny}, Bpy, dy, xp);
-    mv({nxp}, 2, Bpw, dw, xp);
+    mv({nxp}, {nxp}, {prefix}_Ap, s->xp, xp);
+    mv({nxp}, {ny}, {prefix}_Bpy, dy, xp);
+    mv({nxp}, 2, {prefix}_Bpw, dw, xp);
     for (int i = 0; i < {nxq}; ++i) xq[i] = 0.0;
-    mv({nxq}, {nxq}, Aq, s->xq, xq);
-    mv({nxq}, 2, Bq, dl, xq);
+    mv({nxq}, {nxq}, {prefix}_Aq, s->xq, xq);
+    mv({nxq}, 2, {prefix}_Bq, dl, xq);
     for (int i = 0; i < {nxp}; ++i) s->xp[i] = xp[i];
     for (int i = 0; i < {nxq}; ++i) s->xq[i] = xq[i];
     for (int i = 0; i < {nu}; ++i) s->u_next[i] = un[i];

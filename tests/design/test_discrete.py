@@ -287,6 +287,9 @@ def test_generated_c_reproduces_the_python_update(model, method, tmp_path):
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
                     "-o", str(exe), str(tmp_path / "controller.c"), str(tmp_path / "harness.c"),
                     "-lm"], check=True, capture_output=True)
+    # the compiler's default dialect too (GNU extensions declare y0, j0, ... in <math.h>)
+    subprocess.run([cc, "-Wall", "-Wextra", "-Werror", "-c", "-o", str(tmp_path / "gnu.o"),
+                    str(tmp_path / "controller.c")], check=True, capture_output=True)
     Y = _frequency_step(model, 400, dc.dt, 2.0)
     text = f"{len(Y)}\n" + "\n".join(" ".join(repr(float(v)) for v in row) for row in Y)
     out = subprocess.run([str(exe)], input=text + "\n", capture_output=True, text=True,
