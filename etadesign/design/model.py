@@ -134,6 +134,19 @@ class MatrixModel(DesignModel):
     objective: Callable[[Mapping[str, float]], float] | None = None
     gain_name: str = ""
     zero_tol: float = 1e-9
+    nominal_values: Mapping[str, float] = field(default_factory=dict)
+
+    def nominal(self, name: str) -> float:
+        """The nominal value of a parameter (``nominal_values``)."""
+        if name not in self.nominal_values:
+            raise RequirementError(f"MatrixModel: parameter {name!r} has no nominal value; "
+                                   f"known: {sorted(self.nominal_values)}")
+        return float(self.nominal_values[name])
+
+    def check_names(self, names: Sequence[str], what: str) -> None:
+        """Refuse names without a nominal value."""
+        for n in names:
+            self.nominal(n)
 
     def matrices(self, values: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         return (np.atleast_2d(np.asarray(self.a0(values), dtype=float)),
