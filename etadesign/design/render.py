@@ -14,7 +14,8 @@ from typing import Any
 from etadesign.design.pareto import ParetoSamples
 from etadesign.design.tune import TuneResult
 
-__all__ = ["TUNE_JSON_KEYS", "json_ready", "tune_markdown", "write_tune", "plot_pareto"]
+__all__ = ["TUNE_JSON_KEYS", "json_ready", "robustness_markdown", "tune_markdown", "write_tune",
+           "plot_pareto"]
 
 #: The keys of ``tune.json``, exactly.
 TUNE_JSON_KEYS = ("params", "requirements", "objective", "verified")
@@ -129,3 +130,34 @@ def write_tune(result: TuneResult, out: str | Path, *, samples: ParetoSamples | 
         paths["figure"] = out / "pareto.png"
         fig.savefig(paths["figure"], dpi=120)
     return paths
+
+
+def robustness_markdown(result: Any) -> str:
+    """Per operating point: nominal and worst (grid, optimised) rightmost root, damping and
+    mu; the stable interval of each uncertainty alone; the small-gain reading."""
+    d = result.to_dict()
+    lines = [f"### Robustness of the {d['case']} eta loop "
+             f"({d['placement']} delay {1e3 * d['tau_s']:g} ms)", "",
+             "Box: " + ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in d["box"].items()),
+             "", "| operating point | measure | nominal | worst on grid | worst optimised | at |",
+             "|---|---|---|---|---|---|"]
+    for label, op in d["operating_points"].items():
+        for key, w in op["worst"].items():
+            at = ", ".join(f"{k} = {v:.3g}" for k, v in w["optimised"]["point"].items())
+            lines.append(f"| {label} | {key} | {_fmt(op['nominal'].get(key))} | "
+                         f"{_fmt(w['grid']['value'])} | {_fmt(w['optimised']['value'])} | "
+                         f"{at} |")
+    lines += ["", "| operating point | uncertainty | stable from | stable to | box |",
+              "|---|---|---|---|---|"]
+    for label, op in d["operating_points"].items():
+        for n, r in op.get("one_at_a_time", {}).items():
+            lines.append(f"| {label} | {n} | {_fmt(r['stable_from'])} | "
+                         f"{_fmt(r['stable_to'])} | [{r['box'][0]:g}, {r['box'][1]:g}] |")
+    sg = d.get("small_gain") or {}
+    if sg:
+        lines += ["", f"Small-gain reading ({sg.get('operating_point', '')}): scaled bound "
+                      f"max μ̄ = {_fmt(sg.get('mu_upper_bound'))} at "
+                      f"{_fmt(sg.get('at_omega_rad_s'))} rad/s (σ_max "
+                      f"{_fmt(sg.get('sigma_max'))}); stability guaranteed for the box scaled "
+                      f"by {_fmt(sg.get('guaranteed_box_scale'))} about its centre."]
+    return "\n".join(lines) + "\n"
