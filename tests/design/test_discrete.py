@@ -247,6 +247,19 @@ def test_update_step_saturates_on_the_circle(model):
                                rtol=1e-14, atol=1e-300)
 
 
+def test_the_standard_controls_split_closes_too():
+    """Droop + voltage PI through the limiter (its i_eta fed by a zero source)."""
+    loop = build_closed_loop(thevenin_plant(), IBRConfig(control="standard"), meters=False)
+    model = controller_model(loop)
+    assert model.measurements == ("v_h_d", "v_h_q", "v_h_mag")
+    mine = np.linalg.eigvals(model.continuous_loop().A)
+    ref = np.linalg.eigvals(linearise(loop, method="central-difference").A)
+    assert mine.size == ref.size == loop.nstates
+    for r in ref[np.abs(ref) >= 1e-3]:
+        assert np.min(np.abs(mine - r)) <= 1e-6 * max(1.0, abs(r))
+    assert assess_rate(model, 10000.0, "zoh").stable
+
+
 def test_loops_without_a_sampled_form_are_refused(loop):
     import dataclasses
 
