@@ -73,6 +73,8 @@ def tune_markdown(result: TuneResult, baseline: dict[str, Any] | None = None) ->
     lines += ["", f"Objective {o['name']} (mu at {o['t_mu_s']:g} s, {o['variant']} variant): "
                   f"{_fmt(o['value'])} tuned, {_fmt(o.get('baseline'))} at the loop's own "
                   f"values; verified from a fresh loop: {_fmt(result.verified)}."]
+    if result.notes:
+        lines += ["", *[f"- {n}" for n in result.notes]]
     return "\n".join(lines) + "\n"
 
 

@@ -157,13 +157,14 @@ class TuneResult:
     placement: str = ""
     wall_time: float = math.nan
     verification: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """The result as JSON-ready values (``tune.json`` keeps the four first keys)."""
         return {"params": self.params, "requirements": self.requirements,
                 "objective": self.objective, "verified": self.verified,
                 "case": self.case, "placement": self.placement,
-                "wall_time_s": self.wall_time,
+                "wall_time_s": self.wall_time, "notes": self.notes,
                 "candidates": [c.to_dict() for c in self.candidates],
                 "verification": self.verification}
 
@@ -525,13 +526,22 @@ def tune(case: str = "wscc9", requirements: Requirements | None = None, *,
     else:
         reqs = requirement_table(model, req, best.values)
     obj_name = objective if isinstance(objective, str) else "weighted"
+    notes = []
+    if "limiter.K_wu" in params and req.i_max is None:
+        notes.append("limiter.K_wu acts only while the limiter limits; without an i_max "
+                     "requirement the limiter keeps its own limit (3 pu), which the load step "
+                     "does not reach, so K_wu stays at its start value")
+    if not best.feasible:
+        failed = sorted(k for k, g in best.constraints.items() if g < -FEASIBLE_TOL)
+        notes.append(f"no start reached a feasible point; the least infeasible is returned "
+                     f"(violated: {', '.join(failed)})")
     return TuneResult(
         params=dict(best.values), requirements=reqs,
         objective={"name": obj_name, "weights": _weights(objective), "value": best.objective,
                    "unit": "-", "t_mu_s": t_mu, "variant": "exact",
                    "baseline": _finite(f_base), "baseline_params": base_vals},
         verified=verified, candidates=cands, case=case, placement=req.placement,
-        wall_time=time.perf_counter() - t0, verification=rec)
+        wall_time=time.perf_counter() - t0, verification=rec, notes=notes)
 
 
 def requirement_table(model: DesignModel, req: Requirements, values: Mapping[str, float]
