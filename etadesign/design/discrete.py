@@ -565,11 +565,14 @@ def discretise(model: ControllerModel, rate_hz: float, method: str = "tustin"
 
 # --------------------------------------------------------------------------- the loops
 def _modes(eigs: np.ndarray, dt: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """(s-plane roots without the structural zeros, their damping ratios)."""
-    s = np.log(eigs.astype(complex)) / dt if dt else eigs.astype(complex)
-    s = s[np.abs(s) >= ZERO_TOL]
+    """(s-plane roots without the structural zeros, their damping ratios).
+
+    A discrete root at z = 0 (a pure delay) is s = -inf: damping 1.
+    """
     with np.errstate(invalid="ignore", divide="ignore"):
-        zeta = np.where(np.abs(s) > 0, -s.real / np.abs(s), 1.0)
+        s = np.log(eigs.astype(complex)) / dt if dt else eigs.astype(complex)
+        s = s[np.abs(s) >= ZERO_TOL]
+        zeta = np.where(np.isfinite(s), -s.real / np.abs(s), 1.0)
     return s, zeta
 
 
@@ -623,7 +626,8 @@ def _assess(L: ct.StateSpace, CL: ct.StateSpace, dt: float | None, method: str,
 
     eigs = np.linalg.eigvals(np.asarray(CL.A, dtype=float))
     if dt:
-        keep = np.abs(np.log(eigs.astype(complex)) / dt) >= ZERO_TOL
+        with np.errstate(divide="ignore"):
+            keep = np.abs(np.log(eigs.astype(complex)) / dt) >= ZERO_TOL
     else:
         keep = np.abs(eigs) >= ZERO_TOL
     roots = eigs[keep]
