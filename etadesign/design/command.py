@@ -128,6 +128,7 @@ def discretise_command(args: argparse.Namespace, parser: argparse.ArgumentParser
                                                 f"{r.gain_margin_db:.1f} dB" if r.stable
                                                 else "unstable")
                       for r in result.rates)
-          + f"; lowest rate {'none below 100 kHz' if low is None else f'{low:.0f} Hz'}; "
+          + "; lowest rate meeting the requirements "
+          + ("none up to 100 kHz" if low is None else f"{low:.0f} Hz") + "; "
           f"written {', '.join(str(f) for f in files)}")
     return 0
