@@ -157,7 +157,7 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         sections += [gap_sentence(gap, "Exact vs measured μ of η-control", t_read), ""]
     sections += ["![comparison](comparison.png)", ""]
     if analysis:
-        study = design_study(taus=taus, progress=progress, on_loop=loop_figures(out))
+        study = design_study(taus=taus, progress=progress, on_loop=loop_figures(out)).to_dict()
         tick(bar, "linear study")
         study["loop_figure"] = "loop_eta.png"
         data.update(study)
@@ -188,7 +188,7 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysi
                                            overall=bar)
     if analysis:
         study = design_study(taus=taus, plant_factory=wscc9_plant, progress=progress,
-                             on_loop=loop_figures(out))
+                             on_loop=loop_figures(out)).to_dict()
         tick(bar, "linear study")
         plot_delay_gain(study["delay_gain_map"]).savefig(out / "delay_gain.png")
         figs = figs + ["loop_eta.png", *_delayed_figures(study), "delay_gain.png"]

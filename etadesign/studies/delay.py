@@ -12,16 +12,24 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import control as ct
 import numpy as np
 
-from etadesign.scenario import Scenario
+from etadesign.analysis.delay_gain import gain_family, rightmost_root, stable_gain_limit
+from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.metrics import value_at
+from etadesign.plants import thevenin_plant, wscc9_plant
+from etadesign.scenario import LoadStep, Scenario
+from etadesign.simulate import SimulationWarning
+from etadesign.studies.comparison import run_status
 from etadesign.studies.delayed import simulate_delayed
-from etadesign.studies.design import DELAY_PLACEMENTS
+from etadesign.studies.design import DELAY_PLACEMENTS, eta_loop_factory
+from etadesign.studies.result import StudyRecord, scenario_dict
 
-__all__ = ["oscillation_envelope", "envelope_growth_rate", "delay_study",
+__all__ = ["DelayStudyResult", "oscillation_envelope", "envelope_growth_rate", "delay_study",
            "network_plant_supported", "plant_name", "time_domain_verdict", "GROWTH_TOL",
            "PLANTS"]
 
@@ -132,9 +140,6 @@ def network_plant_supported() -> bool:
     supports the network plant it raises ``TypeError`` and the 9-bus delay
     runs are not possible.
     """
-    from etadesign.plants import wscc9_plant
-    from etadesign.studies.design import eta_loop_factory
-
     try:
         eta_loop_factory(plant_factory=wscc9_plant)(1.0).fused()
     except TypeError:
@@ -148,8 +153,6 @@ def plant_name(plant: str | Callable[..., Any]) -> str:
 
 
 def _plant_factory(plant: str | Callable[..., Any]) -> tuple[str, Callable[..., Any]]:
-    from etadesign.plants import thevenin_plant, wscc9_plant
-
     if callable(plant):
         return getattr(plant, "__name__", "plant"), plant
     if plant not in PLANTS:
@@ -226,11 +229,37 @@ def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
     return out
 
 
+@dataclass(frozen=True)
+class DelayStudyResult(StudyRecord):
+    """Result of :func:`delay_study` (``result["rows"]`` reads a field).
+
+    Attributes
+    ----------
+    rows : list of dict
+        One JSON-ready row per point (see :func:`delay_study`).
+    responses : dict
+        ``(tau, K) -> TimeResponseData`` (not in :meth:`to_dict`).
+    scenario : Scenario
+        The load step (:meth:`to_dict`: its name, events and horizon).
+    affinity_error : float
+        Of the gain family behind the map's verdicts.
+    """
+
+    rows: list[dict[str, Any]]
+    responses: dict[tuple[float, float], Any]
+    scenario: Scenario
+    affinity_error: float
+    NOT_JSON: ClassVar[tuple[str, ...]] = ("responses",)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**super().to_dict(), "scenario": scenario_dict(self.scenario)}
+
+
 def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)), *,
                 placement: str = "remote", t_final: float = 30.0,
                 plant: str | Callable[..., Any] = "thevenin", dt: float = 1e-3,
                 k_max: float = 5.0, limits: bool = True, progress: bool = False
-                ) -> dict[str, Any]:
+                ) -> DelayStudyResult:
     r"""The eta-control load step at each :math:`(\tau, K_\eta)` point, beside the delay-gain map.
 
     For each point:
@@ -269,7 +298,7 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
 
     Returns
     -------
-    dict
+    DelayStudyResult
         ``rows`` (one JSON-ready dict per point: ``tau_s``, ``k_eta``,
         ``placement``, ``plant``, ``map_rightmost_root`` [re, im],
         ``map_stable``, ``k_eta_limit`` (K*(tau), None if above ``k_max``),
@@ -297,14 +326,6 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         If the plant cannot be compiled (the 9-bus plant before the compiler
         supports it).
     """
-    from etadesign.analysis.delay_gain import gain_family, rightmost_root, stable_gain_limit
-    from etadesign.ibr import IBRConfig, build_closed_loop
-    from etadesign.metrics import value_at
-    from etadesign.scenario import LoadStep
-    from etadesign.simulate import SimulationWarning
-    from etadesign.studies.comparison import run_status
-    from etadesign.studies.design import eta_loop_factory
-
     if placement not in DELAY_PLACEMENTS:
         raise ValueError(f"delay_study: parameter 'placement' = {placement!r} is not one of "
                          f"{list(DELAY_PLACEMENTS)}")
@@ -367,5 +388,5 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
                "step_s": resp.step, "wall_time_s": resp.wall_time}
         rows.append(row)
         responses[(tau, K)] = resp
-    return {"rows": rows, "responses": responses, "scenario": scenario,
-            "affinity_error": fam.affinity_error}
+    return DelayStudyResult(rows=rows, responses=responses, scenario=scenario,
+                            affinity_error=fam.affinity_error)

@@ -69,8 +69,31 @@ from typing import Any
 
 import numpy as np
 
+from etadesign.analysis.delay import delay_eigenvalues
+from etadesign.fast import compile_system
+from etadesign.fast.integrate import (
+    ImplicitNewton,
+    IntegrationStats,
+    check_tolerances,
+    fixed_grid,
+    hermite_interpolate,
+)
 from etadesign.ibr import ClosedLoop
 from etadesign.scenario import Scenario
+from etadesign.simulate import (
+    UNSTABLE_REAL_PART,
+    ZERO_MODE_TOL,
+    RunBounds,
+    SimulationResult,
+    angle_states,
+    check_run,
+    derived_outputs,
+    no_solution_error,
+    output_rate,
+    restore,
+    rightmost_mode,
+    warn_flagged,
+)
 from etadesign.studies.design import DELAY_PLACEMENTS
 
 __all__ = ["DelayedLink", "delayed_links", "simulate_delayed", "DELAY_METHODS",
@@ -192,8 +215,6 @@ class _Opened:
 
 
 def _open(cl: ClosedLoop, links: list[DelayedLink]) -> _Opened:
-    from etadesign.fast import compile_system
-
     if not links:
         return _Opened(cl.fused(), [], cl.sys.ninputs, cl.sys.noutputs)
     sys = cl.interconnect(
@@ -329,9 +350,6 @@ def _initial_rightmost(op: _Opened, x: np.ndarray, u: np.ndarray) -> complex:
     difference of the delayed source :math:`z_j = g_j(x)`); structural zero roots
     (``|s| < 1e-3`` rad/s) excluded.  NaN if the roots cannot be resolved.
     """
-    from etadesign.analysis.delay import delay_eigenvalues
-    from etadesign.simulate import ZERO_MODE_TOL, rightmost_mode
-
     fused = op.fused
     A0 = fused.jac_x(x, u)
     if not op.links:
@@ -445,25 +463,9 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         in a run, a lost network solution or a failed implicit step stops it
         as diverged.
     """
-    from etadesign.fast.integrate import IntegrationStats, hermite_interpolate
-    from etadesign.simulate import (
-        UNSTABLE_REAL_PART,
-        RunBounds,
-        SimulationResult,
-        angle_states,
-        check_run,
-        derived_outputs,
-        no_solution_error,
-        output_rate,
-        restore,
-        warn_flagged,
-    )
-
     bounds = RunBounds() if bounds is None else bounds
     if not isinstance(bounds, RunBounds):
         raise TypeError(f"simulate_delayed: parameter 'bounds' = {bounds!r} is not a RunBounds")
-
-    from etadesign.fast.integrate import check_tolerances
 
     rtol, atol = check_tolerances("simulate_delayed", rtol, atol)
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.01):
@@ -628,8 +630,6 @@ def _segment(fused, opened: _Opened, hist: _History, x: np.ndarray, u_cl: np.nda
              stats, stop: _Stop, rtol: float, atol: float, newton_tol: float,
              max_newton: int) -> tuple[np.ndarray, ...]:
     """Fixed steps over [t0, t1]; returns the step times, states, inputs and slopes."""
-    from etadesign.fast.integrate import ImplicitNewton, fixed_grid
-
     nw = len(opened.links)
     T, h = fixed_grid(t0, t1, h_max)
     n = T.size - 1

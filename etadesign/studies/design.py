@@ -56,6 +56,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -68,12 +70,20 @@ from etadesign.analysis.delay_gain import delay_gain_map, gain_family, rightmost
 from etadesign.analysis.linear import delayed_model, linearise, open_loop_at
 from etadesign.analysis.margins import json_safe, mimo_margins
 from etadesign.analysis.modes import electromechanical_modes, mode_table
+from etadesign.cases import WSCC9_EXCITER, WSCC9_MACHINES, wscc9
 from etadesign.ibr import ClosedLoop, IBRConfig, build_closed_loop
 from etadesign.plants import thevenin_plant
+from etadesign.plants.network import network_plant
+from etadesign.plants.wscc9 import (
+    WSCC9_LOAD_STEP_BUS,
+    WSCC9_RATINGS_MVA,
+    wscc9_governor_data,
+)
+from etadesign.studies.result import StudyRecord
 
 __all__ = ["DELAY_PLACEMENTS", "ETA_CURRENT", "ETA_LAWS", "MAP_PLACEMENTS", "MARGIN_OMEGA",
-           "MARGIN_PLACEMENT", "PAPER_DELAY_POINTS", "DelayPlacement", "damping_sweep",
-           "delay_gain_maps", "design_study", "eta_loop_factory", "margin_omega",
+           "MARGIN_PLACEMENT", "PAPER_DELAY_POINTS", "DelayPlacement", "DesignStudyResult",
+           "damping_sweep", "delay_gain_maps", "design_study", "eta_loop_factory", "margin_omega",
            "margins_table", "with_computed_branch_current", "wscc9_plant_with_damping"]
 
 _V_K = ("plant.v_k_d", "plant.v_k_q")
@@ -326,6 +336,31 @@ def delay_gain_maps(taus: Sequence[float], placements: Sequence[str] = ("remote"
     return maps
 
 
+@dataclass(frozen=True)
+class DesignStudyResult(StudyRecord):
+    """Result of :func:`design_study` (every field JSON-ready; ``result["margins"]`` reads
+    a field).
+
+    Attributes
+    ----------
+    operating_point : dict
+        ``v_h_pu``, ``v_k_pu``, ``i_pu`` ([re, im]), ``P_pu``, ``Q_pu``,
+        ``equilibrium_residual`` (and ``E_grid_pu``, ``delta_grid_deg`` on the Thevenin plant).
+    modes, electromechanical_modes : list of dict
+        The mode table of the eta closed loop (K_eta = 1), the structural zeros left out.
+    margins : list of dict
+        :func:`margins_table` rows (placement ``"aligned"``).
+    delay_gain_map : dict
+        :func:`delay_gain_maps` by placement.
+    """
+
+    operating_point: dict[str, Any]
+    modes: list[dict[str, Any]]
+    electromechanical_modes: list[dict[str, Any]]
+    margins: list[dict[str, Any]]
+    delay_gain_map: dict[str, dict[str, Any]]
+
+
 def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1),
                  gains: Sequence[float] = (0.2, 1.0), margin_delays: Sequence[float] = (0.0, 0.05),
                  k_max: float = 5.0,
@@ -334,12 +369,12 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
                  plant_params: dict[str, Any] | None = None,
                  plant_factory: Callable[..., Any] = thevenin_plant,
                  on_loop: Callable[[Any, float, list[dict[str, Any]]], None] | None = None,
-                 progress: bool = False) -> dict[str, Any]:
-    """Run the linear study; returns a JSON-ready dict (see the module docstring).
+                 progress: bool = False) -> DesignStudyResult:
+    """Run the linear study (see the module docstring).
 
-    Keys: ``operating_point``, ``modes``, ``electromechanical_modes``, ``margins``
-    (:func:`margins_table`, placement ``"aligned"``; ``on_loop`` is passed to it),
-    ``delay_gain_map`` (:func:`delay_gain_maps`).
+    Returns a :class:`DesignStudyResult`: ``operating_point``, ``modes``,
+    ``electromechanical_modes``, ``margins`` (:func:`margins_table`, placement ``"aligned"``;
+    ``on_loop`` is passed to it), ``delay_gain_map`` (:func:`delay_gain_maps`).
     """
     # one closed loop per gain, shared by the mode table, the margins and the maps
     make = _built_once(eta_loop_factory(plant_params, plant_factory=plant_factory))
@@ -355,16 +390,13 @@ def design_study(*, taus: Sequence[float] = (0.0, 0.002, 0.005, 0.01, 0.02, 0.05
            "equilibrium_residual": cl.residual}
     if hasattr(op, "E"):
         opd.update({"E_grid_pu": abs(op.E), "delta_grid_deg": float(np.degrees(op.delta))})
-    out: dict[str, Any] = {
-        "operating_point": opd,
-        "modes": [_mode_row(m) for m in modes],
-        "electromechanical_modes": [_mode_row(m) for m in em],
-    }
-    out["margins"] = margins_table(make, gains, margin_delays, on_loop=on_loop)
-    out["delay_gain_map"] = delay_gain_maps(taus, placements, plant_params=plant_params,
-                                            plant_factory=plant_factory, k_max=k_max,
-                                            progress=progress, loop_factories={"known": make})
-    return out
+    margins = margins_table(make, gains, margin_delays, on_loop=on_loop)
+    maps = delay_gain_maps(taus, placements, plant_params=plant_params,
+                           plant_factory=plant_factory, k_max=k_max, progress=progress,
+                           loop_factories={"known": make})
+    return DesignStudyResult(operating_point=opd, modes=[_mode_row(m) for m in modes],
+                             electromechanical_modes=[_mode_row(m) for m in em],
+                             margins=margins, delay_gain_map=maps)
 
 
 def wscc9_plant_with_damping(D: float):
@@ -374,14 +406,6 @@ def wscc9_plant_with_damping(D: float):
     G3 (the data give none: D = 0); the rest is ``wscc9_plant()``'s assembly: two-axis
     machines, IEEE Type-1 exciters, TGOV1 governors, AGC, constant-impedance loads.
     """
-    from etadesign.cases import WSCC9_EXCITER, WSCC9_MACHINES, wscc9
-    from etadesign.plants.network import network_plant
-    from etadesign.plants.wscc9 import (
-        WSCC9_LOAD_STEP_BUS,
-        WSCC9_RATINGS_MVA,
-        wscc9_governor_data,
-    )
-
     if not (isinstance(D, (int, float)) and math.isfinite(D) and D >= 0):
         raise ValueError(f"wscc9_plant_with_damping: parameter 'D' = {D!r} is outside the "
                          "accepted range [0, inf) pu")
@@ -456,9 +480,6 @@ def _modes_without_structural_zeros(lin, zero_tol: float = 1e-3) -> list:
     is one row of the table, with the joint participation.  Any other warning
     (a defective cluster away from the origin) is passed on.
     """
-    import re
-    import warnings
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         modes = mode_table(lin.A, list(lin.state_labels), n_dominant=3)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from etadesign.network import (
     solve_power_flow,
     with_line_rx,
 )
+from etadesign.studies.result import StudyRecord
 from etadesign.studies.wscc9 import STUDY_CONTROLS, StudyResult, wscc9_study
 
 __all__ = ["RX_RATIOS", "SETTLE_S", "RXStudyResult", "rx_study", "rx_label", "rx_key",
@@ -100,8 +101,8 @@ def power_flow_summary(x_over_r: float | str = "base") -> dict[str, float]:
             "iterations": int(pf.iterations)}
 
 
-@dataclass
-class RXStudyResult:
+@dataclass(frozen=True)
+class RXStudyResult(StudyRecord):
     """Results of the R/X study.
 
     Attributes
@@ -130,6 +131,15 @@ class RXStudyResult:
     rows: list[dict[str, Any]]
     power_flow: dict[str, dict[str, float]] = field(default_factory=dict)
     t_mu: float = 5.0
+    NOT_JSON: ClassVar[tuple[str, ...]] = ("results",)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``ratios`` and the rows' ``x_over_r`` as keys (:func:`rx_key`), ``rows``,
+        ``power_flow``, ``t_mu_s``; the load steps' responses are left out."""
+        return {"ratios": [rx_key(r) for r in self.ratios],
+                "rows": [{**r, "x_over_r": rx_key(r["x_over_r"])} for r in self.rows],
+                "power_flow": {k: dict(v) for k, v in self.power_flow.items()},
+                "t_mu_s": self.t_mu}
 
     def row(self, x_over_r: float | str, control: str) -> dict[str, Any]:
         """The row of one ratio and control (``KeyError`` if absent)."""

@@ -12,13 +12,16 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import control as ct
 import numpy as np
 
+from blocks.governors import AGC_T_I
 from etadesign.ibr import IBRConfig, build_closed_loop
+from etadesign.metrics import frequency_nadir, signed_rocof, value_at
 from etadesign.plants import wscc9_plant
+from etadesign.plants.wscc9 import wscc9_governor_data
 from etadesign.scenario import Fault, LoadStep, Scenario
 from etadesign.simulate import SimulationWarning, simulate
 from etadesign.studies.comparison import (
@@ -29,9 +32,10 @@ from etadesign.studies.comparison import (
     summarise,
     with_status,
 )
+from etadesign.studies.result import StudyRecord, scenario_dict
 
 __all__ = ["PAPER_TABLES", "STUDY_CONTROLS", "wscc9_study", "study_closed_loop",
-           "paper_comparison", "StudyResult", "eta_estimator_sensitivity",
+           "paper_comparison", "StudyResult", "LimitStudyResult", "eta_estimator_sensitivity",
            "ibr_currents", "fault_current_response", "regfm_sensitivity", "reserve_of_limit",
            "current_limit_study", "REGFM_I_MAX", "governor_droop_sum", "estimator_note",
            "pair_status"]
@@ -64,15 +68,11 @@ def governor_droop_sum() -> float:
     The Standard control's mu, the denominator of every ratio, is that of the frequency
     the governors and the AGC restore.
     """
-    from etadesign.plants.wscc9 import wscc9_governor_data
-
     return float(sum(1.0 / g["R"] for g in wscc9_governor_data(("G1", "G3")).values()))
 
 
 def _likely_causes() -> dict[tuple[str, str], str]:
     """Why the toolkit may differ from the published ratios, per (study, control)."""
-    from blocks.governors import AGC_T_I
-
     gov = (f"the Standard control's mu, the denominator of every ratio, is that of the "
            f"frequency excursion the governors and the AGC shape, and their data are "
            f"unstated in the published runs: here TGOV1 at 5 % droop on each machine's rating "
@@ -111,14 +111,33 @@ _ATTR = {("mu_2@5s", "measured"): "mu_meas_h", ("mu_2@5s", "exact"): "mu_h",
          ("mu@5s", "measured"): "mu_meas", ("mu@5s", "exact"): "mu"}
 
 
-@dataclass
-class StudyResult:
-    """Responses and summaries of one study."""
+@dataclass(frozen=True)
+class StudyResult(StudyRecord):
+    """Responses and summaries of one study (:func:`wscc9_study`).
+
+    :meth:`to_dict`: ``study``, ``scenario`` (name, events, horizon) and ``summaries`` (one
+    :meth:`ControlSummary.as_dict` per control); the responses are left out.
+    """
 
     study: str
     scenario: Scenario
     responses: dict[str, ct.TimeResponseData]
     summaries: list[ControlSummary]
+    NOT_JSON: ClassVar[tuple[str, ...]] = ("responses",)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"study": self.study, "scenario": scenario_dict(self.scenario),
+                "summaries": [s.as_dict() for s in self.summaries]}
+
+
+@dataclass(frozen=True)
+class LimitStudyResult(StudyRecord):
+    """Result of :func:`current_limit_study`: ``rows`` (one per limit, JSON-ready) and
+    ``responses`` (limit -> response, not in :meth:`to_dict`)."""
+
+    rows: list[dict[str, Any]]
+    responses: dict[float, ct.TimeResponseData]
+    NOT_JSON: ClassVar[tuple[str, ...]] = ("responses",)
 
 
 def _scenario(study: str, t_final: float | None) -> Scenario:
@@ -211,7 +230,6 @@ def _summary(control: str, resp, t_mu: float, t_event: float) -> ControlSummary:
         return summarise(control, resp, t_mu=t_mu, t_event=t_event)
     # no IBR: the same figures with the bus-2 machine's terminal in place of the IBR bus
     y = dict(zip(resp.output_labels, resp.outputs, strict=True))
-    from etadesign.metrics import frequency_nadir, signed_rocof, value_at
     t = resp.time
     return with_status(ControlSummary(
         control=control, mu_h=value_at(t, y["mu_2"], t_mu), mu=value_at(t, y["mu"], t_mu),
@@ -433,7 +451,7 @@ def reserve_of_limit(i_max: float, p0: float = 1.63, v0: float = 1.025) -> dict[
 def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3, 2.4), *,
                         K_wu: float = 100.0, t_final: float = 30.0,
                         progress: bool = False, engine: str = "fast"
-                        ) -> dict[str, Any]:
+                        ) -> LimitStudyResult:
     """eta-control through the load step for a range of current limits (back-calculation K_wu).
 
     Returns per limit: the reserve, mu@5s (both variants), the largest |i|, the
@@ -464,4 +482,4 @@ def current_limit_study(i_max_values: Sequence[float] = (1.9, 2.0, 2.1, 2.2, 2.3
                     if ok else nan,
                     "time_limited_s": float(np.sum(dt[active[:-1]])) if ok else nan, **st})
         responses[i_max] = r
-    return {"rows": out, "responses": responses}
+    return LimitStudyResult(rows=out, responses=responses)
