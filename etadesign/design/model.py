@@ -44,24 +44,29 @@ import numpy as np
 from etadesign.design.requirements import PLACEMENTS, RequirementError
 
 __all__ = ["CASES", "DesignModel", "MatrixModel", "LoopModel", "LoadStepRun", "UNCERTAINTIES",
-           "PLACEMENT_SIGNALS", "loop_model"]
+           "loop_model", "placement_signals", "with_law"]
 
 #: Built-in cases of :func:`loop_model`.
 CASES = ("thevenin", "wscc9")
 
-_V_K = ("plant.v_k_d", "plant.v_k_q")
-_V_K_DEST = ("est_k.v_d", "est_k.v_q", "eta.v_k_d", "eta.v_k_q")
-_LAW_SOURCES = ("plant.v_k_d", "plant.v_k_q", "plant.v_h_d", "plant.v_h_q", "plant.i_hk_d",
-                "plant.i_hk_q")
-_LAW_DEST = ("est_k.v_d", "est_k.v_q", "eta.v_k_d", "eta.v_k_q", "eta.v_h_d", "eta.v_h_q",
-             "eta.i_hk_d", "eta.i_hk_q")
+def placement_signals(placement: str) -> tuple[tuple[str, ...], tuple[str, ...] | None, str]:
+    """(delayed source signals, the inputs that see the delay or None for all, eta law) of a
+    placement: the delay-gain map's :data:`etadesign.studies.design.MAP_PLACEMENTS`."""
+    from etadesign.studies.design import MAP_PLACEMENTS
 
-#: Placement -> (delayed source signals, the inputs that see the delay, eta admittance mode).
-PLACEMENT_SIGNALS: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
-    "remote": (_V_K, _V_K_DEST, "known"),
-    "aligned": (_LAW_SOURCES, _LAW_DEST, "known"),
-    "estimated_admittance": (_V_K, _V_K_DEST, "estimated"),
-}
+    p = MAP_PLACEMENTS[placement]
+    return tuple(p.signals), (None if p.destinations is None else tuple(p.destinations)), p.law
+
+
+def with_law(cl: Any, law: str) -> Any:
+    """The loop with the eta law of a placement (``"reduced"``: the branch current computed
+    from the two voltages, :func:`etadesign.studies.design.with_computed_branch_current`)."""
+    if law != "reduced":
+        return cl
+    from etadesign.studies.design import with_computed_branch_current
+
+    return with_computed_branch_current(cl)
+
 
 #: Uncertainty names a design model understands beside the loop's own run-time parameters:
 #: name -> (unit, description).  They act on the eta law's assumed admittance and on the
@@ -357,13 +362,13 @@ def loop_model(case: str = "wscc9", placement: str = "remote", *, t_mu: float = 
     if not (isinstance(t_mu, (int, float)) and math.isfinite(t_mu) and t_mu > 1.0):
         raise RequirementError(f"loop_model: parameter 't_mu' = {t_mu!r} is outside the "
                                "accepted range (1, inf) s (the load step is at 1 s)")
-    signals, dest, law = PLACEMENT_SIGNALS[placement]
+    signals, dest, law = placement_signals(placement)
     cfg = dict(config or {})
     if law == "estimated":
         cfg["eta_options"] = {**cfg.get("eta_options", {}), "admittance": "estimated"}
-    cl = build_closed_loop(_plant_factory(case)(**dict(plant_params or {})),
-                           IBRConfig(control="eta", **cfg), meters=True)
-    ol = open_loop_at(cl, list(signals), list(dest))
+    cl = with_law(build_closed_loop(_plant_factory(case)(**dict(plant_params or {})),
+                                    IBRConfig(control="eta", **cfg), meters=True), law)
+    ol = open_loop_at(cl, list(signals), None if dest is None else list(dest))
     _, _, cz, _ = ol.matrices()
     eta = next(s for s in cl.systems if s.name == "eta")
     return LoopModel(case=case, placement=placement, cl=cl, ol=ol, fused_cl=cl.fused(),

@@ -39,11 +39,12 @@ from typing import Any
 __all__ = ["PLACEMENTS", "EM_BAND", "SIGMA_MIN", "Requirements", "RequirementError",
            "corner_points"]
 
-#: Delay placements (the delay-gain map's): ``remote`` (only v_k and its CF estimate
-#: delayed, known admittance, measured i_hk), ``aligned`` (every input of the eta law
-#: delayed together), ``estimated_admittance`` (only v_k delayed, admittance estimated from
-#: the measured i_hk).
-PLACEMENTS = ("remote", "aligned", "estimated_admittance")
+#: Delay placements, those of the delay-gain map (:data:`etadesign.studies.design.
+#: MAP_PLACEMENTS`): ``remote`` (only v_k and its CF estimate delayed, known admittance,
+#: measured i_hk), ``aligned`` (every input of the eta law delayed together),
+#: ``estimated_admittance`` (only v_k delayed, admittance estimated from the measured i_hk),
+#: ``reduced_law`` (only v_k delayed, i_hk computed from the two voltages).
+PLACEMENTS = ("remote", "aligned", "estimated_admittance", "reduced_law")
 
 #: Frequency band of the electromechanical modes (Hz), that of
 #: :func:`etadesign.analysis.modes.electromechanical_modes`.

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from etadesign.design.model import PLACEMENT_SIGNALS, loop_model
+from etadesign.design.model import loop_model, placement_signals, with_law
 from etadesign.design.requirements import SIGMA_MIN, RequirementError, Requirements, corner_points
 from etadesign.design.spectral import tolerated_delay
 
@@ -54,7 +54,7 @@ def _config(params: Mapping[str, float], req: Requirements) -> dict[str, Any]:
         cfg.setdefault(CONFIG_BLOCKS[block], {})[p] = float(v)
     if req.i_max is not None:
         cfg.setdefault("limiter", {})["i_max"] = req.i_max
-    if PLACEMENT_SIGNALS[req.placement][2] == "estimated":
+    if placement_signals(req.placement)[2] == "estimated":
         cfg["eta_options"] = {"admittance": "estimated"}
     return cfg
 
@@ -137,8 +137,11 @@ def verify(case: str, params: Mapping[str, float], requirements: Requirements, *
         c = {k: dict(v) for k, v in cfg.items()}
         for k, v in (extra or {}).items():
             c.setdefault("eta", {})[k] = v
-        return build_closed_loop(plant(**pp), IBRConfig(control="eta", **c, **kw), meters=True)
+        loop = build_closed_loop(plant(**pp), IBRConfig(control="eta", **c, **kw), meters=True)
+        return loop if kw.get("delay") else with_law(loop, law)
 
+    signals, dest, law = placement_signals(req.placement)
+    dest = None if dest is None else list(dest)
     cl = fresh()
     lin = linearise(cl)
     with warnings.catch_warnings():   # two identical CF filters: a repeated semisimple pair
@@ -156,10 +159,9 @@ def verify(case: str, params: Mapping[str, float], requirements: Requirements, *
         out["zeta_min"] = {"required": req.zeta_min, "achieved": z, "unit": "-",
                            "met": z >= req.zeta_min - 1e-6}
     tau = req.tau
-    signals, dest, _ = PLACEMENT_SIGNALS[req.placement]
     td: dict[str, Any] = {}
     if tau > 0:
-        dm = delayed_model(cl, list(signals), tau, destinations=list(dest))
+        dm = delayed_model(cl, list(signals), tau, destinations=dest)
         s = rightmost_root(dm.A0, dm.A1, tau)
         tol = tolerated_delay(dm.A0, dm.A1, tau_max=max(0.2, 2 * tau), sigma_min=SIGMA_MIN)
         # met: stable at tau_req and at every delay below it (the scan of tolerated_delay)
@@ -186,7 +188,7 @@ def verify(case: str, params: Mapping[str, float], requirements: Requirements, *
         k = float(cfg.get("eta", {}).get("K_eta", 1.0)) * req.gain_margin
         clg = fresh({"K_eta": k})
         if tau > 0:
-            dmg = delayed_model(clg, list(signals), tau, destinations=list(dest))
+            dmg = delayed_model(clg, list(signals), tau, destinations=dest)
             sg = rightmost_root(dmg.A0, dmg.A1, tau)
         else:
             A = linearise(clg).A

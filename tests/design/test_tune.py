@@ -156,3 +156,10 @@ def test_bad_tuning_arguments_are_refused_before_any_model_is_built():
         optimise(_scalar(), Requirements(), ["K"], {"K": (0.1, 10.0)}, {"K": 1.0}, starts=0)
     with pytest.raises(RequirementError, match="bounds"):
         optimise(_scalar(), Requirements(), ["K"], {"K": (0.0, 10.0)}, {"K": 1.0})
+
+
+def test_the_placements_are_those_of_the_delay_gain_map():
+    from etadesign.design import PLACEMENTS
+    from etadesign.studies.design import MAP_PLACEMENTS
+
+    assert PLACEMENTS == tuple(MAP_PLACEMENTS)
