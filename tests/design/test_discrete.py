@@ -316,7 +316,9 @@ def test_generated_c_reproduces_the_python_update(model, method, tmp_path):
     assert np.max(np.abs(got - want) / scale) <= 1e-12
     # the coefficients file holds the same numbers
     data = json.loads((tmp_path / "controller.json").read_text())
-    np.testing.assert_array_equal(np.array(data["matrices"]["Ap"]), dc.matrices()["Ap"])
+    for name, value in dc.matrices().items():
+        np.testing.assert_array_equal(np.array(data["matrices"][name]).reshape(value.shape),
+                                      value)
     assert data["limits"] == {"i_max": I_MAX, "K_wu": 100.0}
     assert data["rate_hz"] == 5000.0 and data["method"] == method
 
