@@ -250,12 +250,16 @@ def parse_spec(data: Mapping[str, Any], source: str = "<dict>") -> SweepSpec:
     for k in ("options", "grid"):
         if k in data and not isinstance(data[k], Mapping):
             raise ValueError(f"{owner}: {k} = {data[k]!r} is not a table ([{k}])")
-    grid = {str(n): _grid_values(owner, str(n), v) for n, v in data.get("grid", {}).items()}
     seeds = _seeds(owner, data.get("seeds"))
-    n = math.prod(len(v) for v in grid.values()) * len(seeds)
-    if n > MAX_POINTS:
-        raise ValueError(f"{owner}: the grid and seeds make {n} points; accepted: at most "
-                         f"{MAX_POINTS}")
+    raw = data.get("grid", {})
+    sizes = [v.get("num") if isinstance(v, Mapping) else v for v in raw.values()]
+    sizes = [len(v) if isinstance(v, list) else v for v in sizes]
+    if all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in sizes):
+        n = math.prod(sizes) * len(seeds)      # counted before any range is made
+        if n > MAX_POINTS:
+            raise ValueError(f"{owner}: the grid and seeds make {n} points; accepted: at "
+                             f"most {MAX_POINTS}")
+    grid = {str(n): _grid_values(owner, str(n), v) for n, v in raw.items()}
     return SweepSpec(study=study, case=data.get("case"), control=data.get("control"),
                      seeds=seeds, grid=grid, options=dict(data.get("options", {})),
                      name=data.get("name", study), source=source)
