@@ -2,7 +2,9 @@
 
 Commands: ``report`` (the design report), ``simulate`` (a network case through events),
 ``powerflow`` (Newton-Raphson power flow), ``sweep`` (a parameter sweep of a TOML spec,
-:mod:`etadesign.sweep.cli`) and ``verify`` (the symbolic checks).
+:mod:`etadesign.sweep.cli`), ``tune`` (the control tuned under requirements,
+:mod:`etadesign.design.tune_command`), ``discretise`` (the sampled controller and its C
+update step, :mod:`etadesign.design.command`) and ``verify`` (the symbolic checks).
 
 A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
 generator the case does not have, an output folder that cannot be written) is reported on
@@ -393,7 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="etadesign", description=__doc__, formatter_class=_Formatter)
     parser.add_argument("--version", action="version", version=f"etadesign {__version__}")
     sub = parser.add_subparsers(dest="command",
-                                metavar="{report,simulate,powerflow,sweep,verify}")
+                                metavar="{report,simulate,powerflow,sweep,tune,discretise,"
+                                        "verify}")
     fmt = {"formatter_class": _Formatter}
 
     rep = sub.add_parser("report", help="run the design study and write the report", **fmt,
@@ -531,7 +534,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("give a command: report, simulate, powerflow, sweep or verify")
+        parser.error("give a command: report, simulate, powerflow, sweep, tune, discretise "
+                     "or verify")
     if getattr(args, "event", None):
         args.event = [spec for group in args.event for spec in group]
     return args.func(args, args.command_parser)
