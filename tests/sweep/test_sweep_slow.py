@@ -20,3 +20,23 @@ def test_load_step_mu_serial_and_distributed_records_are_identical(tmp_path):
     # the tighter current limit caps the peak current
     peak = ser.values("peak_current_pu")
     assert peak[0] <= 1.9 + 1e-6 and peak[2] <= 1.9 + 1e-6
+
+
+@pytest.mark.slow
+def test_cli_sweep_on_a_local_cluster_and_an_unreachable_scheduler(tmp_path, capsys):
+    from etadesign.cli import main
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('study = "tests.sweep.sample_tasks:draw_factory"\nseeds = 3\n'
+                    "[grid]\na = [1, 2]\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "2",
+                 "--quiet"]) == 0
+    assert "6 point(s), 6 ok, 0 failed, 0 resumed from the store; local (2 worker(s))" \
+        in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", str(spec), "--out", str(tmp_path / "o2"), "--scheduler",
+              "tcp://127.0.0.1:9", "--quiet"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count("\n") == 1
+    assert "argument --scheduler: run_sweep: cannot reach the dask scheduler at " \
+           "'tcp://127.0.0.1:9'" in err
