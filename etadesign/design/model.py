@@ -264,9 +264,16 @@ class LoopModel(DesignModel):
         fcl = self.fused_cl.with_params(lv) if lv else self.fused_cl
         fol = self.fused_ol.with_params(lv) if lv else self.fused_ol
         x = self.cl.x0
-        res = float(np.max(np.abs(fcl.rhs(x, self.cl.u0))))
-        if res > 1e-9:
-            x, _ = fcl.equilibrium(x, self.cl.u0)
+        f = fcl.rhs(x, self.cl.u0)
+        if float(np.max(np.abs(f))) > 1e-9:
+            # the eta law's offset moves its wash-out states (T_wo dw/dt = L - w): w = L
+            # first, then Newton's method for the rest
+            x = x.copy()
+            t_wo = float(fcl.param_values.get("eta.T_wo", 0.0))
+            if self._w_states.size and t_wo > 0:
+                x[self._w_states] += t_wo * f[self._w_states]
+            if float(np.max(np.abs(fcl.rhs(x, self.cl.u0)))) > 1e-9:
+                x, _ = fcl.equilibrium(x, self.cl.u0)
         if len(self._cache) > 256:
             self._cache.clear()
         self._cache[key] = (fcl, fol, x)
@@ -290,6 +297,11 @@ class LoopModel(DesignModel):
                 xm[j] -= h
                 cz[:, j] = (fol.out(xp, u)[ol.z] - fol.out(xm, u)[ol.z]) / (2 * h)
         return A0, Bw @ cz
+
+    @property
+    def _w_states(self) -> np.ndarray:
+        return np.array([i for i, s in enumerate(self.cl.state_labels)
+                         if s in ("eta_w_d", "eta_w_q")], dtype=int)
 
     @property
     def _plant_states(self) -> np.ndarray:

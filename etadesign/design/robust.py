@@ -117,7 +117,15 @@ def _check_box(model: DesignModel, box: Mapping[str, tuple[float, float]]
 
 def _measures(model: DesignModel, req: Requirements, v: dict[str, float], names: list[str],
               grad: bool) -> dict[str, tuple[float, np.ndarray | None]]:
-    A0, A1 = model.matrices(v)
+    """Rightmost root and smallest em damping; a point without an equilibrium counts as
+    unstable (+inf, damping -inf, zero gradients)."""
+    from etadesign.fast import EquilibriumError
+
+    try:
+        A0, A1 = model.matrices(v)
+    except EquilibriumError:
+        z = np.zeros(len(names))
+        return {"rightmost_real": (math.inf, z), "min_em_damping": (-math.inf, z)}
     if grad:
         d0, d1 = model.derivatives(v, names)
     else:
@@ -222,8 +230,8 @@ def one_at_a_time(model: DesignModel, req: Requirements, base: dict[str, float],
         c = model.nominal(n)
 
         def sigma(x: float, n: str = n) -> float:
-            A0, A1 = model.matrices({**base, n: float(x)})
-            return delayed_rightmost(A0, A1, req.tau, [], [], zero_tol=model.zero_tol).value
+            return _measures(model, req, {**base, n: float(x)}, [], grad=False)[
+                "rightmost_real"][0]
 
         s_c = sigma(c)
         ends = {}

@@ -33,9 +33,10 @@ The spectral constraints carry the exact eigenvalue and delayed-root sensitiviti
 :mod:`etadesign.design.spectral`; the time-domain quantities (objective, current) are
 differentiated by forward differences of runs at tight tolerances (rtol 1e-8).  The
 problem is solved by SLSQP (:func:`scipy.optimize.minimize`) from several starts (the
-given start and scrambled Sobol points of the box); every candidate is checked against all
-constraints and, for a loop, run in the time domain; the best feasible one is kept and
-verified again from scratch (:func:`etadesign.design.verify.verify`).
+given start and scrambled Sobol points of the box), each infeasible start first moved
+towards feasibility by L-BFGS-B on the squared spectral violations; every candidate is
+checked against all constraints and, for a loop, run in the time domain; the best feasible
+one is kept and verified again from scratch (:func:`etadesign.design.verify.verify`).
 """
 
 from __future__ import annotations
@@ -411,6 +412,19 @@ def optimise(model: DesignModel, req: Requirements, names: Sequence[str],
                 f = 1e6 * scale
             return f / scale, gr / scale
 
+        # phase 1: from an infeasible start, reduce the spectral violations first
+        # (sum of min(0, g)^2 with the exact gradients; no run is needed)
+        g0, _ = cons(z0)
+        if np.min(g0, initial=0.0) < 0:
+            def viol(z: np.ndarray, c: Any = cons) -> tuple[float, np.ndarray]:
+                g, J = c(z)
+                neg = np.minimum(g, 0.0)
+                return float(neg @ neg) * 1e4, 2e4 * (neg @ J)
+
+            ph1 = minimize(viol, z0, jac=True, method="L-BFGS-B",
+                           bounds=list(zip(lo, hi, strict=True)),
+                           options={"maxiter": 60, "ftol": 1e-14, "gtol": 1e-12})
+            z0 = np.clip(ph1.x, lo, hi)
         res = minimize(fun, z0, jac=True, method="SLSQP",
                        bounds=list(zip(lo, hi, strict=True)),
                        constraints=[{"type": "ineq", "fun": lambda z, c=cons: c(z)[0],
