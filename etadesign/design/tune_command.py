@@ -50,6 +50,18 @@ def _count(text: str) -> int:
     return v
 
 
+def _band(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LOW,HIGH in Hz, e.g. 0.1,1.5"
+                                         ) from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise argparse.ArgumentTypeError(f"{text!r}: accepted 0 <= LOW < HIGH, finite (Hz)")
+    return lo, hi
+
+
 def add_tune_parser(sub: Any, formatter_class: Any = None) -> argparse.ArgumentParser:
     """Add the ``tune`` subcommand to ``sub`` (an argparse subparsers action)."""
     from etadesign.design.requirements import PLACEMENTS
@@ -69,6 +81,9 @@ def add_tune_parser(sub: Any, formatter_class: Any = None) -> argparse.ArgumentP
                     default=None, metavar="Z",
                     help="minimum damping ratio of every electromechanical mode (0.1-3 Hz), "
                          "e.g. 0.05")
+    tp.add_argument("--em-band", type=_band, default=None, metavar="LOW,HIGH",
+                    help="band of the electromechanical modes --zeta-min applies to (Hz; "
+                         "default 0.1,3)")
     tp.add_argument("--delay-margin", type=_number("s", 0.0, 1.0), default=None, metavar="S",
                     help="delay (s) the loop must tolerate in --placement")
     tp.add_argument("--placement", choices=list(PLACEMENTS), default=None,
@@ -119,7 +134,8 @@ def tune_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     try:
         req = Requirements(zeta_min=args.zeta_min, delay_margin=args.delay_margin,
                            placement=args.placement or "remote",
-                           gain_margin=args.gain_margin, i_max=args.i_max)
+                           gain_margin=args.gain_margin, i_max=args.i_max,
+                           **({"em_band": args.em_band} if args.em_band else {}))
     except RequirementError as exc:
         parser.error(str(exc))
     if req.i_max is not None:

@@ -33,12 +33,17 @@ REFERENCE = {"eta.K_eta": 0.2}
 
 
 def worked_case(placements: Sequence[str] = ("aligned", "remote"), *, zeta_min: float = 0.05,
-                tau: float = 0.05, starts: int = 3) -> dict[str, Any]:
-    """Tune and verify per placement; returns a JSON-ready record (module docstring)."""
+                tau: float = 0.05, starts: int = 3,
+                em_band: tuple[float, float] = (0.1, 3.0)) -> dict[str, Any]:
+    """Tune and verify per placement; returns a JSON-ready record (module docstring).
+
+    ``em_band`` (Hz) selects the modes the damping requirement applies to.
+    """
     out: dict[str, Any] = {"case": "wscc9", "zeta_min": zeta_min, "tau_s": tau,
+                           "em_band_hz": list(em_band),
                            "reference_params": REFERENCE, "placements": {}}
     for pl in placements:
-        req = Requirements(zeta_min=zeta_min, delay_margin=tau, placement=pl)
+        req = Requirements(zeta_min=zeta_min, delay_margin=tau, placement=pl, em_band=em_band)
         res = tune("wscc9", req, starts=starts)
         ref = verify("wscc9", REFERENCE, req)
         out["placements"][pl] = {"tuned": res.to_dict(), "reference": ref}
@@ -61,7 +66,8 @@ def _g(x: float | None) -> str:
 def worked_case_markdown(record: dict[str, Any]) -> str:
     """Tuned against reference, per placement: values, requirements, time-domain runs."""
     lines = [f"### Worked case: 9-bus eta loop, ζ ≥ {100 * record['zeta_min']:g} %, "
-             f"delay {1e3 * record['tau_s']:g} ms", ""]
+             f"delay {1e3 * record['tau_s']:g} ms (modes "
+             f"{record['em_band_hz'][0]:g}-{record['em_band_hz'][1]:g} Hz)", ""]
     for pl, r in record["placements"].items():
         t, ref = r["tuned"], r["reference"]
         vals = ", ".join(f"{k} = {v:.4g}" for k, v in t["params"].items())
@@ -101,13 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--placements", default="aligned,remote")
     p.add_argument("--starts", type=int, default=3)
+    p.add_argument("--em-band", default="0.1,3", metavar="LOW,HIGH")
     a = p.parse_args(argv)
     pls = [s.strip() for s in a.placements.split(",")]
     bad = [s for s in pls if s not in PLACEMENTS]
     if bad or a.starts < 1:
         p.error(f"argument --placements: {bad}; accepted: {list(PLACEMENTS)}" if bad
                 else "argument --starts: accepted: an integer >= 1")
-    rec = worked_case(pls, starts=a.starts)
+    lo, hi = (float(x) for x in a.em_band.split(","))
+    rec = worked_case(pls, starts=a.starts, em_band=(lo, hi))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "worked_case.json").write_text(json.dumps(json_ready(rec), indent=2) + "\n")
