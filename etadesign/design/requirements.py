@@ -8,8 +8,9 @@ field               requirement (evaluated at the tuned parameters)
 ==================  ==========================================================================
 ``zeta_min``        damping ratio :math:`\zeta = -\Re\lambda/|\lambda|` of every
                     electromechanical mode (oscillatory, frequency in ``em_band`` Hz) of the
-                    exact linearisation :math:`\ge \zeta_{min}`; with ``delay_margin`` also of
-                    the electromechanical roots of the delayed loop at :math:`\tau_{req}`
+                    exact linearisation :math:`\ge \zeta_{min}`; with ``damping_with_delay``
+                    (and ``delay_margin``) also of the electromechanical roots of the delayed
+                    loop at :math:`\tau_{req}`
 ``delay_margin``    :math:`\tau_{req}` (s): the rightmost root of the delayed loop
                     :math:`\det(sI - A_0 - A_1 e^{-s\tau_{req}}) = 0` (delay in ``placement``)
                     in the open left half-plane, :math:`\Re s < -\sigma_{min}`
@@ -100,6 +101,8 @@ class Requirements:
         at most 6 of them, ``low <= high``, finite.
     em_band : (float, float)
         Band of the electromechanical modes (Hz), default :data:`EM_BAND`.
+    damping_with_delay : bool
+        Require ``zeta_min`` of the delayed loop's electromechanical roots as well.
     """
 
     zeta_min: float | None = None
@@ -109,6 +112,7 @@ class Requirements:
     i_max: float | None = None
     corners: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     em_band: tuple[float, float] = EM_BAND
+    damping_with_delay: bool = False
 
     def __post_init__(self) -> None:
         if self.zeta_min is not None:
@@ -156,6 +160,9 @@ class Requirements:
         lo = _real("em_band[0]", band[0], low=0.0, low_open=False, unit="Hz")
         hi = _real("em_band[1]", band[1], low=lo, low_open=True, unit="Hz")
         object.__setattr__(self, "em_band", (lo, hi))
+        if not isinstance(self.damping_with_delay, bool):
+            raise RequirementError(f"Requirements: field 'damping_with_delay' = "
+                                   f"{self.damping_with_delay!r}; expected True or False")
 
     @property
     def tau(self) -> float:
@@ -167,7 +174,8 @@ class Requirements:
         return {"zeta_min": self.zeta_min, "delay_margin_s": self.delay_margin,
                 "placement": self.placement, "gain_margin": self.gain_margin,
                 "i_max_pu": self.i_max, "corners": {k: list(v) for k, v in self.corners.items()},
-                "em_band_hz": list(self.em_band)}
+                "em_band_hz": list(self.em_band),
+                "damping_with_delay": self.damping_with_delay}
 
 
 def corner_points(corners: Mapping[str, tuple[float, float]]) -> list[dict[str, float]]:

@@ -18,7 +18,8 @@ constraint             :math:`g_i(p) \ge 0`
 =====================  =================================================================
 stability              :math:`-\alpha(A_{cl}) - \sigma_{min}`, the spectral abscissa
                        (structural zero roots excluded)
-damping                :math:`\min_{em}\zeta - \zeta_{min}` (and on the delayed roots)
+damping                :math:`\min_{em}\zeta - \zeta_{min}` (with ``damping_with_delay``
+                       also on the delayed loop's electromechanical roots)
 delay_margin           :math:`-\Re s^*(\tau_{req}) - \sigma_{min}`, the rightmost root of
                        the delay spectrum in the named placement (its four rightmost
                        roots as separate rows), and the same at 0.25, 0.5 and 0.75
@@ -172,6 +173,8 @@ class TuneResult:
 
 # --------------------------------------------------------------------------- evaluation
 def _objective_fn(model: DesignModel, objective: Any) -> Callable[[dict[str, float]], float]:
+    if callable(objective):
+        return objective
     if isinstance(model, LoopModel):
         weights = _weights(objective)
 
@@ -182,8 +185,6 @@ def _objective_fn(model: DesignModel, objective: Any) -> Callable[[dict[str, flo
             return sum(w * (run.mu_local if n == "mu_local" else run.mu_total)
                        for n, w in weights.items())
         return f
-    if callable(objective):
-        return objective
     if getattr(model, "objective", None) is None:
         raise RequirementError("optimise: parameter 'objective' must be a callable for a "
                                "model without its own objective")
@@ -241,7 +242,7 @@ def evaluate(model: DesignModel, req: Requirements, values: Mapping[str, float],
         d = em_damping(A0 + A1, [a + b for a, b in zip(dA0, dA1, strict=True)], req.em_band)
         out["damping"] = (d.value - req.zeta_min, d.grad)
         ach["damping"] = (d.value, d.root)
-        if tau > 0:
+        if tau > 0 and req.damping_with_delay:
             dd = delayed_em_damping(A0, A1, tau, dA0, dA1, req.em_band)
             out["damping_delayed"] = (dd.value - req.zeta_min, dd.grad)
             ach["damping_delayed"] = (dd.value, dd.root)

@@ -84,6 +84,8 @@ def add_tune_parser(sub: Any, formatter_class: Any = None) -> argparse.ArgumentP
     tp.add_argument("--em-band", type=_band, default=None, metavar="LOW,HIGH",
                     help="band of the electromechanical modes --zeta-min applies to (Hz; "
                          "default 0.1,3)")
+    tp.add_argument("--damping-with-delay", action="store_true",
+                    help="--zeta-min applies to the delayed loop's roots at --delay-margin too")
     tp.add_argument("--delay-margin", type=_number("s", 0.0, 1.0), default=None, metavar="S",
                     help="delay (s) the loop must tolerate in --placement")
     tp.add_argument("--placement", choices=list(PLACEMENTS), default=None,
@@ -124,6 +126,8 @@ def tune_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
     if args.placement is not None and args.delay_margin is None:
         parser.error("argument --placement: needs --delay-margin")
+    if args.damping_with_delay and (args.delay_margin is None or args.zeta_min is None):
+        parser.error("argument --damping-with-delay: needs --zeta-min and --delay-margin")
     if not args.out.strip() or not _writable(args.out):
         parser.error(f"argument --out: cannot write to {args.out!r}")
     names = [n.strip() for n in args.params.split(",")]
@@ -135,6 +139,7 @@ def tune_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         req = Requirements(zeta_min=args.zeta_min, delay_margin=args.delay_margin,
                            placement=args.placement or "remote",
                            gain_margin=args.gain_margin, i_max=args.i_max,
+                           damping_with_delay=args.damping_with_delay,
                            **({"em_band": args.em_band} if args.em_band else {}))
     except RequirementError as exc:
         parser.error(str(exc))

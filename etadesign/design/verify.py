@@ -168,7 +168,7 @@ def verify(case: str, params: Mapping[str, float], requirements: Requirements, *
         out["delay_margin"] = {"required": tau, "unit": "s", "achieved": tol,
                                "rightmost_root_at_required": [s.real, s.imag],
                                "met": bool(s.real < -SIGMA_MIN and tol >= tau)}
-        if req.zeta_min is not None:
+        if req.zeta_min is not None and req.damping_with_delay:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 roots = delay_eigenvalues(dm.A0, [(dm.A1, tau)], n_roots=24)

@@ -34,16 +34,18 @@ REFERENCE = {"eta.K_eta": 0.2}
 
 def worked_case(placements: Sequence[str] = ("aligned", "remote"), *, zeta_min: float = 0.05,
                 tau: float = 0.05, starts: int = 3,
-                em_band: tuple[float, float] = (0.1, 3.0)) -> dict[str, Any]:
+                em_band: tuple[float, float] = (0.1, 3.0),
+                damping_with_delay: bool = False) -> dict[str, Any]:
     """Tune and verify per placement; returns a JSON-ready record (module docstring).
 
     ``em_band`` (Hz) selects the modes the damping requirement applies to.
     """
     out: dict[str, Any] = {"case": "wscc9", "zeta_min": zeta_min, "tau_s": tau,
-                           "em_band_hz": list(em_band),
+                           "em_band_hz": list(em_band), "damping_with_delay": damping_with_delay,
                            "reference_params": REFERENCE, "placements": {}}
     for pl in placements:
-        req = Requirements(zeta_min=zeta_min, delay_margin=tau, placement=pl, em_band=em_band)
+        req = Requirements(zeta_min=zeta_min, delay_margin=tau, placement=pl, em_band=em_band,
+                           damping_with_delay=damping_with_delay)
         res = tune("wscc9", req, starts=starts)
         ref = verify("wscc9", REFERENCE, req)
         out["placements"][pl] = {"tuned": res.to_dict(), "reference": ref}
@@ -108,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--placements", default="aligned,remote")
     p.add_argument("--starts", type=int, default=3)
     p.add_argument("--em-band", default="0.1,3", metavar="LOW,HIGH")
+    p.add_argument("--damping-with-delay", action="store_true")
     a = p.parse_args(argv)
     pls = [s.strip() for s in a.placements.split(",")]
     bad = [s for s in pls if s not in PLACEMENTS]
@@ -115,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"argument --placements: {bad}; accepted: {list(PLACEMENTS)}" if bad
                 else "argument --starts: accepted: an integer >= 1")
     lo, hi = (float(x) for x in a.em_band.split(","))
-    rec = worked_case(pls, starts=a.starts, em_band=(lo, hi))
+    rec = worked_case(pls, starts=a.starts, em_band=(lo, hi),
+                      damping_with_delay=a.damping_with_delay)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "worked_case.json").write_text(json.dumps(json_ready(rec), indent=2) + "\n")

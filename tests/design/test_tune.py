@@ -136,7 +136,7 @@ def test_continued_root_is_a_root_of_the_delayed_loop():
     ({"placement": "everywhere"}, "placement"), ({"gain_margin": 0.9}, "gain_margin"),
     ({"i_max": -1.0}, "i_max"), ({"corners": {"eta.T_wo": (5.0, 1.0)}}, "corners"),
     ({"corners": {"x": 1.0}}, "corners"), ({"em_band": (3.0, 0.1)}, "em_band"),
-    ({"zeta_min": "5 %"}, "zeta_min"),
+    ({"zeta_min": "5 %"}, "zeta_min"), ({"damping_with_delay": 1}, "damping_with_delay"),
 ])
 def test_bad_requirements_are_refused_by_name(kwargs, field):
     with pytest.raises(RequirementError, match=field):
