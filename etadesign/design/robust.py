@@ -62,7 +62,8 @@ from etadesign.design.requirements import RequirementError, Requirements
 from etadesign.design.spectral import delayed_rightmost, em_damping
 
 __all__ = ["DEFAULT_BOX", "OPERATING_POINTS", "SMALL_GAIN_OMEGA", "RobustnessResult",
-           "one_at_a_time", "robustness", "small_gain", "structured_singular_value_bound"]
+           "one_at_a_time", "robustness", "small_gain", "structured_singular_value_bound",
+           "worst_case"]
 
 #: Default uncertainty box (values in the units of UNCERTAINTIES).
 DEFAULT_BOX: dict[str, tuple[float, float]] = {
@@ -136,9 +137,12 @@ def _measures(model: DesignModel, req: Requirements, v: dict[str, float], names:
             "min_em_damping": (d.value, d.grad if grad else None)}
 
 
-def _worst(model: DesignModel, req: Requirements, base: dict[str, float],
-           box: dict[str, tuple[float, float]], levels: int, time_domain: bool
-           ) -> dict[str, Any]:
+def worst_case(model: DesignModel, req: Requirements, base: dict[str, float],
+               box: dict[str, tuple[float, float]], levels: int, time_domain: bool
+               ) -> dict[str, Any]:
+    """Worst rightmost root, damping (and mu) over the box: grid, then L-BFGS-B from the
+    worst grid points (module docstring).  ``nominal`` holds the measures at the box
+    names' nominal values."""
     names = list(box)
     lo = np.array([box[n][0] for n in names])
     hi = np.array([box[n][1] for n in names])
@@ -346,7 +350,7 @@ def robustness(case: str, params: Mapping[str, float], requirements: Requirement
         model = loop_model(case, req.placement, t_mu=t_mu, plant_params=pp)
         bx = _check_box(model, dict(box if box is not None else DEFAULT_BOX))
         base = dict(params)
-        res = _worst(model, req, base, bx, levels, time_domain)
+        res = worst_case(model, req, base, bx, levels, time_domain)
         out[label] = {"plant_params": dict(pp), **res,
                       "one_at_a_time": one_at_a_time(model, req, base, bx)}
         if label == next(iter(ops)):

@@ -19,7 +19,12 @@ import pytest
 
 from etadesign.design import RequirementError, Requirements
 from etadesign.design.model import LoopModel, MatrixModel, loop_model
-from etadesign.design.robust import one_at_a_time, small_gain, structured_singular_value_bound
+from etadesign.design.robust import (
+    one_at_a_time,
+    small_gain,
+    structured_singular_value_bound,
+    worst_case,
+)
 
 
 def test_scaling_bound_of_an_antidiagonal_matrix():
@@ -77,3 +82,18 @@ def test_an_admittance_error_moves_the_equilibrium_to_another_equilibrium():
     assert all(m.cl.state_labels[i].startswith("eta_w") for i in np.flatnonzero(moved))
     with pytest.raises(RequirementError, match="not a real run-time parameter"):
         m.check_names(["Y_error"], "robustness")
+
+
+def test_the_optimised_worst_case_finds_an_interior_worst_point():
+    """Rightmost root -0.1 - (d1 - 0.37)^2 - (d2 + 0.21)^2: worst at (0.37, -0.21), between
+    the grid's points (-1, 0, 1); the optimiser finds it to 1e-6."""
+    def a0(v):
+        return np.array([[-0.1 - (v["d1"] - 0.37) ** 2 - (v["d2"] + 0.21) ** 2]])
+
+    m = MatrixModel(a0=a0, a1=lambda v: np.zeros((1, 1)), nominal_values={"d1": 0, "d2": 0})
+    res = worst_case(m, Requirements(), {}, {"d1": (-1.0, 1.0), "d2": (-1.0, 1.0)}, 3, False)
+    w = res["worst"]["rightmost_real"]
+    assert w["grid"]["value"] == pytest.approx(-0.1 - 0.37**2 - 0.21**2)
+    assert w["optimised"]["value"] == pytest.approx(-0.1, abs=1e-6)
+    assert w["optimised"]["point"]["d1"] == pytest.approx(0.37, abs=1e-3)
+    assert res["stable_everywhere_on_grid"]
