@@ -473,8 +473,12 @@ def run_sweep(task: Callable[[dict], Mapping[str, Any]],
 #: dask settings of the runner's local clusters (passed on to their worker processes): no
 #: statistical profiler (it samples each worker's stack every 10 ms), and the system and
 #: memory monitors and the event-loop tick at 0.5-2 s instead of 20-500 ms: the CPU time
-#: they take is the points'.
-LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+#: they take is the points'.  Nor dask's ``MALLOC_TRIM_THRESHOLD_=65536`` for the workers:
+#: with it glibc returns freed memory to the system at every small numpy temporary, and a
+#: simulation took 11 % more CPU time than in a process without it (measured on the 9-bus
+#: load step).
+LOCAL_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                        "distributed.worker.profile.enabled": False,
                         "distributed.admin.system-monitor.interval": "2s",
                         "distributed.worker.memory.monitor-interval": "1s",
                         "distributed.admin.tick.interval": "500ms"}
