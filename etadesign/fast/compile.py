@@ -82,6 +82,11 @@ symbols (they branch on a value; listed in ``FusedSystem.baked_blocks``) and the
 parameters of DAE subsystems (the network plant's device data: its admittance
 matrices keep their event parameters ``p_symbols``, set by the plant itself).
 
+**Signals.**  The same substitution gives every subsystem input in the global symbols; a
+program of its own (``"sig"``, :meth:`FusedSystem.signals`) evaluates them, so that a closed
+loop can be initialised block by block on the compiled model (python-control's internal
+input vector, without its fixed-point sweep).
+
 No equation is written here: every expression comes from the block traces.
 """
 
@@ -281,6 +286,8 @@ class FusedSystem:
     _space: Any = field(repr=False, default=None)
     _build: Callable[[dict[str, Any], bool], FusedSystem] | None = field(repr=False,
                                                                           default=None)
+    _sig: Kernel | None = field(repr=False, default=None)
+    n_signals: int = 0
 
     def __post_init__(self) -> None:
         self.nx, self.nu, self.ny = (len(self.state_labels), len(self.input_labels),
@@ -324,22 +331,50 @@ class FusedSystem:
         -------
         ndarray, shape (ny, nt)
         """
-        X = np.asarray(X, dtype=float)
+        Y = self._many("out", self._out, X, U, self.ny)
+        self.n_out += Y.shape[1]
+        return Y
+
+    def rhs_many(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """dx/dt along a trajectory: :meth:`rhs` of every column of ``X`` (and ``U``),
+        in one compiled loop on the tape backend.  Shapes as :meth:`out_many`; returns
+        ``(nx, nt)``."""
+        F = self._many("rhs", self._rhs, X, U, self.nx)
+        self.n_rhs += F.shape[1]
+        return F
+
+    def _many(self, which: str, kernel: Kernel, X: np.ndarray, U: np.ndarray,
+              nout: int) -> np.ndarray:
+        X = np.asarray(X, dtype=float).reshape(self.nx, -1)
         nt = X.shape[1]
         U = np.broadcast_to(np.asarray(U, dtype=float).reshape(self.nu, -1), (self.nu, nt))
         Xt = np.array(X.T, dtype=np.float64, order="C")
         Ut = np.array(U.T, dtype=np.float64, order="C")
-        Yt = np.empty((nt, self.ny))
+        Yt = np.empty((nt, nout))
         if self.algebraic is not None:
-            self.algebraic.rows(self.tapes.get("out"), self.algebraic.raw_out, Xt.ravel(),
-                                Ut.ravel(), self.nx, self.ny, Yt.ravel())
+            raw = self.algebraic.raw_out if which == "out" else self.algebraic.raw_rhs
+            self.algebraic.rows(self.tapes.get(which), raw, Xt.ravel(), Ut.ravel(), self.nx,
+                                nout, Yt.ravel())
         elif self.tapes and (self.nx or self.nu):    # the interpreter loops over rows itself
-            self._out(Xt.ravel(), Ut.ravel(), Yt.ravel())
+            kernel(Xt.ravel(), Ut.ravel(), Yt.ravel())
         else:
             for k in range(nt):
-                self._out(Xt[k], Ut[k], Yt[k])
-        self.n_out += nt
+                kernel(Xt[k], Ut[k], Yt[k])
         return Yt.T.copy()
+
+    def signals(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The input of every subsystem at ``(x, u)``, shape (``n_signals``,).
+
+        In the order of the interconnection: the subsystems in turn (``syslist``), each
+        its ``input_labels`` (python-control's internal input vector).  Generated with the
+        right-hand side from the same substitution, so a closed loop can be initialised
+        block by block on the compiled model.
+        """
+        if self._sig is None:
+            raise RuntimeError("FusedSystem: no signal program (not built by compile_system)")
+        s = np.empty(self.n_signals)
+        self._sig(_vec(x), _vec(u), s)
+        return s
 
     def _jac_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self._jac is None:
@@ -1367,7 +1402,7 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
             algebraic=algebraic, _exprs=parts.exprs, _symbolic=symbolic,
             param_symbols=sym.TH, param_names=list(sym.space.names), params=theta,
             param_values=dict(values), jac_pattern_p=parts.pat_p, _jac_p=kernels.get("jac_p"),
-            _space=sym.space, _build=build)
+            _space=sym.space, _build=build, _sig=kernels.get("sig"), n_signals=sym.n_sig)
 
     return build(dict(sym.space.initial), warm=True)
 
@@ -1538,6 +1573,7 @@ class _Symbols:
         self.X = [sp.Symbol(f"x_{i}", real=True) for i in range(sys.nstates)]
         self.U = [sp.Symbol(f"u_{k}", real=True) for k in range(sys.ninputs)]
         self.ny = sys.noutputs
+        self.n_sig = int(sys.connect_map.shape[0])     # every subsystem input
         # algebraic unknowns, event parameters and the convergence flag of DAE subsystems
         self.Z: list[sp.Symbol] = []
         self.P: list[sp.Symbol] = []
@@ -1609,6 +1645,12 @@ class _Parts:
 def _substitute(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
                 ) -> tuple[list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
     """Step 1: ``(f, y, h)`` of the closed system in the global symbols."""
+    return _substitute_all(sys, lay, sym)[:3]
+
+
+def _substitute_all(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
+                    ) -> tuple[list[sp.Expr], list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
+    """``(f, y, h, s)``: step 1 and ``s``, every subsystem input in the global symbols."""
     res = _Resolver(sys, lay, sym.X, sym.U, sym.extra_maps)
     f_expr: list[sp.Expr] = []
     for b, blk in enumerate(lay.blocks):
@@ -1618,13 +1660,14 @@ def _substitute(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
     for b in lay.algebraic:
         h_expr += res.dynamics(b, "h")
     y_expr = [res.system_output(r) for r in range(sys.noutputs)]
-    for i in range(len(lay.in_names)):          # every input, so that any loop is reported
-        res.input(i)
-    stray = _symbols_in(*f_expr, *y_expr, *h_expr) - set(sym.X) - set(sym.W) - set(sym.TH)
+    # every input, so that any loop is reported (and the signal program)
+    s_expr = [res.input(i) for i in range(len(lay.in_names))]
+    stray = _symbols_in(*f_expr, *y_expr, *h_expr, *s_expr) - set(sym.X) - set(sym.W) \
+        - set(sym.TH)
     if stray:
         raise ValueError(f"compile_system: free symbols {sorted(map(str, stray))} left after "
                          "substitution (a block traced with symbolic parameters?)")
-    return f_expr, y_expr, h_expr
+    return f_expr, y_expr, h_expr, s_expr
 
 
 def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, backend: str,
@@ -1635,15 +1678,16 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
 
     # 1. substitution, in feedthrough order
     t0 = time.perf_counter()
-    f_expr, y_expr, h_expr = _substitute(sys, lay, sym)
+    f_expr, y_expr, h_expr, s_expr = _substitute_all(sys, lay, sym)
     stats.t_substitute = time.perf_counter() - t0
 
-    # 2. common subexpressions
+    # 2. common subexpressions (the subsystem inputs last: they share the outputs' terms)
     t0 = time.perf_counter()
-    reps, reduced = sp.cse(f_expr + y_expr + h_expr, symbols=sp.numbered_symbols("c_"),
-                           optimizations=None, order="none")
+    reps, reduced = sp.cse(f_expr + y_expr + h_expr + s_expr,
+                           symbols=sp.numbered_symbols("c_"), optimizations=None, order="none")
     f_red, y_red = list(reduced[:nx]), list(reduced[nx:nx + ny])
-    h_red = list(reduced[nx + ny:])
+    h_red = list(reduced[nx + ny:nx + ny + nz])
+    s_red = list(reduced[nx + ny + nz:])
     stats.t_cse = time.perf_counter() - t0
 
     # 3. Jacobians (forward mode over the program)
@@ -1656,7 +1700,8 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
     pat_p = None
     rhs_assign = _needed(reps, f_red)
     out_assign = _needed(reps, y_red)
-    programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red)}
+    programs = {"rhs": (rhs_assign, f_red), "out": (out_assign, y_red),
+                "sig": (_needed(reps, s_red), s_red)}
     alg_pats: dict[str, sps.csc_matrix] = {}
     if nz:
         alg_assign = _needed(reps, h_red)
@@ -1776,7 +1821,7 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
 
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
-           sys.noutputs, len(lay.blocks), "run-time block parameters 1")
+           sys.noutputs, len(lay.blocks), "run-time block parameters 1", "signals 1")
     for b, sub in enumerate(lay.blocks):
         dae = b in lay.algebraic
         h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
@@ -1886,12 +1931,12 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
     pat_p = pats.get("pat_p")
     if sens and (pat_p is None or pat_p.shape != (nx, nth)):
         raise ValueError("parameter sensitivity pattern missing")
-    names = {"rhs", "out"} | ({"alg", "alg_z"} if nz else set()) \
+    names = {"rhs", "out", "sig"} | ({"alg", "alg_z"} if nz else set()) \
         | ({"jac"} | ({"alg_jac"} if nz else set()) if jacobian else set()) \
         | ({"jac_p"} if sens else set())
     if set(meta["programs"]) != names:
         raise ValueError("programs differ")
-    nout = {"rhs": nx, "out": sym.ny, "alg": nz, "alg_z": nz * nz}
+    nout = {"rhs": nx, "out": sym.ny, "sig": sym.n_sig, "alg": nz, "alg_z": nz * nz}
     if jacobian:
         if nz:
             nout["jac"] = sum(alg_pats[k].nnz for k in ("fx", "fu", "fz"))
@@ -1961,7 +2006,8 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
                        ) -> dict[str, Kernel]:
     """Kernels of (x, u) that solve the algebraic unknowns first (``alg.solve``)."""
     rhs_k, out_k, jac_k = kernels["rhs"], kernels["out"], kernels.get("jac")
-    alg.raw_out = out_k
+    sig_k = kernels["sig"]
+    alg.raw_out, alg.raw_rhs = out_k, rhs_k
     hz_k, hj_k = kernels["alg_z"], kernels.get("alg_jac")
 
     def rhs(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
@@ -1970,7 +2016,10 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
     def output(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
         out_k(x, alg.solve(x, u), out)
 
-    new = {"rhs": rhs, "out": output}
+    def signals(x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        sig_k(x, alg.solve(x, u), out)
+
+    new = {"rhs": rhs, "out": output, "sig": signals}
     if jac_k is None:
         return new
     coords = {k: _csc_coords(p) for k, p in pats.items()}

@@ -96,7 +96,7 @@ def test_loaded_model_equals_a_fresh_compilation_bitwise(cache_dir):
     assert loaded.stats.t_substitute == loaded.stats.t_cse == loaded.stats.t_jacobian == 0.0
     assert loaded.stats.n_ops_jac == fresh.stats.n_ops_jac > 0
     # same programs, same patterns, same numbers
-    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "jac", "jac_p"}
+    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "sig", "jac", "jac_p"}
     for k, (code, consts) in fresh.tapes.items():
         np.testing.assert_array_equal(loaded.tapes[k][0], code)
         np.testing.assert_array_equal(loaded.tapes[k][1], consts)
@@ -119,8 +119,8 @@ def test_loaded_network_model_equals_the_fresh_one_bitwise():
     cl, fresh = network_loop("eta")          # shared with the network tests (compiled once)
     loaded = compile_system(cl.sys)
     assert loaded.stats.cache == "hit" and loaded.stats.key == model_key(cl.sys)
-    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "jac", "alg", "alg_z",
-                                                     "alg_jac"}
+    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "sig", "jac", "alg",
+                                                     "alg_z", "alg_jac"}
     for k, (code, consts) in fresh.tapes.items():
         np.testing.assert_array_equal(loaded.tapes[k][0], code)
         np.testing.assert_array_equal(loaded.tapes[k][1], consts)

@@ -165,7 +165,8 @@ def test_python_backend_equals_python_control():
     f_ref = np.array([cl.sys._rhs(0.0, x, u) for x, u in pts])
     assert _max_rel(f, f_ref) < 1e-10
     src = fs.sources
-    assert set(src) == {"rhs", "out", "jac", "jac_p"} and "def fused_rhs(x, u, out):" in src["rhs"]
+    assert set(src) == {"rhs", "out", "sig", "jac", "jac_p"}
+    assert "def fused_rhs(x, u, out):" in src["rhs"]
     if numba_available():
         fn = _fused("eta", "numba")
         for x, u in pts:
