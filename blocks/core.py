@@ -12,7 +12,8 @@ ever evaluated on sympy symbols: the trace is the single definition from
 which every numerical form is generated,
 
 * the python-control system (:class:`Block`, a ``NonlinearIOSystem`` whose
-  update and output functions are ``sympy.lambdify`` of the trace),
+  update and output functions are ``sympy.lambdify`` of the trace, generated on
+  their first call),
 * the symbolic expressions used by the verification layer, with the
   parameters kept as symbols,
 * any fused right-hand side and Jacobian of an interconnection of blocks.
@@ -310,34 +311,56 @@ class Block(ct.NonlinearIOSystem):
     def __init__(self, spec: BlockSpec, values: Mapping[str, Any], name: str):
         self.spec = spec
         self.values = dict(values)
-        self.trace = spec.trace(self.values)
-        args = [self.trace.x, self.trace.u]
-        g_num = sp.lambdify(args, self.trace.g, modules="math", cse=True)
-        outfcn = _wrap(g_num)
-        updfcn = None
-        if spec.states:
-            f_num = sp.lambdify(args, self.trace.f, modules="math", cse=True)
-            updfcn = _wrap(f_num)
+        self._trace: Trace | None = None
+        self._numeric: tuple[Callable | None, Callable] | None = None
         super().__init__(
-            updfcn, outfcn, inputs=list(spec.inputs), outputs=list(spec.outputs),
+            _Lazy(self, 0) if spec.states else None, _Lazy(self, 1),
+            inputs=list(spec.inputs), outputs=list(spec.outputs),
             states=list(spec.states) if spec.states else None, name=name,
         )
+
+    @property
+    def trace(self) -> Trace:
+        """The equations traced on symbols with the parameter values substituted.
+
+        Traced on first use (a block compiled by :mod:`etadesign.fast` needs only its
+        trace on parameter symbols, ``spec.trace(None)``).
+        """
+        if self._trace is None:
+            self._trace = self.spec.trace(self.values)
+        return self._trace
+
+    def numeric(self) -> tuple[Callable | None, Callable]:
+        """``(f, g)``: the update and output functions ``fn(x, u) -> list`` of the trace.
+
+        ``sympy.lambdify`` of :attr:`trace` (``cse=True``, the ``math`` module), generated
+        on the first call and kept; ``f`` is None for a block without states.  The
+        python-control update and output functions call them, so a block that is only
+        ever compiled never pays for them.
+        """
+        if self._numeric is None:
+            tr = self.trace
+            args = [tr.x, tr.u]
+            f_num = sp.lambdify(args, tr.f, modules="math", cse=True) if self.spec.states \
+                else None
+            self._numeric = (f_num, sp.lambdify(args, tr.g, modules="math", cse=True))
+        return self._numeric
 
     def set_parameters(self, **values: Any) -> dict[str, Any]:
         """Change parameter values in place (validated); returns the previous values.
 
-        The update and output functions are regenerated from the spec, so an
-        interconnection holding this block sees the new values at once.  (A
-        fused right-hand side compiled earlier does not: compile it again.)
+        The update and output functions are regenerated from the spec (on their next
+        call), so an interconnection holding this block sees the new values at once.
+        (A fused right-hand side compiled earlier does not: compile it again.)
         """
         old = dict(self.values)
         new = self.spec.resolve({**self.values, **values}, owner=self.name)
         self.values = new
-        self.trace = self.spec.trace(new)
-        args = [self.trace.x, self.trace.u]
-        self.outfcn = _wrap(sp.lambdify(args, self.trace.g, modules="math", cse=True))
-        if self.spec.states:
-            self.updfcn = _wrap(sp.lambdify(args, self.trace.f, modules="math", cse=True))
+        self._trace = None
+        self._numeric = None
+        if self.spec.states:            # rebound, in case this block is a copy of another
+            self.updfcn = _Lazy(self, 0)
+        self.outfcn = _Lazy(self, 1)
         return {k: old[k] for k in values}
 
     def initial_state(self, u: Sequence[float]) -> np.ndarray | None:
@@ -359,14 +382,26 @@ class Block(ct.NonlinearIOSystem):
 
     def evaluate(self, x: Sequence[float], u: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """Right-hand side and outputs at ``(x, u)`` (time-invariant blocks)."""
-        return self._rhs(0.0, np.asarray(x, float), np.asarray(u, float)), \
-            self._out(0.0, np.asarray(x, float), np.asarray(u, float))
+        f, g = self.numeric()
+        xv, uv = np.asarray(x, float), np.asarray(u, float)
+        dx = np.array(f(xv, uv), dtype=float) if f is not None else np.zeros(0)
+        return dx, np.array(g(xv, uv), dtype=float)
 
 
-def _wrap(fn: Callable) -> Callable:
-    def call(t, x, u, params):  # noqa: ARG001 - python-control signature
-        return np.array(fn(x, u), dtype=float)
-    return call
+class _Lazy:
+    """A python-control update (``which=0``) or output (``1``) function of a block:
+    ``(t, x, u, params) -> array``, from :meth:`Block.numeric` (generated on first call)."""
+
+    __slots__ = ("block", "which")
+
+    def __init__(self, block: Block, which: int) -> None:
+        self.block, self.which = block, which
+
+    def __call__(self, t, x, u, params):  # noqa: ARG002 - python-control signature
+        return np.array(self.block.numeric()[self.which](x, u), dtype=float)
+
+    def __repr__(self) -> str:
+        return f"<{('update', 'output')[self.which]} function of block {self.block.name!r}>"
 
 
 # --------------------------------------------------------------------------- factories
