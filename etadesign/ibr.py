@@ -45,7 +45,8 @@ from blocks.signals import complex_sum, pade_delay, rotation
 if TYPE_CHECKING:
     from etadesign.fast.compile import ParameterInfo
 
-__all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop"]
+__all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLoop",
+           "subsystem_inputs"]
 
 CONTROLS = ("standard", "eta", "regfm_a1", "none")
 ESTIMATORS = ("filter", "pll", "kalman")
@@ -126,7 +127,11 @@ class ClosedLoop:
     sys : control.InterconnectedSystem
         The interconnection, with external inputs ``dG_load``, ``dB_load``.
     x0 : ndarray
-        Equilibrium state (``max |dx/dt| < 1e-9`` is checked on construction).
+        Equilibrium state (``max |dx/dt| < 1e-9`` is checked on construction), solved
+        by :func:`initialise` on the python-control system (its public ``output`` and
+        ``dynamics``), so that it does not depend on which engine runs the loop.
+    residual : float
+        max |dx/dt| at ``x0``.
     u0 : ndarray
         Nominal external input (zeros).
     config : IBRConfig
@@ -252,16 +257,57 @@ class ClosedLoop:
 
     def rhs(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         """dx/dt of the closed loop."""
-        return self.sys._rhs(0.0, x, self.u0 if u is None else u)
+        return np.asarray(self.sys.dynamics(0.0, x, self.u0 if u is None else u), dtype=float)
 
     def outputs(self, x: np.ndarray, u: np.ndarray | None = None) -> dict[str, float]:
         """Named outputs at state ``x``."""
-        y = self.sys._out(0.0, x, self.u0 if u is None else u)
+        y = self.sys.output(0.0, x, self.u0 if u is None else u)
         return dict(zip(self.sys.output_labels, y, strict=True))
+
+    def signals(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+        """The input of every subsystem at ``(x, u)`` (python-control's internal order:
+        the subsystems in turn, each its inputs); on the compiled model when it exists
+        (:meth:`FusedSystem.signals`), else :func:`subsystem_inputs`."""
+        u = self.u0 if u is None else u
+        fused = self.__dict__.get("_fused")
+        if fused is not None:
+            return fused.signals(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
+        return subsystem_inputs(self.sys, x, u)
 
     def state_index(self, name: str) -> int:
         """Index of a state given as ``'<subsystem>_<state>'``."""
         return self.sys.state_labels.index(name)
+
+
+def subsystem_inputs(sys: ct.InterconnectedSystem, x: np.ndarray, u: np.ndarray,
+                     t: float = 0.0) -> np.ndarray:
+    """The input of every subsystem of an interconnection at ``(t, x, u)``.
+
+    :math:`s = C y(x, s) + B u` (``connect_map``, ``input_map``) by sweeps over the
+    subsystems' public ``output`` functions until it stops changing (at most one sweep
+    per subsystem, plus one, when there is no algebraic loop).  The order is
+    python-control's: the subsystems of ``sys.syslist`` in turn, each its inputs.
+
+    Raises
+    ------
+    RuntimeError
+        If the sweeps do not settle (an algebraic loop).
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    bu = sys.input_map @ np.asarray(u, dtype=float).reshape(-1)
+    s = bu.copy()
+    for _ in range(len(sys.syslist) + 1):
+        ys, ix, iu = [], 0, 0
+        for sub in sys.syslist:
+            ys.append(np.asarray(sub.output(t, x[ix:ix + sub.nstates],
+                                            s[iu:iu + sub.ninputs]), dtype=float).reshape(-1))
+            ix, iu = ix + sub.nstates, iu + sub.ninputs
+        new = sys.connect_map @ np.concatenate(ys) + bu if ys else bu
+        if np.array_equal(new, s):
+            return s
+        s = new
+    raise RuntimeError(f"subsystem_inputs: the signals of {sys.name!r} do not settle "
+                       "(algebraic loop)")
 
 
 def _estimator(kind: str, name: str, params: Mapping[str, Any]):
@@ -496,6 +542,10 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
     blocks see the updates of earlier ones); sweeps repeat until the states
     stop changing.  The result is checked:
     ``max |dx/dt| < tol``, otherwise a ``RuntimeError`` names the worst state.
+
+    The subsystems' inputs come from :func:`subsystem_inputs` and the residual from
+    ``sys.dynamics`` (python-control's public evaluations), whatever engine runs the
+    loop later: the equilibrium is one point, bit for bit.
     """
     sys = cl.sys
     x = np.zeros(sys.nstates)
@@ -512,7 +562,7 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
         for s, off, iu in blocks:
             if not s.nstates:
                 continue
-            ulist, _ = sys._compute_static_io(0.0, x, cl.u0)
+            ulist = subsystem_inputs(sys, x, cl.u0)
             xs = s.initial_state(ulist[iu:iu + s.ninputs])
             if xs is None:
                 raise RuntimeError(f"initialise: block {s.name!r} has no steady-state rule")
@@ -520,7 +570,7 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
             x[off:off + s.nstates] = np.where(keep, x[off:off + s.nstates], xs)
         if np.max(np.abs(x - x_old)) < 1e-15:
             break
-    res = np.abs(sys._rhs(0.0, x, cl.u0))
+    res = np.abs(cl.rhs(x, cl.u0))
     worst = int(np.argmax(res)) if res.size else 0
     cl.x0, cl.residual = x, float(res.max() if res.size else 0.0)
     if cl.residual > tol:
