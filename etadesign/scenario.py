@@ -140,7 +140,7 @@ def load_step_scenario(fraction: float = 0.16, total_load: float = 3.15, t: floa
 def _plant_io(cl: Any, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The plant's own state and input inside the closed loop (the plant is subsystem 0)."""
     plant = cl.plant
-    ulist, _ = cl.sys._compute_static_io(0.0, x, u)
+    ulist = cl.signals(x, u)                # every subsystem input (ClosedLoop.signals)
     return x[:plant.nstates], ulist[:plant.ninputs]
 
 
