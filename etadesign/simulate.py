@@ -589,7 +589,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     i_solv = labels.index("solvable") if "solvable" in labels else None
 
     def rhs0(xx: np.ndarray, uu: np.ndarray) -> np.ndarray:
-        return fused.rhs(xx, uu) if fused is not None else sys._rhs(0.0, xx, uu)
+        return fused.rhs(xx, uu) if fused is not None else sys.dynamics(0.0, xx, uu)
 
     movable = np.ones(x.size, dtype=bool)
     movable[angle_states(rhs0, x, u)] = False
@@ -627,7 +627,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             t0, t1 = bnds[k], bnds[k + 1]
             if t1 <= t0:
                 continue
-            out_fn = fused.out if fused is not None else partial(sys._out, t0)
+            out_fn = fused.out if fused is not None else partial(sys.output, t0)
             if i_solv is not None:      # the network after the event, before any step
                 y_start = np.asarray(out_fn(x, u), dtype=float)
                 if not y_start[i_solv] >= 0.5:
@@ -748,30 +748,28 @@ def restore(cl: ClosedLoop, *fused) -> None:
 def _segment_python_control(sys, tk, u, x, method, rtol, atol, budget):
     """One segment on python-control; (x, y, ok, message, t_reached).
 
-    The budget watches the interconnection's right-hand side (python-control
-    calls ``sys._rhs`` at every evaluation).
+    ``control.input_output_response`` integrates a system whose update function is
+    ``sys.dynamics`` watched by the budget and whose output function is ``sys.output``
+    (python-control's public evaluations of the interconnection).
     """
     Uk = np.tile(u[:, None], (1, tk.size))
-    watch = BudgetedRHS(sys._rhs, budget)
-    shadowed = vars(sys).get("_rhs")      # a caller's own instance hook (a counter), kept
-    sys._rhs = watch                      # shadows the method for this segment only
+    watch = BudgetedRHS(sys.dynamics, budget)
+    watched = ct.nlsys(lambda t, xx, uu, params: watch(t, xx, uu),
+                       lambda t, xx, uu, params: sys.output(t, xx, uu),
+                       inputs=sys.ninputs, outputs=sys.noutputs, states=sys.nstates,
+                       name=f"{sys.name}_watched")
     try:
         r = ct.input_output_response(
-            sys, tk, Uk, x, solve_ivp_method=method,
+            watched, tk, Uk, x, solve_ivp_method=method,
             solve_ivp_kwargs={"rtol": rtol, "atol": atol}, return_x=True)
     except BudgetExceeded as exc:
-        return (x[:, None].copy(), np.asarray(sys._out(tk[0], x, u), dtype=float)[:, None],
+        return (x[:, None].copy(), np.asarray(sys.output(tk[0], x, u), dtype=float)[:, None],
                 False, str(exc), exc.t)
     except (RuntimeError, ValueError) as err:
         raise SimulationError(f"simulate (python-control engine, {method}): the segment "
                               f"[{tk[0]:g}, {tk[-1]:g}] s failed: {err}",
                               t=float(tk[0]), cause="segment",
                               engine="python-control") from err
-    finally:
-        if shadowed is None:
-            del sys._rhs
-        else:
-            sys._rhs = shadowed
     xs, ys = np.atleast_2d(r.states), np.atleast_2d(r.outputs)
     if not r.success:
         return xs[:, :1], ys[:, :1], False, f"solve_ivp: {r.message}", \
@@ -797,25 +795,27 @@ def _segment_fast(fused, tk, u, x, method, rtol, atol, budget):
 def output_rate(cl: ClosedLoop, xs: np.ndarray, us: np.ndarray, fused=None) -> np.ndarray:
     """dy/dt along a segment: the directional derivative of the output map along f.
 
-    Evaluated with the network of the segment (before the next event changes it).
+    Central differences, :math:`(y(x + h f) - y(x - h f)) / 2h` with
+    :math:`h = 10^{-6} / \\max(1, |f|_\\infty)` per sample.  Evaluated with the network
+    of the segment (before the next event changes it); on the compiled model in one
+    compiled loop per evaluation (``rhs_many``, ``out_many``), on python-control by its
+    public ``dynamics`` and ``output``.
     """
     sys = cl.sys
-    if fused is not None:
-        rhs_fn, out_fn = fused.rhs, fused.out
-    else:
-        def rhs_fn(x, u):
-            return sys._rhs(0.0, x, u)
-
-        def out_fn(x, u):
-            return sys._out(0.0, x, u)
     n = xs.shape[1]
+    if n == 0:
+        return np.zeros((sys.noutputs, 0))
+    if fused is not None:
+        F = fused.rhs_many(xs, us)
+        h = 1e-6 / np.maximum(1.0, np.max(np.abs(F), axis=0, initial=0.0))
+        return (fused.out_many(xs + h * F, us) - fused.out_many(xs - h * F, us)) / (2 * h)
     cols = []
     for i in range(n):
-        f = rhs_fn(xs[:, i], us[:, i])
-        h = 1e-6 / max(1.0, float(np.max(np.abs(f))))
-        cols.append((out_fn(xs[:, i] + h * f, us[:, i])
-                     - out_fn(xs[:, i] - h * f, us[:, i])) / (2 * h))
-    return np.column_stack(cols) if cols else np.zeros((sys.noutputs, 0))
+        f = np.asarray(sys.dynamics(0.0, xs[:, i], us[:, i]), dtype=float)
+        h = 1e-6 / max(1.0, float(np.max(np.abs(f), initial=0.0)))
+        cols.append((np.asarray(sys.output(0.0, xs[:, i] + h * f, us[:, i]))
+                     - np.asarray(sys.output(0.0, xs[:, i] - h * f, us[:, i]))) / (2 * h))
+    return np.column_stack(cols)
 
 
 def derived_outputs(cl: ClosedLoop, t: np.ndarray, ys: np.ndarray, dy: np.ndarray,
