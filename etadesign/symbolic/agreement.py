@@ -5,7 +5,7 @@ written here a second time, independently of the block's spec: in plain
 complex arithmetic (Python ``complex``), from the statements of the method
 (:mod:`etadesign.symbolic.identities`), never by calling the block's
 equations.  :func:`agreement_check` evaluates the block's generated update
-and output functions (``blk._rhs``, ``blk._out``, the lambdified trace that
+and output functions (``blk.dynamics``, ``blk.output``, the lambdified trace that
 python-control integrates) and the expected equations at random points and
 parameter values (fixed seed) and requires
 
@@ -84,7 +84,7 @@ def agreement_check(name: str, blk: Any, expected: Expected,
                     n: int = N_POINTS, rng: np.random.Generator | None = None,
                     statement: str = "", tol: float = TOL_AGREEMENT,
                     expect_holds: bool = True) -> Check:
-    """Compare ``blk._rhs``/``blk._out`` with ``expected`` at ``n`` random points.
+    """Compare ``blk.dynamics``/``blk.output`` with ``expected`` at ``n`` random points.
 
     Parameters
     ----------
@@ -118,8 +118,8 @@ def agreement_check(name: str, blk: Any, expected: Expected,
         x, u = points(rng)
         xv = np.array([x[s] for s in states], dtype=float)
         uv = np.array([u[s] for s in inputs], dtype=float)
-        dx_b = blk._rhs(0.0, xv, uv) if states else np.zeros(0)
-        y_b = blk._out(0.0, xv, uv)
+        dx_b = np.asarray(blk.dynamics(0.0, xv, uv), dtype=float) if states else np.zeros(0)
+        y_b = np.asarray(blk.output(0.0, xv, uv), dtype=float)
         dx_e, y_e = expected(x, u, blk.values)
         if set(dx_e) != set(states) or set(y_e) != set(outputs):
             raise ValueError(f"{name}: expected equations give {sorted(dx_e)}/{sorted(y_e)}, "
@@ -128,7 +128,7 @@ def agreement_check(name: str, blk: Any, expected: Expected,
                     _rel(y_b, np.array([y_e[s] for s in outputs])))
     holds = bool(np.isfinite(worst) and worst <= tol)
     return Check(name, statement, holds, worst,
-                 f"{n} random points; blk._rhs/_out against the independent expected "
+                 f"{n} random points; blk.dynamics/output against the independent expected "
                  f"equations; relative tolerance {tol:g}.", expect_holds, tol, None)
 
 
@@ -161,7 +161,7 @@ def run_case(case: AgreementCase, *, n: int = N_POINTS, n_param_sets: int = 2,
                             lambda r, blk=blk: case.points(r, blk.values), n=per, rng=rng)
         worst, holds = max(worst, c.max_residual), holds and c.holds
     return Check(f"agreement_{case.name}", case.statement, holds, worst,
-                 f"{n_param_sets} parameter draws x {per} random points; blk._rhs/_out "
+                 f"{n_param_sets} parameter draws x {per} random points; blk.dynamics/output "
                  f"against the independent expected equations; relative tolerance "
                  f"{TOL_AGREEMENT:g}.", expect_holds, TOL_AGREEMENT, None)
 
