@@ -29,7 +29,7 @@ become external inputs) to obtain a loop transfer function.
 Checks:
 
 * ``smallsignal_jacobian``: symbolic A, B of the eta-controlled Thevenin closed
-  loop at its equilibrium against central differences of ``cl.sys._rhs``
+  loop at its equilibrium against central differences of ``cl.sys.dynamics``
   (and, for information, against ``control.linearize``'s forward differences);
 * ``smallsignal_eta_path``: the eta path (estimator + law + wash-out +
   integrator), traced with symbolic parameters, has the closed-form transfer
@@ -416,10 +416,10 @@ def smallsignal_jacobian(cl: Any = None) -> Check:
     for _ in range(20):
         x = cl.x0 + 1e-3 * rng.standard_normal(cl.x0.size) * np.maximum(1, np.abs(cl.x0))
         u = 1e-2 * rng.standard_normal(cl.u0.size)
-        a, b = sym.evaluate(x, u)[0], cl.sys._rhs(0.0, x, u)
+        a, b = sym.evaluate(x, u)[0], cl.sys.dynamics(0.0, x, u)
         rhs_res = max(rhs_res, float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b)))))
     lm = sym.linearize(cl.x0, cl.u0)
-    A_c, B_c = central_jacobian(lambda x, u: cl.sys._rhs(0.0, x, u), cl.x0, cl.u0)
+    A_c, B_c = central_jacobian(lambda x, u: cl.sys.dynamics(0.0, x, u), cl.x0, cl.u0)
     rel_a, rel_b = _rel_rows(lm.A, A_c), _rel_rows(lm.B, B_c)
     fwd = ct.linearize(cl.sys, cl.x0, cl.u0)
     rel_fwd = _rel_rows(lm.A, fwd.A)
@@ -436,7 +436,7 @@ def smallsignal_jacobian(cl: Any = None) -> Check:
         bool(res <= tol and rhs_res <= 1e-12), res,
         f"eta-controlled Thevenin closed loop, {len(sym.x)} states, {len(sym.signals)} "
         "signals substituted along connect_map/input_map. F(x, u) of the substitution vs "
-        f"cl.sys._rhs at 20 points near x0: {rhs_res:.2g}. Jacobian: row-wise relative "
+        f"cl.sys.dynamics at 20 points near x0: {rhs_res:.2g}. Jacobian: row-wise relative "
         "difference (each row at its own scale) against Richardson-extrapolated central "
         f"differences (relative step 1e-4): A {rel_a:.2g}, B {rel_b:.2g}, tolerance {tol:g}; "
         f"control.linearize (forward differences, eps 1e-6) differs by {rel_fwd:.2g}. "
@@ -593,8 +593,8 @@ def smallsignal_loop_tf(cl: Any = None) -> Check:
     lin = ct.linearize(broken, cl.x0, u0, eps=1e-7)
     fr = ct.frequency_response(lin, FREQUENCIES)
     G_num = np.asarray(fr.complex)[:, len(cl.u0):, :]
-    A_c, B_c = central_jacobian(lambda x, u: broken._rhs(0.0, x, u), cl.x0, u0)
-    C_c, D_c = central_jacobian(lambda x, u: broken._out(0.0, x, u), cl.x0, u0)
+    A_c, B_c = central_jacobian(lambda x, u: broken.dynamics(0.0, x, u), cl.x0, u0)
+    C_c, D_c = central_jacobian(lambda x, u: broken.output(0.0, x, u), cl.x0, u0)
     fr_c = ct.frequency_response(ct.ss(A_c, B_c, C_c, D_c), FREQUENCIES)
     G_cen = np.asarray(fr_c.complex)[:, len(cl.u0):, :]
     eta = cl.sys.syslist[[s.name for s in cl.sys.syslist].index("eta")]
