@@ -28,9 +28,20 @@ A second table splits the compilation of the 9-bus eta loop in a fresh process
 (``compile_system``'s statistics): everything cold; the model's tapes cold but numba's
 kernels warm (so the row shows the sympy work alone); everything warm.
 
+A third runs ``benchmarks/bench_params.py`` in a fresh process on the warm cache: one run
+of the 9-bus eta load step beside 20 runs through ``params=`` (one compiled model) and 20
+rebuilt loops (``case`` ``wscc9_eta_params``).  The last rows (``case`` ``target``) state
+each target, the measured value and whether it is met:
+
+* the warm ``etadesign simulate`` of the 30 s horizon under 3 s, start to exit (wall, the
+  smallest of the repeats; the machine's load is in the row);
+* a ``params=`` run within 1.5x of a single run.
+
+Every row is printed as one JSON line as it is measured (after the tables).
+
 Usage::
 
-    python benchmarks/bench_core.py [--repeats N] [--tfs 1,5,30] [--json OUT.json]
+    python benchmarks/bench_core.py [--repeats N] [--tfs 1,5,30] [--runs 20] [--json OUT.json]
 
 ``OUT.json`` is a list of rows ``{case, engine, cache, t_end, wall_s_median, wall_s_all,
 cpu_s_median, simulate_wall_s, max_abs_diff, load_avg, ...}`` (compile rows: ``cache`` the
@@ -59,7 +70,12 @@ import numpy as np
 
 CASE = "wscc9_eta_load_step_cli"
 COMPILE_CASE = "wscc9_eta_compile"
+PARAMS_CASE = "wscc9_eta_params"
 TFS = (1.0, 5.0, 30.0)
+#: Targets: the warm 30 s run, start to exit (s); a params= run over a single run.
+TARGET_WARM_S = 3.0
+TARGET_PARAMS_RATIO = 1.5
+BENCH_PARAMS = Path(__file__).with_name("bench_params.py")
 
 _COMPILE_SCRIPT = """
 import json, time
@@ -208,6 +224,43 @@ def bench_compile(work: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def bench_params(work: Path, cache_dir: Path, runs: int) -> list[dict[str, Any]]:
+    """``bench_params.py`` in a fresh process on the warm cache ``cache_dir``."""
+    out = work / "params.json"
+    cmd = [sys.executable, str(BENCH_PARAMS), "--runs", str(runs), "--warm", "--json", str(out)]
+    w, c, text = _timed(cmd, _env(cache_dir))
+    print("\n" + text.rstrip())
+    rows = json.loads(out.read_text())
+    for r in rows:
+        r.update(case=PARAMS_CASE, engine="fast", cache="warm", process_wall_s=w,
+                 process_cpu_s=c, load_avg=os.getloadavg()[0])
+    return rows
+
+
+def targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The target rows: each target, its measured value and whether it is met."""
+    out = []
+    warm = [r for r in rows if r.get("case") == CASE and r.get("cache") == "warm"
+            and r.get("t_end") == 30.0]
+    if warm:
+        r = warm[0]
+        out.append({"case": "target", "target": f"warm etadesign simulate --tf 30 < "
+                    f"{TARGET_WARM_S:g} s start to exit", "value": r["wall_s_min"],
+                    "cpu_s": r["cpu_s_median"], "limit": TARGET_WARM_S,
+                    "met": r["wall_s_min"] < TARGET_WARM_S, "load_avg": r["load_avg"]})
+    sweep = [r for r in rows if r.get("case") == PARAMS_CASE and r.get("mode") == "sweep_params"]
+    if sweep:
+        r = sweep[0]
+        out.append({"case": "target", "target": f"a params= run within "
+                    f"{TARGET_PARAMS_RATIO:g}x of a single run", "value": r["ratio_to_single"],
+                    "limit": TARGET_PARAMS_RATIO,
+                    "met": r["ratio_to_single"] <= TARGET_PARAMS_RATIO,
+                    "load_avg": r["load_avg"]})
+    for r in out:
+        print(f"target: {r['target']}: {r['value']:.3g} ({'met' if r['met'] else 'NOT met'})")
+    return out
+
+
 def _print(rows: list[dict[str, Any]]) -> None:
     hdr = (f"{'engine':<16}{'cache':<7}{'t_end':>6}{'wall s':>9}{'cpu s':>8}{'run s':>8}"
            f"{'vs pc':>7}{'diff vs pc':>12}{'load':>6}")
@@ -230,20 +283,28 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                     help="horizons in s, comma-separated")
     ap.add_argument("--json", type=Path, default=None, help="write the rows here")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile table")
+    ap.add_argument("--runs", type=int, default=20, help="params= runs (0: skip that table)")
     args = ap.parse_args(argv)
     try:
         tfs = [float(t) for t in args.tfs.split(",") if t]
     except ValueError:
         ap.error(f"--tfs {args.tfs!r}: expected positive numbers separated by commas")
-    if not tfs or any(not t > 0 for t in tfs) or args.repeats < 1:
-        ap.error("--tfs must be positive horizons and --repeats at least 1")
+    if not tfs or any(not t > 0 for t in tfs) or args.repeats < 1 or args.runs < 0:
+        ap.error("--tfs must be positive horizons, --repeats at least 1, --runs at least 0")
     print(f"python {sys.version.split()[0]}, {platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory(prefix="bench_core_") as tmp:
         work = Path(tmp)
         rows = bench_cli(tfs, args.repeats, work)
+        if args.runs > 0:
+            warm_dir = sorted(work.glob("cache_*"))[-1]       # a cold run filled it
+            rows += bench_params(work, warm_dir, args.runs)
         if not args.no_compile:
             rows += bench_compile(work)
+        rows += targets(rows)
+    print()
+    for r in rows:
+        print(json.dumps(r, default=float))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2, default=float))
         print(f"wrote {args.json}")

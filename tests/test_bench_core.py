@@ -55,3 +55,17 @@ def test_rows_of_a_short_run(tmp_path, capsys):
         assert r["wall_s_median"] > 0 and r["t_end"] == 0.5
     assert all(r["max_abs_diff"] < 1e-3 for r in rows)
     assert "vs pc" in capsys.readouterr().out
+
+
+def test_targets_are_judged_on_the_rows(capsys):
+    bench = _bench()
+    rows = [{"case": bench.CASE, "cache": "warm", "t_end": 30.0, "wall_s_min": 2.9,
+             "cpu_s_median": 2.5, "load_avg": 0.5},
+            {"case": bench.CASE, "cache": "warm", "t_end": 5.0, "wall_s_min": 9.0,
+             "cpu_s_median": 2.5, "load_avg": 0.5},
+            {"case": bench.PARAMS_CASE, "mode": "sweep_params", "ratio_to_single": 1.6,
+             "load_avg": 0.5}]
+    warm, params = bench.targets(rows)
+    assert (warm["value"], warm["met"]) == (2.9, True)          # the 30 s row only
+    assert (params["value"], params["met"]) == (1.6, False)
+    assert "NOT met" in capsys.readouterr().out
