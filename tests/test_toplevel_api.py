@@ -56,3 +56,21 @@ def test_an_unknown_name_is_refused_by_name():
         etadesign.simulte  # noqa: B018
     with pytest.raises(ImportError, match="simulte"):
         exec("from etadesign import simulte", {})
+
+
+def test_the_studies_package_is_lazy_too():
+    """``import etadesign.studies`` loads none of its modules (``from etadesign.studies import
+    status_note``, the command line's, loads the comparison alone); every name of
+    ``__all__`` is its module's."""
+    probe = ("import sys\nimport etadesign.studies\n"
+             "print(sorted(m for m in sys.modules if m.startswith('etadesign.')))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "['etadesign.studies']"
+    studies = importlib.import_module("etadesign.studies")
+    assert studies.__all__ == list(studies.NAMES)
+    for name, module in studies.NAMES.items():
+        mod = importlib.import_module(module)
+        assert name in mod.__all__ and getattr(studies, name) is getattr(mod, name), name
+    with pytest.raises(AttributeError, match="'etadesign.studies' has no attribute 'nope'"):
+        studies.nope  # noqa: B018
