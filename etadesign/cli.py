@@ -295,7 +295,6 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         _user_error(parser, err, "argument --event/--tf: ")
     out = _prepare_out(parser, args.out, "result.csv, run.json")
 
-    from etadesign.studies import status_note
     from etadesign.export import column_units, result_columns, write_columns_csv
     from etadesign.ibr import IBRConfig, build_closed_loop
     from etadesign.plants import imported_plant, wscc9_plant
@@ -371,19 +370,24 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         "run_record": resp.run_record(),
     }
     figure = None
+    note = ""
+    if not resp.normal:        # the studies package only for a flagged run's note
+        from etadesign.studies import status_note
+
+        note = status_note(resp)
     if args.plot:
         from etadesign.export import save_result_figure
 
         figure = save_result_figure(cols, out / "result.png",
                                     title=label
-                                    + ("" if resp.normal else f" — {status_note(resp)}"))
+                                    + ("" if resp.normal else f" — {note}"))
         meta["figure"] = figure.name
     (out / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     measured = f", {mu_meas:.4g} (measured)" if mu_meas is not None else ""
     print(f"{label}, {len(events)} event(s), {t_end:g} s: "
           f"mu = {mu_exact:.4g} (exact){measured}; {resp.wall_time:.1f} s wall; written "
           f"{csv_path}" + (f", {figure}" if figure else "")
-          + ("" if resp.normal else f"; status: {status_note(resp)}"))
+          + ("" if resp.normal else f"; status: {note}"))
     return 0
 
 
