@@ -187,12 +187,12 @@ def _drive(blk, v: Callable[[float], complex], t: np.ndarray, x0: np.ndarray) ->
     """Outputs (rho, omega) of ``blk`` for the exact input v(t), at the times t."""
     def f(tt, x):
         vv = v(tt)
-        return blk._rhs(tt, x, np.array([vv.real, vv.imag]))
+        return blk.dynamics(tt, x, np.array([vv.real, vv.imag]))
 
     sol = solve_ivp(f, (t[0], t[-1]), x0, method="LSODA", t_eval=t, rtol=1e-10, atol=1e-12)
     if not sol.success:
         raise RuntimeError(f"compare_estimators: the run of {blk.name!r} failed: {sol.message}")
-    y = np.array([blk._out(tt, sol.y[:, i], np.array([v(tt).real, v(tt).imag]))
+    y = np.array([blk.output(tt, sol.y[:, i], np.array([v(tt).real, v(tt).imag]))
                   for i, tt in enumerate(sol.t)])
     names = list(blk.output_labels)
     return np.column_stack([y[:, names.index("rho")], y[:, names.index("omega")]])
@@ -200,7 +200,7 @@ def _drive(blk, v: Callable[[float], complex], t: np.ndarray, x0: np.ndarray) ->
 
 def _rk4_held(blk, u: np.ndarray, T_s: float, substeps: int, x0: np.ndarray) -> np.ndarray:
     """(rho, omega) at each sample, the input u[k] (N x 2) held over [k T_s, (k+1) T_s)."""
-    rhs, out = blk._rhs, blk._out
+    rhs, out = blk.dynamics, blk.output
     names = list(blk.output_labels)
     i_r, i_w = names.index("rho"), names.index("omega")
     h = T_s / substeps
