@@ -187,7 +187,7 @@ def with_computed_branch_current(cl: ClosedLoop) -> ClosedLoop:
         inputs=[n for _, n in cl.ext_inputs], outlist=[p for p, _ in cl.ext_outputs],
         outputs=[n for _, n in cl.ext_outputs], name=f"{cl.sys.name}_computed_ihk",
         check_unused=False)
-    res = float(np.max(np.abs(sys._rhs(0.0, cl.x0, cl.u0)), initial=0.0))
+    res = float(np.max(np.abs(sys.dynamics(0.0, cl.x0, cl.u0)), initial=0.0))
     if res > 1e-9:
         raise RuntimeError(f"with_computed_branch_current: the equilibrium moved (max |dx/dt| "
                            f"= {res:.3g}); the plant's i_hk is not Y (v_h - v_k)")
