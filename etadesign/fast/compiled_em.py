@@ -84,9 +84,13 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         h_code, h_c = fused.tapes["alg"]
         hz_code, hz_c = fused.tapes["alg_z"]
         hj_code, hj_c = fused.tapes["alg_jac"]
+        # a run depends on its arguments only: the network solve starts from the
+        # operating-point solution by Newton's method, not from the last evaluation's
         w = alg.w.copy()
         nz, z_off, ok_idx, z_start = alg.nz, alg.z_off, alg.ok_idx, alg.z_start
-        HLU, hpiv, chord = alg.HLU.copy(), alg.hpiv.copy(), alg.chord.copy()
+        w[z_off:z_off + nz] = z_start
+        HLU, hpiv = np.eye(max(nz, 1)), np.zeros(max(nz, 1), dtype=np.int64)
+        chord = np.zeros(1, dtype=np.bool_)
         from etadesign.fast.algebraic import NEWTON_MAXIT, NEWTON_TOL
         tol = NEWTON_TOL if network_tol is None else float(network_tol)
         maxit = NEWTON_MAXIT
