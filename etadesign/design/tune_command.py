@@ -62,6 +62,20 @@ def _band(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _corner(text: str) -> tuple[str, tuple[float, float]]:
+    name, sep, rng = text.partition("=")
+    try:
+        lo, hi = (float(p) for p in rng.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=LOW,HIGH, e.g. "
+                                         "Y_mag_error=-0.05,0.05") from None
+    if not sep or not name.strip() or not (math.isfinite(lo) and math.isfinite(hi)
+                                           and lo <= hi):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=LOW,HIGH with finite "
+                                         "LOW <= HIGH")
+    return name.strip(), (lo, hi)
+
+
 def add_tune_parser(sub: Any, formatter_class: Any = None) -> argparse.ArgumentParser:
     """Add the ``tune`` subcommand to ``sub`` (an argparse subparsers action)."""
     from etadesign.design.requirements import PLACEMENTS
@@ -95,6 +109,11 @@ def add_tune_parser(sub: Any, formatter_class: Any = None) -> argparse.ArgumentP
     tp.add_argument("--i-max", type=_number("pu", 0.0), default=None, metavar="I",
                     help="current limit (pu): the limiter's limit, and the peak current "
                          "through the load step must stay within it")
+    tp.add_argument("--corner", action="append", type=_corner, default=None,
+                    metavar="NAME=LOW,HIGH",
+                    help="stable at every corner of this parameter range (repeatable; a "
+                         "run-time parameter of the loop or Y_mag_error, Y_angle_error_deg, "
+                         "omega_bias, estimator_T_m)")
     tp.add_argument("--params", default=",".join(TUNED_DEFAULT), metavar="NAME,NAME,...",
                     help=f"tuned parameters, comma-separated, of {sorted(DEFAULT_BOUNDS)}")
     tp.add_argument("--objective", choices=list(OBJECTIVES), default="mu_local",
@@ -140,6 +159,7 @@ def tune_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
                            placement=args.placement or "remote",
                            gain_margin=args.gain_margin, i_max=args.i_max,
                            damping_with_delay=args.damping_with_delay,
+                           corners=dict(args.corner or []),
                            **({"em_band": args.em_band} if args.em_band else {}))
     except RequirementError as exc:
         parser.error(str(exc))

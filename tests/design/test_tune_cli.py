@@ -19,6 +19,10 @@ from etadesign.cli import main
     (["--case", "thevenin", "--params", "eta.K_eta,eta.K_eta"], "--params"),
     (["--case", "thevenin", "--params", "eta.gain"], "--params"),
     (["--case", "thevenin", "--starts", "0"], "--starts"),
+    (["--case", "thevenin", "--corner", "Y_mag_error=0.1"], "--corner"),
+    (["--case", "thevenin", "--corner", "Y_mag_error=0.1,-0.1"], "--corner"),
+    (["--case", "thevenin", "--zeta-min", "0.05", "--damping-with-delay"], "needs"),
+    (["--case", "thevenin", "--em-band", "3,1"], "--em-band"),
 ])
 def test_tune_refuses_bad_options_on_one_line(argv, words, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:
