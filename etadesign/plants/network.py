@@ -89,17 +89,25 @@ the network-state-dependent matrices as parameters), which
 
 Events
 ------
-Methods for the simulation driver, called between integration segments; each rebuilds and
-refactorises the network: :meth:`NetworkPlant.apply_load_change`,
-:meth:`~NetworkPlant.apply_fault`, :meth:`~NetworkPlant.clear_fault`,
-:meth:`~NetworkPlant.trip_branch`, :meth:`~NetworkPlant.trip_generator`,
-:meth:`~NetworkPlant.reset`.  The states are continuous across an event; the algebraic
-variables (all voltages and currents) jump, and the next evaluation solves for them.
+What an event changes -- the loads, the fault shunts, the branches and devices in service --
+is a value, :class:`NetworkState`, and the network matrices of a state are parameters of the
+DAE form (:meth:`NetworkPlant.network_parameters`, factorised once per state and cached).
+The maps :meth:`NetworkPlant.with_load_change`, :meth:`~NetworkPlant.with_fault`,
+:meth:`~NetworkPlant.without_fault`, :meth:`~NetworkPlant.with_branch_tripped` and
+:meth:`~NetworkPlant.with_generator_tripped` return a new state (validated: a trip that would
+split the network is refused); the simulator writes its parameters into the compiled model's
+registers, or evaluates the plant in it (:meth:`~NetworkPlant.with_network`, a view), so no
+event changes the plant or needs a new compiled model.  The states are continuous across an
+event; the algebraic variables (all voltages and currents) jump, and the next evaluation
+solves for them.  ``apply_load_change``, ``apply_fault``, ``clear_fault``, ``trip_branch``,
+``trip_generator`` and ``reset`` are the in-place forms: they set the plant's own state (the
+one it evaluates with when given none).
 """
 
 from __future__ import annotations
 
 import cmath
+import copy
 import inspect
 import math
 from collections.abc import Mapping, Sequence
@@ -129,6 +137,7 @@ from blocks.genrou import (
     gensal_machine,
 )
 from blocks.governors import AGC_T_I, agc, ieeeg1, ieeeg1_setpoint, tgov1
+from blocks.interfaces import ibr_current_source, regfm_a1_interface
 from blocks.machines import (
     MACHINE_MODELS,
     build_machine,
@@ -143,8 +152,8 @@ from etadesign.network.ybus import branch_admittances, build_ybus
 from etadesign.plants.network_trace import NEWTON_TOL, V_BREAK, newton_solve
 
 __all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
-           "BlockData", "LOAD_MODELS", "V_BREAK", "MACHINE_BLOCKS", "EXCITER_BLOCKS",
-           "GOVERNOR_BLOCKS"]
+           "NetworkState", "BlockData", "LOAD_MODELS", "V_BREAK", "MACHINE_BLOCKS",
+           "EXCITER_BLOCKS", "GOVERNOR_BLOCKS"]
 
 FRAMES = ("voltage", "fixed")
 SOURCES = ("current", "voltage")
@@ -291,6 +300,36 @@ class NetworkSolution:
     residual: float
 
 
+@dataclass(frozen=True)
+class NetworkState:
+    """What events change in a network plant, as a value (immutable, hashable).
+
+    A run's events map one state to the next (:meth:`NetworkPlant.with_fault`,
+    :meth:`~NetworkPlant.with_branch_tripped`, ...); the plant's evaluation takes it as a
+    parameter (:meth:`NetworkPlant.network_parameters`: the DAE form's ``p``), so no event
+    changes the plant.
+
+    Attributes
+    ----------
+    loads : tuple of (int, complex)
+        Base complex power :math:`S_0` (pu, consumed) of the load at each bus, by bus number.
+    faults : tuple of (int, complex)
+        Fault admittance at each faulted bus (pu).
+    branches : tuple of bool
+        In-service flag of each branch of the case (case order).
+    machines : tuple of bool
+        In-service flag of each machine (:attr:`NetworkPlant.machines` order).
+    ibr : bool
+        Whether the IBR is in service.
+    """
+
+    loads: tuple[tuple[int, complex], ...]
+    faults: tuple[tuple[int, complex], ...] = ()
+    branches: tuple[bool, ...] = ()
+    machines: tuple[bool, ...] = ()
+    ibr: bool = False
+
+
 @dataclass
 class _Slot:
     """A machine and the blocks attached to it."""
@@ -312,7 +351,6 @@ class _Slot:
     xg: slice | None = None
     P_ref0: float = 0.0
     agc_output: int = -1
-    in_service: bool = True
     oy: tuple[int, int, int, int] = (0, 0, 0, 0)
     om: tuple[int, int, int, int] = (0, 0, 0, 0)
     oir: tuple[int, int, int, int] = (0, 0, 0, 0)
@@ -320,13 +358,15 @@ class _Slot:
 
 @dataclass
 class _Topology:
-    """Everything that changes with an event, rebuilt by :meth:`NetworkPlant._rebuild`."""
+    """The network matrices of one :class:`NetworkState` (:meth:`NetworkPlant._topology`)."""
 
     ybus: sps.csr_matrix
     shunt: np.ndarray
     W: np.ndarray
     c_hk: tuple[complex, complex]
-    branches: tuple[int, ...] = field(default_factory=tuple)
+    branches: tuple[int, ...]
+    p: np.ndarray
+    p_list: list[float]
 
 
 class _NumericForm:
@@ -459,6 +499,14 @@ class NetworkPlant(ct.NonlinearIOSystem):
         has_ibr = self.ibr_name is not None
         self.source = source if has_ibr else None
         self.frame = frame if (has_ibr and source == "current") else None
+        # the IBR's network interface: a device with its own trace (blocks.interfaces)
+        self._interface: Block | None = None
+        if has_ibr and source == "current":
+            self._interface = _cached(_build, ibr_current_source, "ibr_interface",
+                                      {"frame": frame})
+        elif has_ibr:
+            self._interface = _cached(_build, regfm_a1_interface, "ibr_interface",
+                                      {"X_L": float(X_L), "I_max": float(I_max)})
 
         # ---- power flow, network frame
         try:
@@ -478,8 +526,6 @@ class NetworkPlant(ct.NonlinearIOSystem):
         s_load: dict[int, complex] = {}
         for ld in case.loads:
             s_load[ld.bus] = s_load.get(ld.bus, 0j) + complex(ld.p, ld.q)
-        self._load_s0 = dict(s_load)                     # base complex power, pu
-        self._load_v0 = {b: abs(v0[index[b]]) for b in s_load}
         if load_input_bus is None:
             load_input_bus = case.loads[0].bus if case.loads else ibr_adjacent_bus
         if load_input_bus not in index:
@@ -614,7 +660,6 @@ class NetworkPlant(ct.NonlinearIOSystem):
             x0 += list(a.initial_state([1.0]))
             state_names += [f"agc_{s}" for s in a.spec.states]
             self._agc, self._xa = a, slice(s0, len(x0))
-        self._h_total = sum(s.H for s in self._slots)
 
         # ---- IBR operating point and inputs
         row_h, row_k = index[ibr_bus], index[ibr_adjacent_bus]
@@ -637,7 +682,6 @@ class NetworkPlant(ct.NonlinearIOSystem):
             i_ibr0 = (s_ibr / v0[row_h]).conjugate()
         inputs += ["dG_load", "dB_load"]
         self.has_ibr = has_ibr
-        self._ibr_in_service = has_ibr
         self.operating_point = NetworkOperatingPoint(
             bus_numbers=self.bus_numbers, v=v0, theta_ref=theta_ref, v_h=complex(v0[row_h]),
             v_k=complex(v0[row_k]), i=complex(i_ibr0), P=float(s_ibr.real),
@@ -663,14 +707,16 @@ class NetworkPlant(ct.NonlinearIOSystem):
             s.oir = (self._oi[f"i_d_{s.name}"], self._oi[f"i_q_{s.name}"],
                      s.out["i_rd"], s.out["i_rq"])
 
-        # ---- network
-        self._in_service = [True] * len(case.branches)
-        self._faults: dict[int, complex] = {}
-        self._version = 0
+        # ---- network: the pre-event state, its matrices
+        self._nominal = NetworkState(loads=tuple(sorted(s_load.items())),
+                                     branches=(True,) * len(case.branches),
+                                     machines=(True,) * len(self._slots), ibr=has_ibr)
+        self._state = self._nominal
+        self._topologies: dict[NetworkState, _Topology] = {}
         self._cache_key: tuple | None = None
         self._cache_val: tuple | None = None
         self.events: list[tuple] = []
-        self._rebuild()
+        self._topology(self._nominal)
 
         super().__init__(self._updfcn, self._outfcn, inputs=inputs, outputs=outputs,
                          states=state_names, name=name)
@@ -681,7 +727,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
         zp = np.empty(2 * vp.size)
         zp[0::2], zp[1::2] = vp.real, vp.imag
         self._z_op = np.concatenate([zp] * (2 if (has_ibr and source == "voltage") else 1))
-        self._z_last = self._z_op.copy()
+        self._z_last = self._z_op
         dx = self._evaluate(self.x0, self.u0)[0]
         self.residual = float(np.max(np.abs(dx))) if dx.size else 0.0
         if not self.residual < EQUILIBRIUM_TOL:
@@ -702,14 +748,17 @@ class NetworkPlant(ct.NonlinearIOSystem):
 
     @property
     def ybus(self) -> sps.csr_matrix:
-        """Admittance matrix of the branches in service (no loads, faults or devices)."""
-        return self._topo.ybus.copy()
+        """Admittance matrix of the branches in service (no loads, faults or devices) of the
+        plant's own network state."""
+        return self._topology(self._state).ybus.copy()
 
-    def shunt_admittance(self) -> dict[int, complex]:
+    def shunt_admittance(self, network: NetworkState | None = None) -> dict[int, complex]:
         """Shunt admittance folded at each bus for loads and faults, by bus number."""
+        state = self._state if network is None else network
         out: dict[int, complex] = {}
+        loads, faults = dict(state.loads), dict(state.faults)
         for b in self._index:
-            y = self._load_fold(b) + self._faults.get(b, 0j)
+            y = self._load_fold(loads.get(b, 0j), b) + faults.get(b, 0j)
             if y != 0:
                 out[b] = y
         return out
@@ -718,26 +767,30 @@ class NetworkPlant(ct.NonlinearIOSystem):
         """Equilibrium state from the power flow (independent of ``u``)."""
         return self.x0.copy()
 
-    def evaluate(self, x: Sequence[float], u: Sequence[float] | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """Right-hand side and outputs at ``(x, u)`` (default input ``u0``)."""
+    def evaluate(self, x: Sequence[float], u: Sequence[float] | None = None, *,
+                 network: NetworkState | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Right-hand side and outputs at ``(x, u)`` (default input ``u0``) in the network
+        state ``network`` (default the plant's own)."""
         x = np.asarray(x, float)
         u = self.u0 if u is None else np.asarray(u, float)
-        dx, y, _ = self._evaluate(x, u)
+        dx, y, _ = self._evaluate(x, u, network)
         return dx.copy(), y.copy()
 
     def outputs_dict(self, x: Sequence[float] | None = None,
-                     u: Sequence[float] | None = None) -> dict[str, float]:
+                     u: Sequence[float] | None = None, *,
+                     network: NetworkState | None = None) -> dict[str, float]:
         """Named outputs at ``(x, u)`` (defaults: the operating point)."""
-        y = self.evaluate(self.x0 if x is None else x, u)[1]
+        y = self.evaluate(self.x0 if x is None else x, u, network=network)[1]
         return dict(zip(self.output_labels, y, strict=True))
 
     def network_solution(self, x: Sequence[float] | None = None,
-                         u: Sequence[float] | None = None) -> NetworkSolution:
-        """The network solution at ``(x, u)`` (defaults: the operating point)."""
+                         u: Sequence[float] | None = None, *,
+                         network: NetworkState | None = None) -> NetworkSolution:
+        """The network solution at ``(x, u)`` (defaults: the operating point) in the network
+        state ``network`` (default the plant's own)."""
         x = self.x0 if x is None else np.asarray(x, float)
         u = self.u0 if u is None else np.asarray(u, float)
-        v, currents, i_ibr, rot, converged, it, res = self._evaluate(x, u)[2]
+        v, currents, i_ibr, rot, converged, it, res = self._evaluate(x, u, network)[2]
         return NetworkSolution(v=v.copy(), machine_currents=dict(currents), ibr_current=i_ibr,
                                rotation=rot, converged=bool(converged), iterations=it,
                                residual=float(res))
@@ -757,32 +810,44 @@ class NetworkPlant(ct.NonlinearIOSystem):
             A[:, j] = (self._evaluate(xp, u)[0] - self._evaluate(xm, u)[0]) / (2 * hj)
         return A
 
-    # ------------------------------------------------------------------ events
-    def apply_load_change(self, bus: int, scale: float | None = None, dp: float | None = None,
-                          dq: float | None = None, *, x: Sequence[float] | None = None,
-                          u: Sequence[float] | None = None) -> None:
-        """Change the load at ``bus``.
+    # ------------------------------------------------------------------ events (as data)
+    @property
+    def network(self) -> NetworkState:
+        """The network state the plant evaluates with when no other is given."""
+        return self._state
+
+    @property
+    def nominal_network(self) -> NetworkState:
+        """The pre-event network state of the case (loads, no fault, everything in service)."""
+        return self._nominal
+
+    def with_load_change(self, state: NetworkState, bus: int, scale: float | None = None,
+                         dp: float | None = None, dq: float | None = None, *,
+                         x: Sequence[float] | None = None,
+                         u: Sequence[float] | None = None) -> NetworkState:
+        """``state`` with the load at ``bus`` changed (a new state; nothing is mutated).
 
         ``scale`` multiplies the load (its admittance for ``load_model="impedance"``, its
         base power :math:`S_0` otherwise).  ``dp``, ``dq`` add a load :math:`\\Delta P +
         \\jmath\\Delta Q` (pu, consumed): with constant-impedance loads it is converted to the
         admittance :math:`\\Delta y = (\\Delta P - \\jmath\\Delta Q)/|V_{pre}|^2` at the
-        pre-event voltage, the voltage of the network solution at ``(x, u)`` -- the driver
-        passes the state at the end of the previous segment -- or, without ``x``, the
-        operating-point voltage; the added load draws exactly :math:`\\Delta S` at that
+        pre-event voltage, the voltage of the network solution at ``(x, u)`` in ``state`` --
+        the driver passes the state at the end of the previous segment -- or, without ``x``,
+        the operating-point voltage; the added load draws exactly :math:`\\Delta S` at that
         voltage.  With ``"power"``/``"zip"`` loads it is added to :math:`S_0` directly.
         ``scale`` is applied first.  A bus without a load accepts ``dp``/``dq`` only.
         """
         self._check_bus(bus, "apply_load_change")
         if scale is None and dp is None and dq is None:
             raise ValueError("apply_load_change: give scale, dp or dq")
+        loads = dict(state.loads)
         if scale is not None:
             if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
                 raise ValueError(f"apply_load_change: scale = {scale!r}; accepted: a finite "
                                  "number >= 0")
-            if bus not in self._load_s0:
+            if bus not in loads:
                 raise ValueError(f"apply_load_change: bus {bus} has no load to scale (loads at "
-                                 f"buses {sorted(self._load_s0)})")
+                                 f"buses {sorted(loads)})")
         ds = complex(dp or 0.0, dq or 0.0)
         if not (math.isfinite(ds.real) and math.isfinite(ds.imag)):
             raise ValueError(f"apply_load_change: dp, dq must be finite, got {dp!r}, {dq!r}")
@@ -791,67 +856,66 @@ class NetworkPlant(ct.NonlinearIOSystem):
             if x is None:
                 v_pre = abs(self._v0[row])
             else:
-                v_pre = abs(self.network_solution(x, u).v[row])
+                v_pre = abs(self.network_solution(x, u, network=state).v[row])
             if v_pre < 1e-6:
                 raise ValueError(f"apply_load_change: pre-event voltage at bus {bus} is "
                                  f"{v_pre:.3g} pu; cannot convert a power to an admittance")
             ds = ds * (abs(self._v0[row]) / v_pre) ** 2   # same admittance, held at V0 scale
-        if bus not in self._load_s0:
-            self._load_s0[bus] = 0j
-            self._load_v0[bus] = abs(self._v0[row])
+        s0 = loads.get(bus, 0j)
         if scale is not None:
-            self._load_s0[bus] *= scale
-        self._load_s0[bus] += ds
-        self.events.append(("load", bus, scale, dp, dq))
-        self._rebuild()
+            s0 *= scale
+        loads[bus] = s0 + ds
+        new = replace(state, loads=tuple(sorted(loads.items())))
+        self._topology(new)                       # refused here if it cannot be solved
+        return new
 
-    def apply_fault(self, bus: int, r: float, x: float) -> None:
-        """Apply a shunt fault of impedance ``r + jx`` (pu) at ``bus`` (replaces one there)."""
+    def with_fault(self, state: NetworkState, bus: int, r: float, x: float) -> NetworkState:
+        """``state`` with a shunt fault of impedance ``r + jx`` (pu) at ``bus`` (replacing one
+        there)."""
         self._check_bus(bus, "apply_fault")
         z = complex(r, x)
         if not (math.isfinite(r) and math.isfinite(x) and r >= 0 and x >= 0 and abs(z) > 0):
             raise ValueError(f"apply_fault: fault impedance r = {r!r}, x = {x!r}; accepted: "
                              "finite, r >= 0, |r + jx| > 0 and x >= 0 (no capacitive "
                              "fault; use a small value for a bolted fault)")
-        self._faults[bus] = 1 / z
-        self.events.append(("fault", bus, r, x))
-        self._rebuild()
+        faults = dict(state.faults)
+        faults[bus] = 1 / z
+        return replace(state, faults=tuple(sorted(faults.items())))
 
-    def clear_fault(self, bus: int) -> None:
-        """Remove the fault at ``bus``."""
+    def without_fault(self, state: NetworkState, bus: int) -> NetworkState:
+        """``state`` with the fault at ``bus`` removed."""
         self._check_bus(bus, "clear_fault")
-        if bus not in self._faults:
+        faults = dict(state.faults)
+        if bus not in faults:
             raise ValueError(f"clear_fault: no fault at bus {bus} (faults at "
-                             f"{sorted(self._faults)})")
-        del self._faults[bus]
-        self.events.append(("clear", bus))
-        self._rebuild()
+                             f"{sorted(faults)})")
+        del faults[bus]
+        return replace(state, faults=tuple(sorted(faults.items())))
 
-    def trip_branch(self, from_bus: int, to_bus: int) -> None:
-        """Take out of service the first in-service branch between the two buses.
+    def with_branch_tripped(self, state: NetworkState, from_bus: int,
+                            to_bus: int) -> NetworkState:
+        """``state`` with the first in-service branch between the two buses open.
 
-        Raises ``ValueError`` if there is none, or if the trip would split the network (the
-        state is then left unchanged).
+        Raises ``ValueError`` if there is none, or if the trip would split the network.
         """
         for b in (from_bus, to_bus):
             self._check_bus(b, "trip_branch")
         for j, br in enumerate(self.case.branches):
-            if self._in_service[j] and {br.from_bus, br.to_bus} == {from_bus, to_bus}:
-                self._in_service[j] = False
+            if state.branches[j] and {br.from_bus, br.to_bus} == {from_bus, to_bus}:
+                flags = list(state.branches)
+                flags[j] = False
+                new = replace(state, branches=tuple(flags))
                 try:
-                    self._rebuild()
+                    self._topology(new)
                 except ValueError as err:
-                    self._in_service[j] = True
-                    self._rebuild()
                     raise ValueError(f"trip_branch({from_bus}, {to_bus}): the remaining "
                                      f"network would not be connected: {err}") from err
-                self.events.append(("trip_branch", from_bus, to_bus))
-                return
+                return new
         raise ValueError(f"trip_branch: no branch in service between buses {from_bus} and "
                          f"{to_bus}")
 
-    def trip_generator(self, name: str) -> None:
-        """Disconnect a machine or the IBR.
+    def with_generator_tripped(self, state: NetworkState, name: str) -> NetworkState:
+        """``state`` with a machine or the IBR disconnected.
 
         A tripped machine injects nothing; its states and those of its exciter and governor
         are frozen (zero derivative) and it leaves the CoI average; the AGC keeps the
@@ -861,35 +925,73 @@ class NetworkPlant(ct.NonlinearIOSystem):
         if name not in names:
             raise ValueError(f"trip_generator: unknown generator {name!r} (devices {names})")
         if name == self.ibr_name:
-            if not self._ibr_in_service:
+            if not state.ibr:
                 raise ValueError(f"trip_generator: {name!r} is already out of service")
-            self._ibr_in_service = False
-        else:
-            slot = next(s for s in self._slots if s.name == name)
-            if not slot.in_service:
-                raise ValueError(f"trip_generator: {name!r} is already out of service")
-            if sum(s.in_service for s in self._slots) == 1:
-                raise ValueError(f"trip_generator: {name!r} is the last machine in service")
-            slot.in_service = False
-            self._h_total = sum(s.H for s in self._slots if s.in_service)
+            return replace(state, ibr=False)
+        j = [s.name for s in self._slots].index(name)
+        if not state.machines[j]:
+            raise ValueError(f"trip_generator: {name!r} is already out of service")
+        if sum(state.machines) == 1:
+            raise ValueError(f"trip_generator: {name!r} is the last machine in service")
+        flags = list(state.machines)
+        flags[j] = False
+        return replace(state, machines=tuple(flags))
+
+    def with_network(self, state: NetworkState) -> NetworkPlant:
+        """A view of this plant that evaluates in ``state``: a new python-control system
+        sharing the devices, the generated residual and the matrices; this plant is not
+        changed."""
+        if not isinstance(state, NetworkState):
+            raise TypeError(f"with_network: state = {state!r} is not a NetworkState")
+        self._topology(state)
+        view = copy.copy(self)
+        view._state = state
+        view.updfcn, view.outfcn = view._updfcn, view._outfcn
+        view._cache_key = view._cache_val = None
+        view._z_last = self._z_op
+        view.events = []
+        return view
+
+    # in-place forms: set the plant's own network state (the default of its evaluation)
+    def set_network(self, state: NetworkState) -> None:
+        """Make ``state`` the network the plant evaluates with by default."""
+        if not isinstance(state, NetworkState):
+            raise TypeError(f"set_network: state = {state!r} is not a NetworkState")
+        self._topology(state)
+        self._state = state
+
+    def apply_load_change(self, bus: int, scale: float | None = None, dp: float | None = None,
+                          dq: float | None = None, *, x: Sequence[float] | None = None,
+                          u: Sequence[float] | None = None) -> None:
+        """:meth:`with_load_change` on the plant's own network state."""
+        self.set_network(self.with_load_change(self._state, bus, scale, dp, dq, x=x, u=u))
+        self.events.append(("load", bus, scale, dp, dq))
+
+    def apply_fault(self, bus: int, r: float, x: float) -> None:
+        """:meth:`with_fault` on the plant's own network state."""
+        self.set_network(self.with_fault(self._state, bus, r, x))
+        self.events.append(("fault", bus, r, x))
+
+    def clear_fault(self, bus: int) -> None:
+        """:meth:`without_fault` on the plant's own network state."""
+        self.set_network(self.without_fault(self._state, bus))
+        self.events.append(("clear", bus))
+
+    def trip_branch(self, from_bus: int, to_bus: int) -> None:
+        """:meth:`with_branch_tripped` on the plant's own network state."""
+        self.set_network(self.with_branch_tripped(self._state, from_bus, to_bus))
+        self.events.append(("trip_branch", from_bus, to_bus))
+
+    def trip_generator(self, name: str) -> None:
+        """:meth:`with_generator_tripped` on the plant's own network state."""
+        self.set_network(self.with_generator_tripped(self._state, name))
         self.events.append(("trip_generator", name))
-        self._rebuild()
 
     def reset(self) -> None:
-        """Restore the pre-event network: loads, branches, faults and devices."""
-        self._in_service = [True] * len(self.case.branches)
-        self._faults.clear()
-        self._load_s0 = {}
-        for ld in self.case.loads:
-            self._load_s0[ld.bus] = self._load_s0.get(ld.bus, 0j) + complex(ld.p, ld.q)
-        self._load_v0 = {b: abs(self._v0[self._index[b]]) for b in self._load_s0}
-        for s in self._slots:
-            s.in_service = True
-        self._ibr_in_service = self.has_ibr
-        self._h_total = sum(s.H for s in self._slots)
-        self._z_last = self._z_op.copy()
+        """Make the pre-event network the plant's own network state again."""
+        self._state = self._nominal
+        self._z_last = self._z_op
         self.events.clear()
-        self._rebuild()
 
     # ------------------------------------------------------------------ network build
     def _check_bus(self, bus: int, where: str) -> None:
@@ -897,14 +999,24 @@ class NetworkPlant(ct.NonlinearIOSystem):
             raise ValueError(f"{where}: bus {bus!r} is not a bus of case {self.case.name!r} "
                              f"(buses {sorted(self._index)})")
 
-    def _load_fold(self, bus: int) -> complex:
-        """Admittance folded into the matrix for the load at ``bus``."""
-        s0 = self._load_s0.get(bus, 0j)
-        return s0.conjugate() / self._load_v0[bus] ** 2 if bus in self._load_s0 else 0j
+    def _load_fold(self, s0: complex, bus: int) -> complex:
+        """Admittance folded into the matrix for a load of base power ``s0`` at ``bus``."""
+        return s0.conjugate() / abs(self._v0[self._index[bus]]) ** 2
 
-    def _rebuild(self) -> None:
+    def network_parameters(self, state: NetworkState | None = None) -> np.ndarray:
+        """The DAE form's parameter vector ``p`` for a network state (default the plant's own).
+
+        Raises ``ValueError`` if the state's network cannot be solved (split, singular).
+        """
+        return self._topology(self._state if state is None else state).p.copy()
+
+    def _topology(self, state: NetworkState) -> _Topology:
+        """The network matrices of ``state`` (cached by state)."""
+        topo = self._topologies.get(state)
+        if topo is not None:
+            return topo
         case = self.case
-        active = tuple(j for j, on in enumerate(self._in_service) if on)
+        active = tuple(j for j, on in enumerate(state.branches) if on)
         if len(active) == len(case.branches):
             sub = case
         else:
@@ -912,12 +1024,12 @@ class NetworkPlant(ct.NonlinearIOSystem):
         ybus, _ = build_ybus(sub)
         nb = len(self.bus_numbers)
         shunt = np.zeros(nb, dtype=complex)
-        for b in self._load_s0:
-            shunt[self._index[b]] += self._load_fold(b)
-        for b, y in self._faults.items():
+        for b, s0 in state.loads:
+            shunt[self._index[b]] += self._load_fold(s0, b)
+        for b, y in state.faults:
             shunt[self._index[b]] += y
-        for sl in self._slots:
-            if sl.in_service:
+        for sl, on in zip(self._slots, state.machines, strict=True):
+            if on:
                 shunt[sl.row] -= sl.a_fold
         A = (ybus + sps.diags(shunt)).tocsc()
         try:
@@ -941,10 +1053,28 @@ class NetworkPlant(ct.NonlinearIOSystem):
             elif ba.f[j] == rk and ba.t[j] == rh:
                 c_h += ba.ytt[j]
                 c_k += ba.ytf[j]
-        self._version += 1
-        self._topo = _Topology(ybus=ybus, shunt=shunt, W=W, c_hk=(c_h, c_k), branches=active)
-        self._p_list = self._fast_parameters().tolist()
-        self._cache_key = None
+        vals = np.empty((nb, rows.size, 2))
+        vals[:, :, 0], vals[:, :, 1] = W.real, W.imag
+        out = [vals.ravel(), [c_h.real, c_h.imag, c_k.real, c_k.imag],
+               [1.0 if on else 0.0 for on in state.machines], [1.0 if state.ibr else 0.0]]
+        loads = dict(state.loads)
+        fixed = self._fast_load_buses()
+        extra = sorted(set(loads) - set(fixed)) if self.load_model != "impedance" else []
+        if extra:
+            raise ValueError(f"{self.name}: a {self.load_model!r} load was added at bus(es) "
+                             f"{extra}, which had none; the network has a port for every "
+                             "load bus of the case only")
+        for b in fixed:
+            s0 = loads.get(b, 0j)
+            y0 = self._load_fold(s0, b)
+            out.append([s0.real, s0.imag, abs(self._v0[self._index[b]]), y0.real, y0.imag])
+        p = np.concatenate([np.asarray(o, dtype=float) for o in out])
+        topo = _Topology(ybus=ybus, shunt=shunt, W=W, c_hk=(c_h, c_k), branches=active, p=p,
+                         p_list=p.tolist())
+        if len(self._topologies) >= 64:
+            self._topologies.pop(next(iter(self._topologies)))
+        self._topologies[state] = topo
+        return topo
 
     # ------------------------------------------------------------------ fused form
     def algebraic_trace(self):
@@ -988,7 +1118,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
     def _fast_load_buses(self) -> list[int]:
         if not hasattr(self, "_fast_loads_fixed"):
             self._fast_loads_fixed = [] if self.load_model == "impedance" \
-                else sorted(self._load_s0)
+                else [b for b, _ in self._nominal.loads]
         return self._fast_loads_fixed
 
     def _fast_loads(self) -> list[tuple[int, int]]:
@@ -996,25 +1126,8 @@ class NetworkPlant(ct.NonlinearIOSystem):
         return [(self._index[b], ports.index(self._index[b])) for b in self._fast_load_buses()]
 
     def _fast_parameters(self) -> np.ndarray:
-        """Current values of the fused form's parameters (the order of its ``p``)."""
-        W = self._topo.W
-        nb = W.shape[0]
-        vals = np.empty((nb, W.shape[1], 2))
-        vals[:, :, 0], vals[:, :, 1] = W.real, W.imag
-        c_h, c_k = self._topo.c_hk
-        out = [vals.ravel(), [c_h.real, c_h.imag, c_k.real, c_k.imag],
-               [1.0 if s.in_service else 0.0 for s in self._slots],
-               [1.0 if self._ibr_in_service else 0.0]]
-        extra = sorted(set(self._load_s0) - set(self._fast_load_buses())) \
-            if self.load_model != "impedance" else []
-        if extra:
-            raise ValueError(f"{self.name}: a {self.load_model!r} load was added at bus(es) "
-                             f"{extra}, which had none; the fused form has a port for every "
-                             "load bus of the case only (use engine='python-control')")
-        for b in self._fast_load_buses():
-            s0, y0 = self._load_s0[b], self._load_fold(b)
-            out.append([s0.real, s0.imag, self._load_v0[b], y0.real, y0.imag])
-        return np.concatenate([np.asarray(o, dtype=float) for o in out])
+        """The fused form's parameters ``p`` of the plant's own network state."""
+        return self.network_parameters(self._state)
 
     # ------------------------------------------------------------------ evaluation
     def _numeric(self) -> _NumericForm:
@@ -1024,17 +1137,18 @@ class NetworkPlant(ct.NonlinearIOSystem):
             num = self._num = _NumericForm(self.algebraic_trace())
         return num
 
-    def _network_z(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, int, float]:
+    def _network_z(self, x: np.ndarray, u: np.ndarray, p: list[float] | None = None
+                   ) -> tuple[np.ndarray, int, float]:
         """The algebraic unknowns of the DAE form at ``(x, u)``: ``(z, iterations, max|h|)``.
 
-        :func:`~etadesign.plants.network_trace.newton_solve` from the operating point's
-        solution (so that the result depends on ``(x, u)`` and the network only, not on the
-        call history: python-control's sweep evaluates at zero inputs, from where the
-        voltage-aligned problem's low-voltage root is near), restarted from the last
-        solution if that fails.
+        :func:`~etadesign.plants.network_trace.newton_solve` from the last solution of
+        this plant (or view, :meth:`with_network`), restarted from the operating point's
+        solution if that fails -- the compiled engine's strategy.
         """
         num = self._numeric()
-        xl, ul, p = x.tolist(), u.tolist(), self._p_list
+        xl, ul = x.tolist(), u.tolist()
+        if p is None:
+            p = self._topology(self._state).p_list
 
         def h(z: np.ndarray) -> list:
             return num.h(xl, ul, z.tolist(), p)
@@ -1042,9 +1156,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
         def h_z(z: np.ndarray) -> list:
             return num.h_z(xl, ul, z.tolist(), p)
 
-        z, it, err = newton_solve(h, h_z, self._z_op)
-        if not err <= NETWORK_TOL:
-            z2, it2, err2 = newton_solve(h, h_z, self._z_last)
+        z, it, err = newton_solve(h, h_z, self._z_last)
+        if not err <= NETWORK_TOL and self._z_last is not self._z_op:
+            z2, it2, err2 = newton_solve(h, h_z, self._z_op)
             it += it2
             if err2 < err:
                 z, err = z2, err2
@@ -1052,21 +1166,24 @@ class NetworkPlant(ct.NonlinearIOSystem):
             self._z_last = z
         return z, it, err
 
-    def _evaluate(self, x: np.ndarray, u: np.ndarray) -> tuple:
-        key = (self._version, x.tobytes(), u.tobytes())
+    def _evaluate(self, x: np.ndarray, u: np.ndarray, network: NetworkState | None = None
+                  ) -> tuple:
+        state = self._state if network is None else network
+        key = (state, x.tobytes(), u.tobytes())
         if key == self._cache_key:
             return self._cache_val
         num = self._numeric()
-        z, it, res = self._network_z(x, u)
+        p = self._topology(state).p_list
+        z, it, res = self._network_z(x, u, p)
         converged = res <= NETWORK_TOL
-        vals = np.asarray(num.fgx(x.tolist(), u.tolist(), z.tolist(), self._p_list,
+        vals = np.asarray(num.fgx(x.tolist(), u.tolist(), z.tolist(), p,
                                   [1.0 if converged else 0.0]), dtype=float)
         nx, ny = self.nstates, len(self._oi)
         dx, y, aux = vals[:nx], vals[nx:nx + ny], vals[nx + ny:]
         j0 = self._oi[f"V_{self.bus_numbers[0]}_d"]
         v = y[j0:j0 + 2 * len(self.bus_numbers):2] + 1j * y[j0 + 1:j0 + 2 * len(self.bus_numbers):2]
         currents = {s.name: complex(aux[2 * j], aux[2 * j + 1])
-                    for j, s in enumerate(self._slots) if s.in_service}
+                    for j, s in enumerate(self._slots) if state.machines[j]}
         m = 2 * len(self._slots)
         i_ibr = complex(aux[m], aux[m + 1]) if self.has_ibr else 0j
         rot = complex(y[self._oi["cos"]], y[self._oi["sin"]]) if "cos" in self._oi else 1 + 0j
@@ -1115,20 +1232,6 @@ def _resolved(model: str, values: Mapping[str, float], owner: str) -> dict[str, 
     if model == "classical":
         vals.setdefault("E", 1.0)
     return fac.spec().resolve(vals, owner=owner)
-
-
-def _fused(blk: Block) -> Any:
-    """``(x, u) -> [dx/dt..., outputs...]`` of a block in one call.
-
-    Lambdified once from the block's own trace (the same expressions as its python-control
-    update and output functions), so the plant evaluates each device with one call.
-    """
-    fn = getattr(blk, "_network_fused", None)
-    if fn is None:
-        tr = blk.trace
-        fn = sp.lambdify([tr.x, tr.u], list(tr.f) + list(tr.g), modules="math", cse=True)
-        blk._network_fused = fn
-    return fn
 
 
 def _norton(blk: Block, x0: np.ndarray) -> complex:

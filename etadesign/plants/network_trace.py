@@ -1,19 +1,24 @@
-r"""Symbolic form of the full-network plant, for the fused right-hand side.
+r"""The full-network plant's one network residual: a semi-explicit DAE over device traces.
 
-:class:`~etadesign.plants.network.NetworkPlant` evaluates its devices and solves its
-network numerically (module docstring there).  For :func:`etadesign.fast.compile_system`
-the same plant is written here as a *semi-explicit DAE* over the device blocks' own traces:
+The plant is written here once, as
 
 .. math::
 
     \dot x = f(x, u, z; p), \qquad y = g(x, u, z; p), \qquad 0 = h(x, u, z; p),
 
-with the algebraic unknowns :math:`z` the port voltages (real and imaginary part of the
+over the device blocks' own traces (machines, exciters, governors, the AGC, the IBR's
+network interface of :mod:`blocks.interfaces`).  :func:`etadesign.fast.compile_system`
+compiles it with the rest of the closed loop; :class:`~etadesign.plants.network.NetworkPlant`
+lambdifies the same expressions (and the symbolic :math:`\partial h/\partial z`) for its
+python-control update and output functions and solves :math:`z` with :func:`newton_solve`.
+
+The algebraic unknowns :math:`z` are the port voltages (real and imaginary part of the
 voltage of every *port* bus: every machine's bus, the IBR bus, the load-input bus and, for
-voltage-dependent loads, every load bus) and the parameters :math:`p` everything an event
-changes: the columns :math:`W = A^{-1}E_p` of the augmented network matrix at the ports (for
-every bus), the branch h-k current coefficients, and the in-service flags of the devices.
-The residual is Kirchhoff's law in the plant's port form,
+voltage-dependent loads, every load bus); the parameters :math:`p` are everything an event
+changes (:class:`~etadesign.plants.network.NetworkState`): the columns :math:`W = A^{-1}E_p`
+of the augmented network matrix at the ports (for every bus), the branch h-k current
+coefficients, the in-service flags of the devices and the load data.  The residual is
+Kirchhoff's law in port form,
 
 .. math::
 
@@ -23,15 +28,14 @@ The residual is Kirchhoff's law in the plant's port form,
           + \dots
 
 (:math:`s` the in-service flags, :math:`a_m` the machine admittance folded into
-:math:`A`).  The voltage-source IBR (REGFM_A1) keeps the plant's two-stage rule: a first set
-of port voltages :math:`z^a` solves the network with the unlimited current
-:math:`(\bar e - \bar v_h)/(\jmath X_L)`; the current is limited to :math:`I_{max}` at the
+:math:`A`).  The voltage-source IBR (REGFM_A1) keeps its two-stage rule: a first set of port
+voltages :math:`z^a` solves the network with the unlimited current
+:math:`(\bar e - \bar v_h)/(\jmath X_L)`; the interface limits it to :math:`I_{max}` at the
 angle of that solution; the second set :math:`z` solves the network with it injected.
 
 Every device equation comes from the device block's trace; only the wiring (which signal
-feeds which input) is written here, as in :meth:`NetworkPlant._evaluate`, and the two are
-tested equal at random states.  ``solvable`` is the solver's convergence flag ``ok`` times
-:math:`|\bar v_h| > 10^{-6}`.
+feeds which input) and Kirchhoff's law are written here.  ``solvable`` is the solver's
+convergence flag ``ok`` times :math:`|\bar v_h| > 10^{-6}`.
 """
 
 from __future__ import annotations
@@ -78,6 +82,9 @@ class AlgebraicTrace:
     z_values : callable
         ``(x, u) -> ndarray``: a solution of ``h = 0`` (the subsystem's own solver), the
         starting point of the compiled Newton iteration.
+    aux : list of sympy.Expr
+        Further signals of the solution that are not outputs (for the network plant: each
+        machine's and the IBR's injected current, network frame, real and imaginary parts).
     """
 
     x: list[sp.Symbol]
@@ -208,10 +215,6 @@ def network_trace(plant) -> AlgebraicTrace:
     f_z, f_i, f_p = plant.zip_fractions
     v_break = V_BREAK
 
-    def rot(v: tuple) -> tuple:
-        r = sp.sqrt(v[0] ** 2 + v[1] ** 2 + EPS2)
-        return (v[0] / r, v[1] / r)
-
     def machine_current(s, xm: list, v: tuple) -> tuple:
         # the stator current depends on the terminal voltage only (checked by the plant)
         um = [v[0], v[1], sp.Integer(0)] + ([sp.Integer(0)] if "E_fd" in s.block.spec.inputs
@@ -254,23 +257,20 @@ def network_trace(plant) -> AlgebraicTrace:
             out += [z[k][0] - wr, z[k][1] - wi]
         return out
 
+    # the IBR interface is a device with its own trace (blocks.interfaces)
     i_ibr: tuple | None = None
+    rotation = (sp.Integer(1), sp.Integer(0))
     h: list = []
     if plant.has_ibr:
-        ic = (U[0], U[1])
-        if plant.source == "current" and plant.frame == "voltage":
-            i_ibr = _cx_mul(ic, rot(zb[kh]))
-        elif plant.source == "current":
-            i_ibr = ic
-        else:
-            xl = plant.values["X_L"]
-            vh_a = za[kh]
-            i_u = ((ic[1] - vh_a[1]) / xl, -(ic[0] - vh_a[0]) / xl)      # (e - v_h)/(j X_L)
-            h = residual(za, injections(za, i_u))
-            mag = sp.sqrt(i_u[0] ** 2 + i_u[1] ** 2)
-            i_max = plant.values["I_max"]
-            scale = i_max / sp.Max(mag, i_max)          # min(1, I_max/|i_u|), finite at 0
-            i_ibr = (i_u[0] * scale, i_u[1] * scale)
+        dev = plant._interface
+        o = {n: j for j, n in enumerate(dev.spec.outputs)}
+        if plant.source == "current":
+            _, gi = _device(dev, [], [U[0], U[1], *zb[kh]])
+            rotation = (gi[o["cos"]], gi[o["sin"]])
+        else:           # REGFM_A1: i_u at the first solution z^a, the limited current in z
+            _, gi = _device(dev, [], [U[0], U[1], *za[kh]])
+            h = residual(za, injections(za, (gi[o["i_u_d"]], gi[o["i_u_q"]])))
+        i_ibr = (gi[o["i_net_d"]], gi[o["i_net_q"]])
     J = injections(zb, i_ibr)
     h = residual(zb, J) + h
 
@@ -327,10 +327,7 @@ def network_trace(plant) -> AlgebraicTrace:
         y[s.oir[0]], y[s.oir[1]] = sw * gm[s.oir[2]], sw * gm[s.oir[3]]
     rh = index[plant.h]
     vh, vk = V[rh], V[index[plant.k]]
-    rotation = (sp.Integer(1), sp.Integer(0))
     if plant.has_ibr:
-        if plant.source == "current" and plant.frame == "voltage":
-            rotation = rot(vh)
         i_dev_h = (i_dev_h[0] + on_ibr * i_ibr[0], i_dev_h[1] + on_ibr * i_ibr[1])
         aux += [on_ibr * i_ibr[0], on_ibr * i_ibr[1]]
     i_hk = tuple(a + b for a, b in zip(_cx_mul(c_h, vh), _cx_mul(c_k, vk), strict=True))
@@ -373,7 +370,7 @@ def network_runtime(plant) -> tuple[Callable[[], np.ndarray],
 #: checks that it is listed here.
 TRACE_PLANT_FIELDS = ("name", "nstates", "ninputs", "input_labels", "_index", "bus_numbers",
                       "has_ibr", "source", "frame", "h", "k", "load_input_bus",
-                      "zip_fractions", "values", "_agc", "_xa", "_oi", "_slots")
+                      "zip_fractions", "values", "_agc", "_xa", "_oi", "_slots", "_interface")
 TRACE_SLOT_FIELDS = ("name", "bus", "row", "model", "block", "xs", "a_fold", "H", "T_M0",
                      "E_fd0", "out", "exciter", "xe", "governor", "xg", "P_ref0", "agc_output",
                      "oy", "om", "oir")
