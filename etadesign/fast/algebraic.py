@@ -139,6 +139,14 @@ class AlgebraicPart:
             raise ValueError(f"algebraic part: {p.size} parameters, compiled with {self.np}")
         self.w[self.nu + self.nz:self.ok_idx] = p
 
+    def set_parameters(self, p: np.ndarray) -> None:
+        """Set the parameters to ``p`` (the values of an event's network state), in place of
+        the sources' current values; :meth:`refresh` reads the sources again."""
+        p = np.asarray(p, dtype=float).ravel()
+        if p.size != self.np:
+            raise ValueError(f"algebraic part: {p.size} parameters, compiled with {self.np}")
+        self.w[self.nu + self.nz:self.ok_idx] = p
+
     def seed(self, z: np.ndarray) -> None:
         """Set the starting point and the restart point of the iteration."""
         z = np.asarray(z, dtype=float).ravel()
