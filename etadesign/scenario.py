@@ -1,12 +1,18 @@
 """Typed perturbations and scenarios.
 
-An event is an object with a time ``t`` and an ``apply(closed_loop, u, x)``
-method that changes the closed loop (its external inputs, or the plant's
-network) given the state ``x`` at the event, and returns the new external
-input vector.  The simulator
-integrates piecewise between event times and re-solves the algebraic
-network at each event, so no discontinuous input is ever fed to an adaptive
-solver.
+An event is data: a time ``t`` and a map ``update(closed_loop, x, u, p) -> (u, p)`` of the
+state ``x``, the external inputs ``u`` and the run-time parameters ``p``
+(:class:`RunParameters`: the network plant's :class:`~etadesign.plants.network.NetworkState`
+and the block parameters set by events) at the event to the new inputs and parameters.  No
+event changes the plant, a block or the closed loop: the simulator applies the new ``(u, p)``
+to the next integration segment (the compiled model's parameter registers, or python-control's
+``params``), re-solves the algebraic network there, and starts every run from the nominal
+parameters again, so no discontinuous input is ever fed to an adaptive solver and a scenario
+run twice gives the same result.
+
+``apply(closed_loop, u, x)`` is the in-place form of the same map for drivers that keep the
+parameters in the plant and the blocks (it sets the plant's own network state, or a block's
+values, and records the change in ``closed_loop.undo``).
 """
 
 from __future__ import annotations
@@ -14,15 +20,40 @@ from __future__ import annotations
 import math
 import numbers
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["Event", "LoadStep", "LoadChange", "Fault", "FaultClear", "BranchTrip",
-           "GeneratorTrip", "SetpointChange", "Scenario", "load_step_scenario", "parse_event",
+__all__ = ["Event", "RunParameters", "run_parameters", "LoadStep", "LoadChange", "Fault",
+           "FaultClear", "BranchTrip", "GeneratorTrip", "SetpointChange", "Scenario",
+           "load_step_scenario", "parse_event",
            "EVENT_KEYS", "check_events_against_case", "read_number"]
+
+
+@dataclass(frozen=True)
+class RunParameters:
+    """The run-time parameters that events change (module docstring).
+
+    Attributes
+    ----------
+    network : NetworkState or None
+        The network plant's state (None for a plant without a network).
+    blocks : mapping
+        ``"<block>.<param>"`` -> value: the block parameters that differ from the loop's
+        (the run's ``params`` and set-point events).
+    """
+
+    network: Any = None
+    blocks: Mapping[str, Any] = field(default_factory=dict)
+
+
+def run_parameters(cl: Any, blocks: Mapping[str, Any] | None = None) -> RunParameters:
+    """The nominal run-time parameters of a closed loop: its plant's pre-event network state
+    (if it has one) and ``blocks``."""
+    return RunParameters(network=getattr(cl.plant, "nominal_network", None),
+                         blocks=dict(blocks or {}))
 
 
 class Event(Protocol):
@@ -30,7 +61,8 @@ class Event(Protocol):
 
     t: float
 
-    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray: ...
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]: ...
 
     def describe(self) -> str: ...
 
@@ -84,14 +116,20 @@ class LoadStep:
         for name in ("dP", "dQ"):
             _finite("LoadStep", name, getattr(self, name))
 
-    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New inputs: the admittance step added to ``dG_load``, ``dB_load``."""
         op = cl.plant.operating_point
         vk2 = abs(getattr(op, "v_load", op.v_k)) ** 2
-        u = u.copy()
+        u = np.array(u, dtype=float)
         labels = cl.sys.input_labels
         u[labels.index("dG_load")] += self.dP / vk2
         u[labels.index("dB_load")] += -self.dQ / vk2
-        return u
+        return u, p
+
+    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """In-place form (module docstring): the new inputs."""
+        return self.update(cl, x, u, RunParameters())[0]
 
     def describe(self) -> str:
         return f"load step {self.dP:+.3f}{self.dQ:+.3f}j pu at t = {self.t:g} s"
@@ -116,8 +154,8 @@ class Scenario:
         object.__setattr__(self, "t_final", float(tf))
         flat = []
         for ev in self.events:
-            if not hasattr(ev, "apply") or not hasattr(ev, "t"):
-                raise TypeError(f"Scenario: {ev!r} is not an event (needs 't' and 'apply')")
+            if not hasattr(ev, "update") or not hasattr(ev, "t"):
+                raise TypeError(f"Scenario: {ev!r} is not an event (needs 't' and 'update')")
             flat.append(ev)
             flat.extend(getattr(ev, "children", tuple)())
         for ev in flat:
@@ -144,7 +182,24 @@ def _plant_io(cl: Any, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.nda
     return x[:plant.nstates], ulist[:plant.ninputs]
 
 
+def _network_update(cl: Any, p: RunParameters, method: str, what: str, *args: Any,
+                    **kw: Any) -> RunParameters:
+    """``p`` with its network state mapped by the plant's ``method`` (a pure map)."""
+    fn = _need(cl, method, what)
+    state = p.network if p.network is not None else cl.plant.nominal_network
+    return replace(p, network=fn(state, *args, **kw))
+
+
+def _apply_in_place(ev: Any, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The in-place form of a network event: the plant's own network state replaced."""
+    _need(cl, "set_network", type(ev).__name__)
+    u, p = ev.update(cl, x, u, RunParameters(network=cl.plant.network))
+    cl.plant.set_network(p.network)
+    return u
+
+
 def _need(cl: Any, method: str, what: str) -> Any:
+    """The plant's bound ``method``, or a TypeError naming the event."""
     fn = getattr(cl.plant, method, None)
     if fn is None:
         raise TypeError(f"{what}: the plant {type(cl.plant).__name__} has no network to change "
@@ -191,11 +246,18 @@ class LoadChange:
             if getattr(self, name) is not None:
                 _finite("LoadChange", name, getattr(self, name))
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New network state: the load changed (power converted at the voltage of the
+        network solution at ``(x, u)`` in ``p``)."""
+        _need(cl, "with_load_change", "LoadChange")
+        xp, up = _plant_io(cl, x, u)           # the plant's inputs: the IBR's outputs
+        return u, _network_update(cl, p, "with_load_change", "LoadChange", self.bus,
+                                  scale=self.scale, dp=self.dp, dq=self.dq, x=xp, u=up)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        fn = _need(cl, "apply_load_change", "LoadChange")
-        xp, up = _plant_io(cl, x, u)
-        fn(self.bus, scale=self.scale, dp=self.dp, dq=self.dq, x=xp, u=up)
-        return u
+        """In-place form (module docstring)."""
+        return _apply_in_place(self, cl, u, x)
 
     def describe(self) -> str:
         what = f"x{self.scale:g}" if self.scale is not None else ""
@@ -215,9 +277,14 @@ class FaultClear:
         _check_time("FaultClear", self.t)
         _check_bus("FaultClear", "bus", self.bus)
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New network state: the fault at the bus removed."""
+        return u, _network_update(cl, p, "without_fault", "FaultClear", self.bus)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        _need(cl, "clear_fault", "FaultClear")(self.bus)
-        return u
+        """In-place form (module docstring)."""
+        return _apply_in_place(self, cl, u, x)
 
     def describe(self) -> str:
         return f"fault at bus {self.bus} cleared at t = {self.t:g} s"
@@ -256,9 +323,14 @@ class Fault:
             raise ValueError(f"Fault: parameter 'clear' = {self.clear!r} must be after "
                              f"t = {self.t}")
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New network state: the fault shunt at the bus."""
+        return u, _network_update(cl, p, "with_fault", "Fault", self.bus, self.r, self.x)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        _need(cl, "apply_fault", "Fault")(self.bus, self.r, self.x)
-        return u
+        """In-place form (module docstring)."""
+        return _apply_in_place(self, cl, u, x)
 
     def children(self) -> tuple:
         return () if self.clear is None else (FaultClear(self.clear, self.bus),)
@@ -283,9 +355,15 @@ class BranchTrip:
             raise ValueError(f"BranchTrip: parameter 'to_bus' = {self.to_bus!r} equals "
                              f"'from_bus'; accepted: a bus other than {self.from_bus!r}")
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New network state: the branch out of service."""
+        return u, _network_update(cl, p, "with_branch_tripped", "BranchTrip", self.from_bus,
+                                  self.to_bus)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        _need(cl, "trip_branch", "BranchTrip")(self.from_bus, self.to_bus)
-        return u
+        """In-place form (module docstring)."""
+        return _apply_in_place(self, cl, u, x)
 
     def describe(self) -> str:
         return f"branch {self.from_bus}-{self.to_bus} tripped at t = {self.t:g} s"
@@ -305,9 +383,14 @@ class GeneratorTrip:
                 f"GeneratorTrip: parameter 'name' = {self.name!r}; accepted: a non-empty "
                 "generator name (str)")
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New network state: the machine (or the IBR) out of service."""
+        return u, _network_update(cl, p, "with_generator_tripped", "GeneratorTrip", self.name)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        _need(cl, "trip_generator", "GeneratorTrip")(self.name)
-        return u
+        """In-place form (module docstring)."""
+        return _apply_in_place(self, cl, u, x)
 
     def describe(self) -> str:
         return f"generator {self.name} tripped at t = {self.t:g} s"
@@ -319,8 +402,9 @@ class SetpointChange:
 
     ``values`` maps parameter names of the block named ``block`` (for example
     ``vpi``: ``v_ref``; ``droop``: ``i_d0``; ``eta``: ``K_eta``) to new values,
-    validated like the block's own parameters.  The simulator restores the
-    previous values at the end of the run.
+    validated like the block's own parameters.  The event sets the run-time parameters
+    ``"<block>.<param>"`` of the run (:class:`RunParameters`); the block itself is not
+    changed.
     """
 
     t: float
@@ -353,7 +437,20 @@ class SetpointChange:
                              f"{sorted(n for n, b in blocks.items() if hasattr(b, 'spec'))}")
         return blk
 
+    def update(self, cl: Any, x: np.ndarray, u: np.ndarray,
+               p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+        """New block parameters ``"<block>.<param>"``, validated by the block's spec."""
+        blk = self._target(cl)
+        prefix = f"{self.block}."
+        current = {k[len(prefix):]: v for k, v in p.blocks.items() if k.startswith(prefix)}
+        blk.spec.resolve({**blk.values, **current, **dict(self.values)}, owner=blk.name)
+        blocks = dict(p.blocks)
+        blocks.update({f"{prefix}{k}": v for k, v in self.values})
+        return u, replace(p, blocks=blocks)
+
     def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """In-place form (module docstring): the block's values changed, the previous ones
+        recorded in ``cl.undo``."""
         previous = self._target(cl).set_parameters(**dict(self.values))
         cl.undo.append((self._target(cl), previous))
         return u
@@ -416,7 +513,7 @@ def parse_event(spec: str) -> list:
     ``fault:bus=7,r=0.03,x=0.3,t=1,clear=1.2``, ``trip:branch=5-7,t=1``,
     ``trip:gen=G3,t=1``, ``setpoint:block=vpi,v_ref=1.03,t=1`` (the parameter ``v_ref`` of
     the closed loop's block ``vpi`` set to 1.03 at 1 s; any block with parameters, any of its
-    parameters, validated by the block when the event is applied and restored after the run).
+    parameters, validated by the block when the event is applied, for the rest of the run).
 
     Spaces around ``:``, ``=`` and ``,`` are ignored.  Bus numbers are integers; numbers are
     finite.  Every key may appear once.
