@@ -47,12 +47,14 @@ a normal operating trajectory comes back flagged, with a warning:
 
 from __future__ import annotations
 
+import copy
 import math
 import time as _time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
+from types import SimpleNamespace
 from typing import Any
 
 import control as ct
@@ -68,7 +70,7 @@ from etadesign.fast.integrate import (
 )
 from etadesign.ibr import ClosedLoop
 from etadesign.metrics import complex_frequency, cumulative_mu, log_voltage
-from etadesign.scenario import Scenario
+from etadesign.scenario import RunParameters, Scenario, run_parameters
 
 __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning",
            "DivergenceWarning", "OperatingLimitWarning", "RunBounds", "OutputGrid",
@@ -569,8 +571,12 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         check_param_overrides(cl.sys, overrides)
     t_start = _time.perf_counter()
     sys = cl.sys
-    if hasattr(cl.plant, "reset"):
-        cl.plant.reset()                 # a network plant starts from its pre-event topology
+    seg_loop: Any = cl                   # output_rate reads the segment's system from it
+    p_run = run_parameters(cl, overrides)   # the nominal network, the run's parameters
+    loops: dict = {}
+    if engine != "fast" and p_run.network is not None:   # a fresh view of the plant: no
+        sys = _loop_system(cl, p_run, loops)             # earlier run's warm start
+        seg_loop = SimpleNamespace(sys=sys)
     fused = cl.fused() if engine == "fast" else None
     x, u = cl.x0.copy(), cl.u0.copy()
     eq_residual = float(cl.residual)
@@ -603,27 +609,27 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     unstable = bool(lam.real > UNSTABLE_REAL_PART)
     if fused is not None:       # the checks moved the algebraic solve's warm start
         fused.refresh_parameters(reseed=True)
+        _network_registers(fused, cl, p_run)
+    base = fused
 
     bnds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
     T, X, U, Y, DY = [], [], [], [], []
     stats = None
     ev_iter = iter(scenario.events)
     stop_t, stop_reason = math.nan, ""
-    cl.undo = []
     try:
         for k in range(len(bnds) - 1):
-            if k > 0:
+            if k > 0:           # the event: new inputs and run-time parameters, nothing mutated
                 ev = next(ev_iter)
-                u = ev.apply(cl, u, x)
-                if fused is not None and getattr(ev, "changes_equations", False):
-                    cl._fused = None
-                    fused = cl.fused()
-                    if overrides:       # the event's own parameters take its values
-                        changed = {f"{blk.name}.{k}" for blk, prev in cl.undo for k in prev}
-                        fused = fused.with_params({k: v for k, v in overrides.items()
-                                                   if k not in changed})
-                if fused is not None:
-                    fused.refresh_parameters()   # a network event changes its matrices
+                u, p_new = ev.update(cl, x, u, p_run)
+                if base is not None:
+                    if p_new.blocks != p_run.blocks:     # the same compiled program
+                        fused = base.with_params(p_new.blocks)
+                    _network_registers(fused, cl, p_new)
+                elif p_new != p_run:
+                    sys = _loop_system(cl, p_new, loops)
+                    seg_loop = SimpleNamespace(sys=sys)
+                p_run = p_new
             t0, t1 = bnds[k], bnds[k + 1]
             if t1 <= t0:
                 continue
@@ -682,7 +688,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
                     engine=engine)
             Uk = np.tile(u[:, None], (1, tk.size))
             if derived:             # with this segment's network: the derivative of y
-                DY.append(output_rate(cl, xk, Uk, fused))
+                DY.append(output_rate(seg_loop, xk, Uk, fused))
             T.append(tk)
             X.append(xk)
             U.append(Uk)
@@ -691,9 +697,10 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
             if stop_reason:
                 break
         dy_end = DY[-1][:, -1] if derived else \
-            output_rate(cl, X[-1][:, -1:], U[-1][:, -1:], fused)[:, 0]
-    finally:
-        restore(cl)
+            output_rate(seg_loop, X[-1][:, -1:], U[-1][:, -1:], fused)[:, 0]
+    finally:                    # the loop's compiled form back at the nominal network
+        if base is not None:
+            cl.fused().refresh_parameters(reseed=True)
     t = np.concatenate(T)
     xs, us, ys = np.hstack(X), np.hstack(U), np.hstack(Y)
     extra, extra_labels = derived_outputs(cl, t, ys, np.hstack(DY), labels) if derived \
@@ -726,8 +733,41 @@ def warn_flagged(resp: SimulationResult, owner: str) -> None:
                       + "; ".join(resp.bound_violations), OperatingLimitWarning, stacklevel=3)
 
 
+def _network_registers(fused: Any, cl: ClosedLoop, p: RunParameters) -> None:
+    """Write the network state of ``p`` into the compiled model's parameter registers."""
+    if fused.algebraic is not None and p.network is not None:
+        fused.algebraic.set_parameters(cl.plant.network_parameters(p.network))
+
+
+def _loop_system(cl: ClosedLoop, p: RunParameters, cache: dict) -> ct.InterconnectedSystem:
+    """The python-control interconnection of ``cl`` at the run-time parameters ``p``: the
+    plant viewed in ``p.network`` (``NetworkPlant.with_network``) and copies of the blocks
+    at ``p.blocks``; ``cl`` and its blocks are unchanged."""
+    key = (p.network, tuple(sorted((k, repr(v)) for k, v in p.blocks.items())))
+    if key in cache:
+        return cache[key]
+    values: dict[str, dict[str, Any]] = {}
+    for name, v in p.blocks.items():
+        blk, _, par = name.partition(".")
+        values.setdefault(blk, {})[par] = v
+    systems = []
+    for s in cl.systems:
+        if s is cl.plant and p.network is not None and hasattr(s, "with_network"):
+            s = s.with_network(p.network)
+        elif s.name in values:
+            s = copy.copy(s)                 # set_parameters rebinds the copy's functions
+            s.set_parameters(**values[s.name])
+        systems.append(s)
+    cache[key] = ct.interconnect(
+        systems, connections=cl.connections, inplist=[q for q, _ in cl.ext_inputs],
+        inputs=[n for _, n in cl.ext_inputs], outlist=[o for o, _ in cl.ext_outputs],
+        outputs=[n for _, n in cl.ext_outputs], name=cl.sys.name, check_unused=False)
+    return cache[key]
+
+
 def restore(cl: ClosedLoop, *fused) -> None:
-    """Undo what a run's events changed: the plant's network, changed block parameters.
+    """Undo what the in-place form of events (``Event.apply``) changed: the plant's network,
+    changed block parameters.
 
     A network plant gets its pre-event topology back and every compiled form of the
     loop (``cl``'s own and the ``fused`` given) re-reads its parameters; parameters
