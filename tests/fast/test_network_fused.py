@@ -1,17 +1,19 @@
-"""The fused full-network plant against the network plant's own evaluation.
+"""The compiled full-network loop against the python-control loop, and events as data.
 
-The reference is python-control's sweep over the interconnection, with the
-:class:`~etadesign.plants.network.NetworkPlant` solving its network by its own
-port solver; the fused system writes the plant as a DAE over the device traces
-(:mod:`etadesign.plants.network_trace`) and solves the port voltages by
-Newton's method on the compiled residual.  Equal within 1e-10 (relative to
-each component's magnitude over the sample) at random states and inputs,
-before and after events; Jacobians equal central differences; simulations of
-both engines agree within their tolerances.
+Both evaluate the one DAE form of the plant (:mod:`etadesign.plants.network_trace`): the
+python-control plant through its lambdified expressions and Newton's method in Python, the
+fused system through the compiled programs and the compiled iteration.  These tests check the
+compiler and the two solvers (equal within 1e-10 relative at random states and inputs, before
+and after events; Jacobians equal central differences; simulations of both engines agree
+within their tolerances); the residual itself is checked against physics in
+``tests/plants/test_network_residual.py``.  Events: a run maps (x, u, p) to new inputs and
+parameters between segments and changes nothing it was given -- not the plant, not a block,
+not the closed loop or its compiled form -- so a scenario run twice gives the same result.
 """
 
 from __future__ import annotations
 
+import copy
 from functools import cache
 
 import numpy as np
@@ -21,7 +23,17 @@ from etadesign.fast import compile_system
 from etadesign.fast.integrate import NoiseSpec, euler_maruyama
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import wscc9_plant
-from etadesign.scenario import BranchTrip, Fault, GeneratorTrip, LoadStep, Scenario
+from etadesign.scenario import (
+    BranchTrip,
+    Fault,
+    GeneratorTrip,
+    LoadChange,
+    LoadStep,
+    RunParameters,
+    Scenario,
+    SetpointChange,
+    run_parameters,
+)
 from etadesign.simulate import simulate
 
 from .test_compile import _central_fd, _max_rel, _row_rel
@@ -191,3 +203,75 @@ SLOW_SCENARIOS = {
 @pytest.mark.parametrize("study", list(SLOW_SCENARIOS))
 def test_both_engines_agree_everywhere(name, study):
     _agree(name, SLOW_SCENARIOS[study], 1e-5)
+
+
+EVENTS_SCENARIO = Scenario(events=(LoadChange(0.05, 5, dp=0.3),
+                                   Fault(0.1, 7, 0.03, 0.3, clear=0.15),
+                                   SetpointChange(0.2, "vpi", (("v_ref", 1.03),)),
+                                   BranchTrip(0.25, 5, 7), GeneratorTrip(0.3, "G3")),
+                           t_final=0.4, name="every kind of event")
+
+
+def _snapshot(cl):
+    """What a run must leave as it found it."""
+    fs = cl.fused()
+    plant = cl.plant
+    return {"network": plant.network, "events": list(plant.events),
+            "p_plant": plant.network_parameters().copy(),
+            "blocks": {s.name: copy.deepcopy(getattr(s, "values", None))
+                       for s in cl.sys.syslist},
+            "syslist": [id(s) for s in cl.sys.syslist], "fused": id(fs),
+            "params": fs.params.copy(),
+            "p_fused": fs.algebraic.w[fs.algebraic.nu + fs.algebraic.nz:
+                                      fs.algebraic.ok_idx].copy(),
+            "x0": cl.x0.copy(), "u0": cl.u0.copy()}
+
+
+def _same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        if isinstance(a[k], np.ndarray):
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        else:
+            assert a[k] == b[k], k
+
+
+@pytest.mark.parametrize("engine", ["fast",
+                                    pytest.param("python-control", marks=pytest.mark.slow)])
+def test_a_scenario_run_twice_is_identical_and_changes_nothing(engine):
+    cl, _ = _loop("eta")
+    before = _snapshot(cl)
+    r1 = simulate(cl, EVENTS_SCENARIO, engine=engine, check_stability=False)
+    _same(before, _snapshot(cl))
+    r2 = simulate(cl, EVENTS_SCENARIO, engine=engine, check_stability=False)
+    _same(before, _snapshot(cl))
+    np.testing.assert_array_equal(r1.time, r2.time)
+    np.testing.assert_array_equal(r1.states, r2.states)
+    np.testing.assert_array_equal(r1.outputs, r2.outputs)
+    # the events acted: the set point and the trips are in the trajectory
+    y = dict(zip(r1.output_labels, r1.outputs, strict=True))
+    assert abs(y["P_G3"][-1]) == 0.0 and abs(y["P_G3"][0]) > 0.5
+    assert not hasattr(cl, "undo") or cl.undo == []
+
+
+def test_event_maps_are_pure():
+    """update() returns new (u, p) and leaves its arguments alone; the network state is a
+    value the plant evaluates with, not a change of the plant."""
+    cl, _ = _loop("eta")
+    p0 = run_parameters(cl)
+    assert p0 == RunParameters(network=cl.plant.nominal_network, blocks={})
+    u0 = cl.u0.copy()
+    u, p = LoadChange(1.0, 5, dp=0.3).update(cl, cl.x0, u0, p0)
+    np.testing.assert_array_equal(u0, cl.u0)
+    u, p = Fault(1.0, 7, 0.0, 0.1).update(cl, cl.x0, u, p)
+    u, p = SetpointChange(1.0, "vpi", (("v_ref", 1.02),)).update(cl, cl.x0, u, p)
+    assert p0.network == cl.plant.nominal_network and p0.blocks == {}
+    assert dict(p.network.faults) == {7: 1 / 0.1j}
+    assert p.blocks == {"vpi.v_ref": 1.02}
+    assert cl.plant.network == cl.plant.nominal_network
+    # the faulted network is a different parameter vector of the same plant
+    sol = cl.plant.network_solution(network=p.network)
+    assert abs(sol.v[cl.plant.case.bus_index[7]]) < 0.5 < abs(cl.plant.network_solution().v[
+        cl.plant.case.bus_index[7]])
+    with pytest.raises(ValueError, match="v_ref|range"):
+        SetpointChange(1.0, "vpi", (("K_p", -1.0),)).update(cl, cl.x0, u, p)
