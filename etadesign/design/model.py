@@ -44,7 +44,7 @@ import numpy as np
 from etadesign.design.requirements import PLACEMENTS, RequirementError
 
 __all__ = ["CASES", "DesignModel", "MatrixModel", "LoopModel", "LoadStepRun", "UNCERTAINTIES",
-           "loop_model", "placement_signals", "with_law"]
+           "loop_model", "placement_signals", "plant_factory", "with_law"]
 
 #: Built-in cases of :func:`loop_model`.
 CASES = ("thevenin", "wscc9")
@@ -181,7 +181,8 @@ class LoadStepRun:
     note: str = ""
 
 
-def _plant_factory(case: str) -> Callable[..., Any]:
+def plant_factory(case: str) -> Callable[..., Any]:
+    """The plant factory of a built-in case (:data:`CASES`)."""
     from etadesign.plants import thevenin_plant, wscc9_plant
 
     return {"thevenin": thevenin_plant, "wscc9": wscc9_plant}[case]
@@ -378,7 +379,7 @@ def loop_model(case: str = "wscc9", placement: str = "remote", *, t_mu: float = 
     cfg = dict(config or {})
     if law == "estimated":
         cfg["eta_options"] = {**cfg.get("eta_options", {}), "admittance": "estimated"}
-    cl = with_law(build_closed_loop(_plant_factory(case)(**dict(plant_params or {})),
+    cl = with_law(build_closed_loop(plant_factory(case)(**dict(plant_params or {})),
                                     IBRConfig(control="eta", **cfg), meters=True), law)
     ol = open_loop_at(cl, list(signals), None if dest is None else list(dest))
     _, _, cz, _ = ol.matrices()

@@ -63,7 +63,7 @@ from etadesign.design.spectral import (
 )
 
 __all__ = ["TUNED_DEFAULT", "DEFAULT_BOUNDS", "OBJECTIVES", "Candidate", "TuneResult",
-           "evaluate", "optimise", "requirement_table", "tune"]
+           "check_loop_names", "evaluate", "optimise", "requirement_table", "tune"]
 
 #: Parameters tuned by default (run-time names of the eta loop).
 TUNED_DEFAULT = ("eta.K_eta", "eta.T_wo", "limiter.K_wu")
@@ -512,15 +512,8 @@ def tune(case: str = "wscc9", requirements: Requirements | None = None, *,
     _weights(objective)
     bnds = {**DEFAULT_BOUNDS, **dict(bounds or {})}
     _check_bounds(params, bnds)
+    check_loop_names(case, list(params) + list(req.corners), req.i_max, plant_params)
     model = loop_model(case, req.placement, t_mu=t_mu, plant_params=plant_params)
-    model.check_names(list(params), "tune")
-    model.check_names(list(req.corners), "tune (requirements.corners)")
-    if req.i_max is not None:
-        i0 = abs(complex(model.cl.plant.operating_point.i))
-        if req.i_max <= i0:
-            raise RequirementError(f"tune: requirement 'i_max' = {req.i_max!r} pu is at or "
-                                   f"below the operating-point current {i0:.4g} pu; accepted: "
-                                   f"i_max > {i0:.4g} pu")
     st = {n: model.nominal(n) for n in params}
     st.update({k: float(v) for k, v in dict(start or {}).items()})
     cands = optimise(model, req, list(params), bnds, st, objective=objective, starts=starts,
@@ -557,6 +550,30 @@ def tune(case: str = "wscc9", requirements: Requirements | None = None, *,
                    "baseline": _finite(f_base), "baseline_params": base_vals},
         verified=verified, candidates=cands, case=case, placement=req.placement,
         wall_time=time.perf_counter() - t0, verification=rec, notes=notes)
+
+
+def check_loop_names(case: str, names: Sequence[str], i_max: float | None = None,
+                     plant_params: Mapping[str, Any] | None = None) -> None:
+    """Refuse names that are not real run-time parameters of the case's eta loop (or
+    uncertainty names), and an ``i_max`` at or below the operating-point current, from the
+    block specs and the power flow alone (nothing is compiled)."""
+    from etadesign.design.model import UNCERTAINTIES, plant_factory
+    from etadesign.ibr import IBRConfig, build_closed_loop
+
+    plant = plant_factory(case)(**dict(plant_params or {}))
+    if i_max is not None:
+        i0 = abs(complex(plant.operating_point.i))
+        if i_max <= i0:
+            raise RequirementError(f"tune: requirement 'i_max' = {i_max!r} pu is at or below "
+                                   f"the operating-point current {i0:.4g} pu; accepted: "
+                                   f"i_max > {i0:.4g} pu")
+    cl = build_closed_loop(plant, IBRConfig(control="eta"), meters=True)
+    real = sorted(p.name for p in cl.parameters() if p.kind == "real")
+    for n in names:
+        if n not in UNCERTAINTIES and n not in real:
+            raise RequirementError(f"tune: parameter {n!r} is not a real run-time parameter "
+                                   f"of the {case} eta loop; accepted: "
+                                   f"{real + list(UNCERTAINTIES)}")
 
 
 def requirement_table(model: DesignModel, req: Requirements, values: Mapping[str, float]
