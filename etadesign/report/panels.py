@@ -5,14 +5,9 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from etadesign.report.plotting import Panel, plot_time_panels
-from etadesign.studies.comparison import CONTROL_LABELS
+from etadesign.report.plotting import CONTROL_AND_ORIGINAL_LABELS, Panel, plot_time_panels
 
-__all__ = ["plot_panels", "signal", "bus2_voltage", "control_label",
-           "CONTROL_AND_ORIGINAL_LABELS"]
-
-#: Labels of the controls of the 9-bus studies, the all-machine original system included.
-CONTROL_AND_ORIGINAL_LABELS = {**CONTROL_LABELS, "original": "Original (all SM)"}
+__all__ = ["plot_panels", "signal", "bus2_voltage", "control_label"]
 
 
 def control_label(control: str) -> str:

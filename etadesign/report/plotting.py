@@ -13,16 +13,20 @@ import control as ct
 import matplotlib.pyplot as plt
 import numpy as np
 
+from etadesign.studies.comparison import CONTROL_LABELS
+
 __all__ = ["plot_comparison", "plot_time_panels", "robust_limits", "Panel", "PAPER_STYLE",
-           "SPIKE_S"]
+           "SPIKE_S", "CONTROL_COLORS", "CONTROL_AND_ORIGINAL_LABELS"]
 
 PAPER_STYLE = {"font.size": 9, "axes.labelsize": 9, "legend.fontsize": 8, "lines.linewidth": 1.2,
                "axes.grid": True, "grid.alpha": 0.3, "savefig.dpi": 200}
 
-_COLORS = {"original": "0.4", "standard": "tab:blue", "regfm_a1": "tab:orange",
-           "eta": "tab:green"}
-_LABELS = {"standard": "Standard", "regfm_a1": "REGFM_A1", "eta": "η-control",
-           "original": "Original (all SM)"}
+#: Line colour of each control (and of the all-machine original system) in every figure.
+CONTROL_COLORS = {"original": "0.4", "standard": "tab:blue", "regfm_a1": "tab:orange",
+                  "eta": "tab:green"}
+
+#: Labels of the controls, the all-machine original system included.
+CONTROL_AND_ORIGINAL_LABELS = {**CONTROL_LABELS, "original": "Original (all SM)"}
 
 #: Time after an event whose samples are left out of a panel's y range (s): the algebraic
 #: jump of a bus voltage at the event and the 10 ms meters' response to it (five meter time
@@ -137,8 +141,8 @@ def plot_time_panels(responses: Mapping[str, ct.TimeResponseData], panels: Seque
     matplotlib.figure.Figure
         Time in s; one legend above the axes, off the data.
     """
-    colors = {**_COLORS, **(colors or {})}
-    labels = {**_LABELS, **(labels or {})}
+    colors = {**CONTROL_COLORS, **(colors or {})}
+    labels = {**CONTROL_AND_ORIGINAL_LABELS, **(labels or {})}
     events = [] if t_event is None else \
         [float(t_event)] if np.isscalar(t_event) else [float(t) for t in t_event]
     t_end = max(float(r.time[-1]) for r in responses.values())

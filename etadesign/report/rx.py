@@ -12,7 +12,7 @@ import numpy as np
 from etadesign.cases import wscc9
 from etadesign.network import is_transformer
 from etadesign.report.panels import bus2_voltage, control_label, plot_panels
-from etadesign.report.plotting import PAPER_STYLE
+from etadesign.report.plotting import CONTROL_COLORS, PAPER_STYLE
 from etadesign.report.tables import markdown_table, number_cell, status_cell
 from etadesign.studies.rx import RX_RATIOS, SETTLE_S, RXStudyResult, rx_key, rx_label, rx_study
 from etadesign.studies.wscc9 import STUDY_CONTROLS, StudyResult
@@ -60,7 +60,7 @@ def _plot_mu(study: RXStudyResult, controls: Sequence[str]):
                                   strict=True):
             for c in controls:
                 ax.plot(x, [study.row(r, c)[k] for r in study.ratios], "o-",
-                        color=_COLOR.get(c), label=control_label(c))
+                        color=CONTROL_COLORS.get(c), label=control_label(c))
             ax.set_yscale("log")
             ax.yaxis.set_minor_formatter(plt.NullFormatter())
             ax.set_xticks(x, [rx_label(r) for r in study.ratios])
@@ -113,9 +113,6 @@ def _finding(study: RXStudyResult, controls: Sequence[str]) -> str:
     text += (f" The lossier lines raise the network losses ({losses} pu), which the slack G1 "
              "supplies; the power flow converges for every ratio.")
     return text
-
-
-_COLOR = {"original": "0.4", "standard": "tab:blue", "regfm_a1": "tab:orange", "eta": "tab:green"}
 
 
 def rx_section(out: Path, *, t_final: float = 30.0, t_mu: float = 5.0,
