@@ -248,18 +248,24 @@ class SweepResult:
         return out
 
     def rows(self) -> list[dict[str, Any]]:
-        """One flat dict per point: ``index``, ``id``, ``seed``, ``status``, ``error``
-        (the message), ``error_type``, ``wall_s``, ``worker``, the parameters by name, and
-        the results (a nested dict's keys joined with ``.``)."""
+        """One flat dict per point: ``index``, ``id``, ``seed``, ``status`` (the point's:
+        ``"ok"`` or ``"error"``), ``error`` (the message), ``error_type``, ``wall_s``,
+        ``cpu_s``, ``worker``, the parameters by name, and the results (a nested dict's keys
+        joined with ``.``).  A parameter or result whose name is taken by an earlier column
+        is prefixed ``params.`` or ``results.`` (e.g. a run's own ``status`` becomes
+        ``results.status``)."""
         out = []
         for r in self.records:
             err = r.get("error") or {}
+            run = r.get("run") or {}
             row = {"index": r["index"], "id": r["id"], "seed": r["seed"],
                    "status": r["status"], "error": err.get("message"),
-                   "error_type": err.get("type"), "wall_s": (r.get("run") or {}).get("wall_s"),
-                   "worker": (r.get("run") or {}).get("worker")}
-            row.update(r["params"])
-            row.update(_flatten(r.get("results") or {}))
+                   "error_type": err.get("type"), "wall_s": run.get("wall_s"),
+                   "cpu_s": run.get("cpu_s"), "worker": run.get("worker")}
+            for prefix, part in (("params.", r["params"]),
+                                 ("results.", _flatten(r.get("results") or {}))):
+                for k, v in part.items():
+                    row[f"{prefix}{k}" if k in row else k] = v
             out.append(row)
         return out
 

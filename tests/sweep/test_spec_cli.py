@@ -138,6 +138,7 @@ def test_cli_sweep_serial_runs_resumes_and_writes_csv(tmp_path, capsys):
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert [float(r["eta.K_eta"]) for r in rows] == [0.5, 1.0]
     assert float(rows[0]["mu"]) == recs[0]["results"]["mu"]
+    assert rows[0]["status"] == "ok" and rows[0]["results.status"] == "normal"
     assert (out / "spec.toml").read_text() == GOOD
     assert main(["sweep", str(spec), "--out", str(out), "--serial", "--quiet"]) == 0
     assert "0 failed, 2 resumed" in capsys.readouterr().out
