@@ -82,7 +82,19 @@ How the network builder assembles a dynamic-phasor network
   ``form="algebraic"``, local to the node).
 * **Devices.**  Machines with stator flux dynamics (:mod:`blocks.stator`) and current-source
   IBRs inject currents that are functions of their states only, with no feedthrough from the
-  terminal voltage, so the dynamic network is an ODE, with no algebraic loop.
+  terminal voltage, so the dynamic network is an ODE, with no algebraic loop.  An IBR's
+  control frame is :func:`blocks.pll.frame_pll`'s :math:`e^{\jmath\hat\theta}` (outputs
+  ``cos``, ``sin``) in place of the ideal voltage-aligned frame.
+* **Buses without capacitance.**  Where only inductive devices meet (a generator bus:
+  machine stator and step-up transformer, as buses 1-3 of the 9-bus case), node KCL with
+  :math:`B = 0` forces a sum of inductor currents to zero (an inductor cut set): the node
+  cannot be a state.  Give such a bus a small shunt :math:`B`; the node then resonates at
+  :math:`\omega_r = \omega_o/\sqrt{B\,(x'' \parallel X_t)}`, seen at
+  :math:`\omega_r \pm \omega_o` in dq (e.g. :math:`B = 0.1`, G3 behind 3-9:
+  :math:`\omega_r \approx 14.8\,\omega_o`, tested), so choose :math:`B` to keep
+  :math:`\omega_r` within the step's reach (below about :math:`20\,\omega_o` at 50 µs).
+  The alternatives are to merge the stator and transformer inductances into one branch, or
+  to keep that node algebraic (``form="algebraic"`` for it and an algebraic-stator machine).
 * **The algebraic network** is the same device list with ``form="algebraic"`` everywhere:
   the unknowns are all the flow variables (bus voltages and branch currents), the equations
   all the residuals; eliminating the branch currents gives :math:`Y_{bus}\bar v =

@@ -153,3 +153,45 @@ def test_bad_model_and_parameters_are_refused():
         stator_flux_machine("two-axis", **{**TWO_AXIS, "x_d_prime": 2.0})
     with pytest.raises(TypeError, match=r"unknown parameter"):
         stator_flux_machine("classical", x_d=1.0)
+
+
+def test_machine_as_a_current_injection_into_a_dynamic_phasor_node():
+    """G3 with stator flux states at bus 3, its node (shunt B) and the dynamic transformer
+    3-9 to a stiff bus 9: at the phasor solution every rate vanishes, and the assembled
+    dynamic-phasor system is stable, with the stator/transformer/node resonance fast."""
+    from blocks.dynphasor import shunt_capacitor, transformer
+
+    blk, xm, um = _point("two-axis", *TERMINALS[0])
+    v3, s = TERMINALS[0]
+    B, X_t, tap = 0.1, 0.0586, 1.0
+    node = shunt_capacitor(B=B, injections=("gen", "tr"))
+    tr = transformer(X=X_t, tap=tap)
+    i_m = (s / v3).conjugate()
+    i_t = i_m - 1j * B * v3                     # drawn by the transformer at a = bus 3
+    v9 = v3 / tap - 1j * X_t * i_t
+    x0 = np.concatenate([xm, [v3.real, v3.imag], [i_t.real, i_t.imag]])
+    n = blk.nstates
+
+    def rates(x):
+        m_out = dict(zip(blk.output_labels, blk.evaluate(x[:n], um)[1], strict=True))
+        v = x[n:n + 2]
+        t_in = [v[0], v[1], v9.real, v9.imag]
+        t_out = dict(zip(tr.output_labels, tr.evaluate(x[n + 2:], t_in)[1], strict=True))
+        inj = [m_out["i_d"], m_out["i_q"], -t_out["i_a_d"], -t_out["i_a_q"]]
+        return np.concatenate([blk.evaluate(x[:n], [v[0], v[1], *um[2:]])[0],
+                               node.evaluate(v, inj)[0], tr.evaluate(x[n + 2:], t_in)[0]])
+
+    assert np.max(np.abs(rates(x0))) < 1e-10
+    h = 1e-6
+    J = np.array([(rates(x0 + h * e) - rates(x0 - h * e)) / (2 * h)
+                  for e in np.eye(x0.size)]).T
+    lam = np.linalg.eigvals(J)
+    assert np.all(lam.real < 0)
+    # the node between two inductive branches resonates at w_r = w_o / sqrt(B (x' || X_t))
+    # (x' between x'_d and x'_q under saliency: 14.51 to 15.03 w_o), seen at w_r -+ w_o in dq
+    fast = np.sort(lam.imag[lam.imag > 5 * W]) / W
+    assert fast.size == 2
+    bounds = [1 / np.sqrt(B * x * X_t / (x + X_t)) for x in (TWO_AXIS["x_q_prime"],
+                                                            TWO_AXIS["x_d_prime"])]
+    assert bounds[0] < fast.mean() < bounds[1]
+    assert fast[1] - fast[0] == pytest.approx(2.0, abs=0.1)
