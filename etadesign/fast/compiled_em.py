@@ -37,8 +37,14 @@ Per step, on the 9-bus eta loop (49 states, 8 algebraic unknowns):
   :math:`I - \theta h J` (only their nonzeros, :func:`etadesign.fast.kernels.lu_compress`;
   the same operations as the dense substitution, without the zero terms);
 * every ``jac_every`` steps the refresh: the Jacobian tapes (23 us), the total Jacobian
-  and the dense LU of :math:`I - \theta h J` (22 us).  Any matrix in place of J keeps the
-  scheme first-order consistent (a W-method); a staler one changes the path by O(h).
+  and the LU of :math:`I - \theta h J` (over the pivot rows' nonzeros).  Any matrix in
+  place of J keeps the scheme first-order consistent (a W-method); a staler one changes
+  the path by O(h).
+
+Measured (``benchmarks/bench_noise.py``, 100 s at 1 ms, the engine benchmark's case, CPU
+time on a loaded 2-core machine): 1.55 s before these changes, 1.49 s with the previous
+settings (J every 10 steps, 1e-12 pu), 0.96-0.98 s with J every 50 steps, 1e-9 pu and the
+prediction (1.07 network iterations per step instead of 2.96).
 """
 
 from __future__ import annotations
