@@ -85,6 +85,12 @@ def _run(cl: Any, t_final: float, t_mu: float) -> dict[str, Any]:
         return {"ok": False, "note": str(exc).splitlines()[0]}
     y = dict(zip(r.output_labels, r.outputs, strict=True))
     b = cl.ibr_bus
+    t_end = float(r.time[-1])
+    if t_end < min(t_mu, t_final) - 1e-9:       # stopped (diverged) before t_mu
+        return {"ok": False, "diverged": bool(r.diverged),
+                "linearly_unstable": bool(r.linearly_unstable), "decaying": False,
+                "note": f"stopped at {t_end:.3g} s: {r.stop_reason}", "t_final_s": t_end,
+                "peak_current_pu": float(np.max(np.hypot(y["i_d"], y["i_q"])))}
     dec = decaying(r.time, y[f"omega_meas_{b}"])
     ok = bool(not r.diverged and not r.linearly_unstable and dec
               and np.all(np.isfinite(r.outputs)))

@@ -118,12 +118,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"argument --placements: {bad}; accepted: {list(PLACEMENTS)}" if bad
                 else "argument --starts: accepted: an integer >= 1")
     lo, hi = (float(x) for x in a.em_band.split(","))
-    rec = worked_case(pls, starts=a.starts, em_band=(lo, hi),
-                      damping_with_delay=a.damping_with_delay)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "worked_case.json").write_text(json.dumps(json_ready(rec), indent=2) + "\n")
-    (out / "worked_case.md").write_text(worked_case_markdown(rec))
+    rec: dict[str, Any] = {}
+    for pl in pls:            # written after each placement
+        one = worked_case([pl], starts=a.starts, em_band=(lo, hi),
+                          damping_with_delay=a.damping_with_delay)
+        rec = {**one, "placements": {**rec.get("placements", {}), **one["placements"]}}
+        (out / "worked_case.json").write_text(json.dumps(json_ready(rec), indent=2) + "\n")
+        (out / "worked_case.md").write_text(worked_case_markdown(rec))
     print(worked_case_markdown(rec))
     return 0
 
