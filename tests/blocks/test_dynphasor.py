@@ -311,3 +311,77 @@ def test_bad_parameters_and_options_are_refused_naming_them():
         load_impedance(1.0 - 0.2j)
     with pytest.raises(ValueError, match=r"'v_mag' = 0.0"):
         load_impedance(1.0 + 0.2j, 0.0)
+
+
+# --------------------------------------------------------------------------- the 9-bus network
+def _wscc9_network(form):
+    """The WSCC 9-bus network of the case data from these devices, generator buses stiff at
+    the published voltages (they have no capacitance: module docstring), loads series RL."""
+    from etadesign.cases.wscc9 import WSCC9_PUBLISHED_VOLTAGES, wscc9
+
+    case = wscc9()
+    stiff = {g.bus for g in case.generators}
+    v_fix = {b: m * np.exp(1j * np.radians(a)) for b, (m, a) in WSCC9_PUBLISHED_VOLTAGES.items()
+             if b in stiff}
+    blocks, wiring, inj, shunt = {}, {}, {}, {}
+
+    def end(bus, blk, port, sign, stem="i"):
+        if bus in stiff:
+            wiring[(blk, port)] = v_fix[bus]
+        else:
+            wiring[(blk, port)] = [(1, f"n{bus}", "v")]
+            inj.setdefault(bus, []).append((blk, sign, stem))
+
+    for k, br in enumerate(case.branches):
+        name = f"b{k}"
+        if br.tap != 1.0 or br.phase_deg != 0.0 or br.b_half == 0.0:
+            blocks[name] = transformer(R=br.r, X=br.x, tap=br.tap,
+                                       shift=np.radians(br.phase_deg), form=form)
+            end(br.from_bus, name, "v_a", -1, "i_a")
+            end(br.to_bus, name, "v_b", -1, "i_b")
+        else:
+            blocks[name] = rl_branch(R=br.r, X=br.x, form=form)
+            end(br.from_bus, name, "v_a", -1, "i_a")
+            end(br.to_bus, name, "v_b", -1, "i_b")
+        # a from-side half shunt behind the tap is seen at the bus as b_half/|t|^2
+        for bus, b in ((br.from_bus, br.b_half / br.tap**2), (br.to_bus, br.b_half)):
+            shunt[bus] = shunt.get(bus, 0.0) + b
+    for k, ld in enumerate(case.loads):
+        r, x = load_impedance(complex(ld.p, ld.q))
+        blocks[f"ld{k}"] = rl_load(R=r, X=x, form=form)
+        end(ld.bus, f"ld{k}", "v", -1)
+    for bus, feeds in inj.items():
+        names = tuple(f"{blk}_{stem}" for blk, _, stem in feeds)
+        blocks[f"n{bus}"] = shunt_capacitor(B=shunt[bus], injections=names, form=form)
+        for (blk, sign, stem), n in zip(feeds, names, strict=True):
+            wiring[(f"n{bus}", f"i_{n}")] = [(sign, blk, stem)]
+    return case, v_fix, _wire(blocks, wiring)
+
+
+def test_wscc9_dynamic_network_equilibrium_is_the_ybus_solution_and_its_modes():
+    """Equilibrium (dynamic) = solution (algebraic) = the project's Y_bus (with the loads'
+    admittances) solved for buses 4-9; the modes quoted in the module docstring."""
+    from etadesign.network.ybus import build_ybus
+
+    case, v_fix, (xs, eqs) = _wscc9_network("dynamic")
+    dyn = _solve(xs, eqs)
+    alg = _solve(*_wscc9_network("algebraic")[2])
+    ybus, index = build_ybus(case)
+    Y = ybus.toarray()
+    for ld in case.loads:
+        Y[index[ld.bus], index[ld.bus]] += complex(ld.p, -ld.q)      # 1/Z = S*/|V|^2, |V| = 1
+    fixed = sorted(v_fix)
+    free = [b for b in sorted(index) if b not in v_fix]
+    fi, ff = [index[b] for b in fixed], [index[b] for b in free]
+    v = np.linalg.solve(Y[np.ix_(ff, ff)], -Y[np.ix_(ff, fi)] @ [v_fix[b] for b in fixed])
+    for b, vb in zip(free, v, strict=True):
+        assert abs(_cx(dyn, f"n{b}.v") - vb) < TOL
+    for k in dyn:
+        assert abs(alg[k] - dyn[k]) < TOL
+    lam = np.linalg.eigvals(_jac(xs, eqs))
+    res = lam[np.abs(lam.imag) > 2 * W]                 # the line-charging resonances
+    dc = lam[np.abs(np.abs(lam.imag) - W) < 1e-6 * W]    # the dc-offset modes at +- j w
+    assert np.max(np.abs(lam)) == pytest.approx(6.61e3, rel=1e-3)
+    assert 5 * W < np.min(np.abs(res.imag)) and np.max(np.abs(res.imag)) < 17.6 * W
+    assert -126 < np.min(res.real) and np.max(res.real) < -23
+    assert dc.size == 12 and -952 < np.min(dc.real) and np.max(dc.real) < -24
