@@ -126,10 +126,17 @@ eigenvalues :math:`\sigma \pm \jmath(\omega_d \pm \omega_o)`.
   (:mod:`blocks.stator`).
 * Step: with :math:`|\lambda| \le 6.6\cdot10^3` 1/s, :math:`h = 50\,\mu s` gives
   :math:`|h\lambda| \le 0.33` (19 steps per period of the fastest resonance,
-  :math:`\omega_o h = 0.019` rad per step): resolved by a fixed-step implicit trapezoidal
-  step (no numerical damping of the lightly damped resonances) or RK4, as the dynamic-phasor
-  study uses.  The algebraic network has none of these modes; its RMS step (ms) is set by
-  the controls.
+  :math:`\omega_o h = 0.019` rad per step).  On an undamped mode :math:`\jmath\omega` the
+  trapezoidal rule keeps the amplitude and turns at :math:`(2/h)\arctan(\omega h/2)`
+  (-0.9 % at 1.05 kHz); RK4 loses :math:`\approx(\omega h)^6/144 = 9\cdot10^{-6}` of the
+  amplitude per step (a time constant of 5.6 s against the modes' own 1/23 s) with a
+  frequency error of -1e-4: both resolve the fast modes at 50 µs, as the dynamic-phasor
+  study uses; 100 µs already costs the trapezoidal rule 3.4 % of frequency.  The algebraic
+  network has none of these modes; its RMS step (ms) is set by the controls.
+* Taps with charging: a half shunt on the tap side of an ideal transformer :math:`t` is seen
+  at the bus as :math:`\jmath b/|t|^2`, exactly and dynamically (:math:`C/|t|^2`), so the
+  builder adds it to the bus node so scaled (the project's :class:`Branch` places the
+  from-end charging behind the tap, as MATPOWER does).
 """
 
 from __future__ import annotations
