@@ -46,15 +46,15 @@ outputs (terminal currents, voltages) are the same expressions of the flow varia
 forms.  Naming: in the algebraic form the dynamic form's states become inputs of the same
 names and the residual of state ``s`` is the output ``r_s``.
 
-=================== ====================== ======================= ==========================
-device              flow variables         other inputs            outputs
-=================== ====================== ======================= ==========================
-``rl_branch``       ``i`` (a -> b)         ``v_a``, ``v_b``        ``i``, ``i_a``, ``i_b``
-``transformer``     ``i`` (impedance side) ``v_a`` (tap), ``v_b``  ``i``, ``i_a``, ``i_b``
-``rl_load``         ``i`` (drawn)          ``v``                   ``i``
-``shunt_capacitor`` ``v`` (node voltage)   ``i_<inj>`` injected    ``v``
-``pi_section``      ``v_a``, ``i``, ``v_b`` ``i_a``, ``i_b`` inj.  ``v_a``, ``i``, ``v_b``
-=================== ====================== ======================= ==========================
+=================== ======================= =========================== =======================
+device              flow variables          other inputs                outputs
+=================== ======================= =========================== =======================
+``rl_branch``       ``i`` (a -> b)          ``v_a``, ``v_b``            ``i``, ``i_a``, ``i_b``
+``transformer``     ``i`` (impedance side)  ``v_a`` (tap), ``v_b``      ``i``, ``i_a``, ``i_b``
+``rl_load``         ``i`` (drawn)           ``v``                       ``i``
+``shunt_capacitor`` ``v`` (node voltage)    ``i_<inj>`` (injected)      ``v``
+``pi_section``      ``v_a``, ``i``, ``v_b`` ``i_a``, ``i_b`` (injected) ``v_a``, ``i``, ``v_b``
+=================== ======================= =========================== =======================
 
 ``i_a``, ``i_b`` of a two-port are the currents it *draws from* nodes a and b
 (:math:`\bar\imath_a = \bar\imath`, :math:`\bar\imath_b = -\bar\imath` for a branch); the
