@@ -423,9 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
     pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case", **fmt,
                         description="Newton-Raphson power flow: bus voltages, generator "
                                     "outputs, the iterations and the final mismatch.")
-    pf.add_argument("--case", default="wscc9", metavar="{wscc9,ieee39}|FILE",
-                    help="network case: a built-in name or a PSS/E RAW (.raw, revision 32/33) "
-                         "or MATPOWER (.m) file")
+    pf.add_argument("--case", default="wscc9",
+                    metavar="{wscc9,ieee39,npcc140,activsg2000}|FILE",
+                    help="network case: a built-in name or a PSS/E RAW (.raw, revision 32/33), "
+                         "MATPOWER (.m) or PST (.m) file")
     pf.add_argument("--dyr", metavar="FILE", default=None,
                     help="PSS/E dynamic data of a case read from a file, or in place of a "
                          "built-in case's own (records checked against its generators)")
@@ -445,11 +446,12 @@ def build_parser() -> argparse.ArgumentParser:
                                      "t = 0 or ends out of the operating bounds is written "
                                      "too and exits 0; run.json 'status' says which (and the "
                                      "printed line ends with it).")
-    sim.add_argument("--case", default="wscc9", metavar="{wscc9,ieee39}|FILE",
-                     help="network case: wscc9, or an imported case (the built-in ieee39, "
-                          "or a PSS/E RAW .raw / MATPOWER .m file with --dyr); an imported "
-                          "case needs --original (its all-machine system, every generator "
-                          "a machine of its .dyr records; no IBR replacement yet)")
+    sim.add_argument("--case", default="wscc9", metavar="{wscc9,ieee39,npcc140}|FILE",
+                     help="network case: wscc9, or an imported case (the built-ins ieee39 "
+                          "and npcc140, a PSS/E RAW .raw / MATPOWER .m file with --dyr, or a "
+                          "PST .m file with its own dynamic data); an imported case needs "
+                          "--original (its all-machine system, every generator a machine of "
+                          "its dynamic records; no IBR replacement yet)")
     sim.add_argument("--dyr", metavar="FILE", default=None,
                      help="imported case: PSS/E dynamic data of its machines (ieee39: its "
                           "shipped ieee39.dyr unless given)")
