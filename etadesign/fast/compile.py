@@ -76,9 +76,11 @@ new values, and one disk-cache entry for every value (the key digests the traces
 symbols).  Values are validated by each block's own spec (``BlockSpec.resolve``:
 ranges, units, cross-parameter rules) before anything is built.  The same forward
 sweep, with the parameters as more columns, gives the sensitivity df/dp
-(:meth:`FusedSystem.jac_p`, a program of its own run on demand; interconnections of
-blocks only).  What stays baked: a block whose equations cannot be traced on
-symbols (they branch on a value; listed in ``FusedSystem.baked_blocks``) and the
+(:meth:`FusedSystem.jac_p`, a program of its own run on demand; with algebraic
+unknowns it also gives :math:`\\partial h/\\partial p`, and the total derivative follows
+from the implicit function theorem, :math:`F_p - F_z H_z^{-1} H_p`).  What stays baked: a
+block whose equations cannot be traced on symbols (they branch on a value; listed in
+``FusedSystem.baked_blocks``) and the
 parameters of DAE subsystems (the network plant's device data: its admittance
 matrices keep their event parameters ``p_symbols``, set by the plant itself).
 
@@ -415,15 +417,17 @@ class FusedSystem:
         return A, B
 
     def jac_p(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Dense parameter sensitivity df/dp, shape (nx, len(param_names)).
+        r"""Dense parameter sensitivity df/dp, shape (nx, len(param_names)).
 
         Columns in ``param_names`` order (complex parameters as ``_re``/``_im`` columns).
-        Generated for interconnections of blocks (no algebraic subsystem) compiled with
-        Jacobians.
+        Generated when compiled with Jacobians.  With algebraic unknowns ``z`` (the
+        network plant) it is the total derivative at the network solution,
+        :math:`rac{df}{dp} = F_p - F_z H_z^{-1} H_p` (implicit function theorem; the
+        network's own device data are not run-time parameters).
         """
         if self._jac_p is None:
-            raise RuntimeError("FusedSystem: df/dp not generated (compiled without Jacobians, "
-                               "without run-time parameters, or with an algebraic subsystem)")
+            raise RuntimeError("FusedSystem: df/dp not generated (compiled without Jacobians "
+                               "or without run-time parameters)")
         self.n_jac += 1
         p = self.jac_pattern_p
         vals = np.empty(p.nnz)
@@ -1378,6 +1382,12 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
             kernels = {k: make(src, f"fused_{k}", theta) for k, src in sources().items()}
         algebraic = None
         nz = len(sym.Z)
+        pat_p = parts.pat_p
+        if nz and pat_p is not None:     # total df/dp: F_p + F_z dz/dp, any z couples
+            couple = sps.csc_matrix(np.ones((nz, nz)))
+            pat_p = sps.csc_matrix(((parts.pat_p + parts.alg_pats["fz"] @ couple
+                                     @ parts.alg_pats["hp"]) != 0).astype(float))
+            pat_p.sort_indices()
         if nz:
             from etadesign.fast.algebraic import AlgebraicPart
 
@@ -1387,7 +1397,7 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
             algebraic.seed(sym.z_seed())
             algebraic.patterns = parts.alg_pats
             kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, parts.alg_pats,
-                                         parts.pat_x, parts.pat_u)
+                                         parts.pat_x, parts.pat_u, parts.pat_p, pat_p)
         if backend == "numba" and warm:
             _warm(tapes, algebraic, nx)
         if warm:
@@ -1401,7 +1411,7 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
             jac_pattern_u=parts.pat_u, tapes=tapes, z_symbols=sym.Z, p_symbols=sym.P,
             algebraic=algebraic, _exprs=parts.exprs, _symbolic=symbolic,
             param_symbols=sym.TH, param_names=list(sym.space.names), params=theta,
-            param_values=dict(values), jac_pattern_p=parts.pat_p, _jac_p=kernels.get("jac_p"),
+            param_values=dict(values), jac_pattern_p=pat_p, _jac_p=kernels.get("jac_p"),
             _space=sym.space, _build=build, _sig=kernels.get("sig"), n_signals=sym.n_sig)
 
     return build(dict(sym.space.initial), warm=True)
@@ -1670,6 +1680,14 @@ def _substitute_all(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols
     return f_expr, y_expr, h_expr, s_expr
 
 
+def _merged(a: Sequence[tuple[sp.Symbol, sp.Expr]], b: Sequence[tuple[sp.Symbol, sp.Expr]]
+            ) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """Two programs over the same cse assignments as one (``b``'s new assignments after
+    ``a``'s, each defined once; the derivative names of the two sweeps are distinct)."""
+    seen = {s for s, _ in a}
+    return list(a) + [(s, e) for s, e in b if s not in seen]
+
+
 def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, backend: str,
                    jacobian: bool, stats: CompileStats) -> _Parts:
     """Steps 1-3 and the tapes (module docstring)."""
@@ -1695,8 +1713,9 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
     jac_entries: list[sp.Expr] = []
     jac_assign: list[tuple[sp.Symbol, sp.Expr]] = []
     TH, nth = sym.TH, len(sym.TH)
-    # df/dp: more columns of the same forward sweep (the state equations of blocks only)
-    sens = jacobian and nth > 0 and nz == 0
+    # df/dp: more columns of the same forward sweep (with algebraic unknowns, dh/dp too:
+    # the total derivative F_p - F_z H_z^-1 H_p is formed at evaluation)
+    sens = jacobian and nth > 0
     pat_p = None
     rhs_assign = _needed(reps, f_red)
     out_assign = _needed(reps, y_red)
@@ -1705,8 +1724,8 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
     alg_pats: dict[str, sps.csc_matrix] = {}
     if nz:
         alg_assign = _needed(reps, h_red)
-        extra_h, rows_h = _forward_derivatives(alg_assign, X + U + Z, h_red,
-                                               sp.numbered_symbols("e_"))
+        extra_h, rows_h = _forward_derivatives(alg_assign, X + U + Z + (TH if sens else []),
+                                               h_red, sp.numbered_symbols("e_"))
         hz_dense = [rows_h[i].get(nx + nu + j, sp.Integer(0)) for i in range(nz)
                     for j in range(nz)]
         programs["alg"] = (alg_assign, h_red)
@@ -1721,7 +1740,7 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
         jac_entries = ex + eu
         if nz:
             alg_pats["fz"], ez = _pattern([{m - nx - nu: e for m, e in r.items()
-                                            if m >= nx + nu} for r in rows], nz)
+                                            if nx + nu <= m < nx + nu + nz} for r in rows], nz)
             jac_entries += ez
             alg_pats["hx"], hx = _pattern([{m: e for m, e in r.items() if m < nx}
                                            for r in rows_h], nx)
@@ -1738,9 +1757,16 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
             pat_u.sort_indices()
         jac_assign = _needed(rhs_assign + extra, jac_entries)
         if sens:
-            pat_p, ep = _pattern([{m - nx - nu: e for m, e in r.items() if m >= nx + nu}
+            k0 = nx + nu + nz                    # the parameter columns
+            pat_p, ep = _pattern([{m - k0: e for m, e in r.items() if m >= k0}
                                   for r in rows], nth)
-            programs["jac_p"] = (_needed(rhs_assign + extra, ep), ep)
+            assign_p = rhs_assign + extra
+            if nz:                               # and dh/dp, after dF/dp in the program
+                alg_pats["hp"], eh = _pattern([{m - k0: e for m, e in r.items() if m >= k0}
+                                               for r in rows_h], nth)
+                ep = ep + eh
+                assign_p = _merged(rhs_assign + extra, alg_assign + extra_h)
+            programs["jac_p"] = (_needed(assign_p, ep), ep)
         stats.nnz_jac_x, stats.nnz_jac_u = pat_x.nnz, pat_u.nnz
         stats.t_jacobian = time.perf_counter() - t0
         programs["jac"] = (jac_assign, jac_entries)
@@ -1798,7 +1824,7 @@ def _warm(tapes: dict[str, tuple[np.ndarray, np.ndarray]], alg: Any, nx: int) ->
 _STORED_STATS = ("n_assign_rhs", "n_assign_out", "n_assign_jac", "n_ops_rhs", "n_ops_out",
                  "n_ops_jac", "nnz_jac_x", "nnz_jac_u", "t_substitute", "t_cse", "t_jacobian",
                  "t_codegen")
-_ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu")
+_ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu", "hp")
 
 
 def model_key(sys: ct.InterconnectedSystem, *, backend: str = "auto",
@@ -1821,7 +1847,8 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
 
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
-           sys.noutputs, len(lay.blocks), "run-time block parameters 1", "signals 1")
+           sys.noutputs, len(lay.blocks), "run-time block parameters 1", "signals 1",
+           "dae parameter sensitivity 1")
     for b, sub in enumerate(lay.blocks):
         dae = b in lay.algebraic
         h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
@@ -1927,7 +1954,7 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
     if jacobian and (pat_x is None or pat_x.shape != (nx, nx) or pat_u.shape != (nx, nu)):
         raise ValueError("Jacobian patterns missing")
     alg_pats = {k: pats[f"alg_{k}"] for k in _ALG_PATTERNS if f"alg_{k}" in pats}
-    sens = jacobian and nth > 0 and nz == 0
+    sens = jacobian and nth > 0
     pat_p = pats.get("pat_p")
     if sens and (pat_p is None or pat_p.shape != (nx, nth)):
         raise ValueError("parameter sensitivity pattern missing")
@@ -1944,7 +1971,7 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
         else:
             nout["jac"] = pat_x.nnz + pat_u.nnz
         if sens:
-            nout["jac_p"] = pat_p.nnz
+            nout["jac_p"] = pat_p.nnz + (alg_pats["hp"].nnz if nz else 0)
     tapes = {}
     for k in names:
         code, consts = arrays[f"{k}.code"], arrays[f"{k}.consts"]
@@ -2002,8 +2029,8 @@ def check_tape(code: np.ndarray, consts: np.ndarray, nx: int, nu: int,
 
 
 def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, nz: int,
-                       pats: dict[str, sps.csc_matrix], pat_x: Any, pat_u: Any
-                       ) -> dict[str, Kernel]:
+                       pats: dict[str, sps.csc_matrix], pat_x: Any, pat_u: Any,
+                       pat_fp: Any = None, pat_p: Any = None) -> dict[str, Kernel]:
     """Kernels of (x, u) that solve the algebraic unknowns first (``alg.solve``)."""
     rhs_k, out_k, jac_k = kernels["rhs"], kernels["out"], kernels.get("jac")
     sig_k = kernels["sig"]
@@ -2061,4 +2088,29 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
         vals[rx.size:] = B[ru, cu]
 
     new["jac"] = jac
+    jp_k = kernels.get("jac_p")
+    if jp_k is None or pat_fp is None:
+        return new
+    nth = pat_fp.shape[1]
+    coords["fp"] = _csc_coords(pat_fp)
+    n_fp, n_hp = pat_fp.nnz, pats["hp"].nnz
+    rp, cp = _csc_coords(pat_p)
+
+    def jac_p(x: np.ndarray, u: np.ndarray, vals: np.ndarray) -> None:
+        """F_p - F_z H_z^-1 H_p at the network solution (implicit function theorem)."""
+        w = alg.solve(x, u)
+        pv = np.empty(n_fp + n_hp)
+        jp_k(x, w, pv)
+        fv = np.empty(sum(n_f))
+        jac_k(x, w, fv)
+        hz = np.empty(nz * nz)
+        hz_k(x, w, hz)
+        total = dense("fp", pv[:n_fp], (nx, nth))
+        Hp = dense("hp", pv[n_fp:], (nz, nth))
+        if np.any(Hp):
+            Fz = dense("fz", fv[n_f[0] + n_f[1]:], (nx, nz))
+            total -= Fz @ np.linalg.solve(hz.reshape(nz, nz), Hp)
+        vals[:] = total[rp, cp]
+
+    new["jac_p"] = jac_p
     return new

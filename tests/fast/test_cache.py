@@ -119,8 +119,8 @@ def test_loaded_network_model_equals_the_fresh_one_bitwise():
     cl, fresh = network_loop("eta")          # shared with the network tests (compiled once)
     loaded = compile_system(cl.sys)
     assert loaded.stats.cache == "hit" and loaded.stats.key == model_key(cl.sys)
-    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "sig", "jac", "alg",
-                                                     "alg_z", "alg_jac"}
+    assert set(loaded.tapes) == set(fresh.tapes) == {"rhs", "out", "sig", "jac", "jac_p",
+                                                     "alg", "alg_z", "alg_jac"}
     for k, (code, consts) in fresh.tapes.items():
         np.testing.assert_array_equal(loaded.tapes[k][0], code)
         np.testing.assert_array_equal(loaded.tapes[k][1], consts)

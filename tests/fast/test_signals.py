@@ -29,11 +29,11 @@ def test_signals_equal_the_public_sweep_of_the_interconnection():
 
 
 def test_signals_of_the_network_loop_equal_the_public_sweep():
-    cl, fs = network_loop("eta")
+    cl, shared = network_loop("eta")
+    fs = shared.with_params({})         # its own network solve: the shared model untouched
     pts = network_points(cl, 4, seed=3)
     got = np.array([fs.signals(x, u) for x, u in pts])
     ref = np.array([subsystem_inputs(cl.sys, x, u) for x, u in pts])
-    fs.refresh_parameters(reseed=True)         # the shared model's network solve restarts
     assert _max_rel(got, ref) < 1e-9
 
 
@@ -44,13 +44,13 @@ def test_rhs_many_equals_pointwise():
     U = np.column_stack([u for _, u in pts])
     F = fs.rhs_many(X, U)
     np.testing.assert_array_equal(F, np.column_stack([fs.rhs(x, u) for x, u in pts]))
-    cl9, fs9 = network_loop("eta")
+    cl9, shared = network_loop("eta")
+    fs9 = shared.with_params({})
     pts = network_points(cl9, 5, seed=6)
     X = np.column_stack([x for x, _ in pts])
     F = fs9.rhs_many(X, np.column_stack([u for _, u in pts]))
     for k, (x, u) in enumerate(pts):     # each row's network solved to 1e-12 from its own start
         np.testing.assert_allclose(F[:, k], fs9.rhs(x, u), rtol=1e-9, atol=1e-9)
-    fs9.refresh_parameters(reseed=True)
 
 
 @pytest.mark.parametrize("control", ["standard", "regfm_a1"])
