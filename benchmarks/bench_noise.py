@@ -29,8 +29,10 @@ Each row: the median wall and CPU time of ``--repeats`` runs of
 :func:`etadesign.fast.integrate.euler_maruyama` (outputs of the stored steps included,
 every 10th step stored), the network iterations per step, the Jacobian refreshes, and the
 difference from ``tight`` of the same case: largest state difference, largest output
-difference (each output scaled by max(1, its peak)), and the relative change of the
-standard deviations of |v_2| and of the bus-2 frequency (10 ms meter) over the run.
+difference (each output scaled by max(1, its peak)), the largest difference of |v_2| over the
+first 2 s (after a few seconds the runs part: the phase of the barely damped electromechanical
+mode drifts), and the relative change of the standard deviations of |v_2| and of the bus-2
+frequency (10 ms meter) over the run.
 
 Usage::
 
@@ -86,8 +88,12 @@ def one_run(cl: Any, spec: NoiseSpec, n: int, config: dict[str, Any]) -> dict[st
     return {"wall_s": wall, "cpu_s": cpu, "tr": tr}
 
 
+def _v2(tr: Any) -> np.ndarray:
+    return np.hypot(tr.output("v_2_d"), tr.output("v_2_q"))
+
+
 def _stats(tr: Any) -> dict[str, float]:
-    v2 = np.hypot(tr.output("v_2_d"), tr.output("v_2_q"))
+    v2 = _v2(tr)
     f2 = tr.output("omega_meas_2") / (2 * np.pi)
     return {"std_v2_pu": float(np.std(v2)), "std_f2_hz": float(np.std(f2))}
 
@@ -117,6 +123,8 @@ def bench(repeats: int, t_final: float) -> list[dict[str, Any]]:
                    "jac_evals": tr.stats.n_jac,
                    "max_abs_state_diff_vs_tight": float(np.max(np.abs(tr.x - ref.x))),
                    "max_output_diff_vs_tight": float(np.max(np.abs(tr.y - ref.y) / scale)),
+                   "max_v2_diff_first_2s_vs_tight": float(np.max(np.abs(
+                       _v2(tr)[tr.t <= 2.0] - _v2(ref)[ref.t <= 2.0]))),
                    **st,
                    "std_v2_rel_change_vs_tight": st["std_v2_pu"] / st_ref["std_v2_pu"] - 1,
                    "std_f2_rel_change_vs_tight": st["std_f2_hz"] / st_ref["std_f2_hz"] - 1}
@@ -124,7 +132,8 @@ def bench(repeats: int, t_final: float) -> list[dict[str, Any]]:
             print(f"{case:30s} {name:7s} wall {row['wall_s_median']:.3f} s  cpu "
                   f"{row['cpu_s_median']:.3f} s  it/step "
                   f"{row['network_iterations_per_step']:.2f}  dx "
-                  f"{row['max_abs_state_diff_vs_tight']:.2e}  dstd(v2) "
+                  f"{row['max_abs_state_diff_vs_tight']:.2e}  d|v2|(2 s) "
+                  f"{row['max_v2_diff_first_2s_vs_tight']:.1e}  dstd(v2) "
                   f"{row['std_v2_rel_change_vs_tight']:+.1e}  dstd(f2) "
                   f"{row['std_f2_rel_change_vs_tight']:+.1e}", flush=True)
     return rows

@@ -43,7 +43,7 @@ Per step, on the 9-bus eta loop (49 states, 8 algebraic unknowns):
 
 Measured (``benchmarks/bench_noise.py``, 100 s at 1 ms, the engine benchmark's case, CPU
 time on a loaded 2-core machine): 1.55 s before these changes, 1.49 s with the previous
-settings (J every 10 steps, 1e-12 pu), 0.96-0.98 s with J every 50 steps, 1e-9 pu and the
+settings (J every 10 steps, 1e-12 pu), 0.92-0.98 s with J every 50 steps, 1e-9 pu and the
 prediction (1.07 network iterations per step instead of 2.96).
 """
 
