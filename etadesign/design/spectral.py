@@ -210,14 +210,16 @@ def delayed_em_damping(A0: np.ndarray, A1: np.ndarray, tau: float,
 
 
 def tolerated_delay(A0: np.ndarray, A1: np.ndarray, *, tau_max: float = 0.2,
-                    n_scan: int = 16, rtol: float = 1e-3, zero_tol: float = 1e-3,
+                    n_scan: int = 40, rtol: float = 1e-3, zero_tol: float = 1e-3,
                     sigma_min: float = 0.0) -> float:
     """Largest delay up to which the loop stays stable (s): scan, then bisection.
 
-    The scan runs over ``n_scan`` delays geometric from ``tau_max/1000`` to ``tau_max``; the
-    first unstable one and the stable one before it bracket the delay margin, refined by
-    bisection to ``rtol`` relative.  0 if the undelayed loop is unstable, ``inf`` if every
-    scanned delay is stable (the margin exceeds ``tau_max``).
+    The scan runs over 8 delays geometric from ``tau_max/1000`` to ``tau_max/n_scan`` and
+    ``n_scan`` evenly spaced up to ``tau_max`` (a stability window narrower than
+    ``tau_max/n_scan`` can escape it); the first unstable one and the stable one before it
+    bracket the delay margin, refined by bisection to ``rtol`` relative.  0 if the undelayed
+    loop is unstable, ``inf`` if every scanned delay is stable (the margin exceeds
+    ``tau_max``).
     """
     def stable(tau: float) -> bool:
         return rightmost_root(A0, A1, tau, zero_tol=zero_tol).real < -sigma_min
@@ -225,7 +227,9 @@ def tolerated_delay(A0: np.ndarray, A1: np.ndarray, *, tau_max: float = 0.2,
     if not stable(0.0):
         return 0.0
     lo = 0.0
-    for tau in np.geomspace(tau_max / 1000, tau_max, n_scan):
+    grid = np.union1d(np.geomspace(tau_max / 1000, tau_max / n_scan, 8),
+                      np.linspace(tau_max / n_scan, tau_max, n_scan))
+    for tau in grid:
         if not stable(float(tau)):
             hi = float(tau)
             break

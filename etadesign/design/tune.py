@@ -22,9 +22,9 @@ damping                :math:`\min_{em}\zeta - \zeta_{min}` (with ``damping_with
                        also on the delayed loop's electromechanical roots)
 delay_margin           :math:`-\Re s^*(\tau_{req}) - \sigma_{min}`, the rightmost root of
                        the delay spectrum in the named placement (its four rightmost
-                       roots as separate rows), and the same at 0.25, 0.5 and 0.75
-                       :math:`\tau_{req}` (stability at :math:`\tau_{req}` alone admits
-                       a loop unstable at a smaller delay)
+                       roots as separate rows), and the same at k/8 :math:`\tau_{req}`,
+                       k = 1..7 (stability at :math:`\tau_{req}` alone admits a loop
+                       unstable at a smaller delay)
 gain_margin            the same with :math:`K_\eta \to g_m K_\eta`
 corner <k>             the rightmost root at corner k of the parameter box
 current                :math:`i_{max} - \max_t|\bar\imath(t)|` through the load step
@@ -83,7 +83,7 @@ ROOT_ROWS = 4
 
 #: Fractions of tau_req at which the delayed loop must be stable as well: stability at
 #: tau_req alone admits loops that are unstable at a smaller delay (a stability window).
-DELAY_FRACTIONS = (0.25, 0.5, 0.75)
+DELAY_FRACTIONS = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)
 
 #: Tolerance of a met constraint (g >= -FEASIBLE_TOL).
 FEASIBLE_TOL = 1e-6
