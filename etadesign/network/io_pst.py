@@ -83,8 +83,10 @@ MAC_COLUMNS = ("number", "bus", "mbase", "x_l", "r_a", "x_d", "x_d_prime", "x_d_
 #: Column names of PST's ``exc_con`` matrix (DC1/DC2 layout).
 EXC_COLUMNS = ("type", "machine", "T_R", "K_A", "T_A", "T_B", "T_C", "V_R_max", "V_R_min",
                "K_E", "T_E", "E_1", "S_E1", "E_2", "S_E2", "K_F", "T_F")
-#: Column names of PST's ``tg_con`` matrix (``tg``).
-TG_COLUMNS = ("type", "machine", "w_ref", "inv_R", "T_max", "T_s", "T_c", "T_3", "T_4", "T_5")
+#: Column names of PST's ``tg_con`` matrix (``tg``, the file's header): speed reference, 1/R
+#: and T_max on the machine base; ``T_c`` the servo lag, ``(1 + sT_3)/(1 + sT_s)`` and
+#: ``(1 + sT_4)/(1 + sT_5)`` the two lead-lags (``tg.m``).
+TG_COLUMNS = ("type", "machine", "w_ref", "inv_R", "T_max", "T_c", "T_s", "T_3", "T_4", "T_5")
 #: Matrices :func:`read_pst_dynamic` interprets; ``sw_con`` (PST's simulation control) is read
 #: and not used.  Any other non-empty matrix is an unsupported model.
 PST_MATRICES = ("bus", "line", "mac_con", "exc_con", "tg_con", "sw_con")

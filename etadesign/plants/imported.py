@@ -55,15 +55,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 from blocks.dyr import block_from_dyr
+from blocks.exciters import ieee_t1_setpoint, ieeex1_setpoint
 from blocks.governors import tgov1_values
-from etadesign.network import CaseFile
+from blocks.machines import two_axis_initial_conditions
+from etadesign.network import CaseFile, Load, solve_power_flow
 from etadesign.network.io_dyr import DynamicData
+from etadesign.network.io_pst import NO_MACHINE, PstDynamicData, PstRecord
 from etadesign.plants.network import BlockData, NetworkPlant, network_plant
 
-__all__ = ["imported_plant", "IMPORTED_OPTIONS"]
+__all__ = ["imported_plant", "IMPORTED_OPTIONS", "PST_TYPICAL_EXCITER", "pst_devices",
+           "pst_exciter_values", "pst_machine_values", "pst_saturation"]
 
 #: Accepted values of the ``exciters`` and ``governors`` options of :func:`imported_plant`.
 IMPORTED_OPTIONS: Mapping[str, tuple[str, ...]] = {
@@ -102,8 +107,10 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
     case_file : CaseFile
         The case as read from its file (``load_case(...).case_file``): network, units and
         machine bases ``mbase_mva``.
-    dynamic_data : DynamicData
-        Its DYR records (``load_case(...).dynamic``); one machine record per unit.
+    dynamic_data : DynamicData or PstDynamicData
+        Its DYR records (``load_case(...).dynamic``); one machine record per unit.  Or the
+        dynamic data of a PST file (:func:`etadesign.network.io_pst.read_pst_dynamic`), mapped
+        as :func:`pst_devices` documents.
     exciters : {"dyr", "typical", "none"}
         Exciters of the DYR records; ``"typical"`` adds SEXS (block defaults) where a unit
         has none; ``"none"`` keeps every field voltage constant.
@@ -148,9 +155,9 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
     if not isinstance(case_file, CaseFile):
         raise TypeError(f"imported_plant: 'case_file' must be a CaseFile, got "
                         f"{type(case_file).__name__}")
-    if not isinstance(dynamic_data, DynamicData):
-        raise TypeError(f"imported_plant: 'dynamic_data' must be a DynamicData, got "
-                        f"{type(dynamic_data).__name__}")
+    if not isinstance(dynamic_data, (DynamicData, PstDynamicData)):
+        raise TypeError(f"imported_plant: 'dynamic_data' must be a DynamicData or a "
+                        f"PstDynamicData, got {type(dynamic_data).__name__}")
     for opt, val in (("exciters", exciters), ("governors", governors)):
         if val not in IMPORTED_OPTIONS[opt]:
             raise ValueError(f"imported_plant: option {opt!r} = {val!r}; accepted: "
@@ -186,7 +193,15 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
     machine_data: dict[str, BlockData] = {}
     exciter_data: dict[str, BlockData | None] = {}
     governor_data: dict[str, BlockData | None] = {}
-    for g in case.generators:
+    if isinstance(dynamic_data, PstDynamicData):
+        if xdp:
+            raise ValueError("imported_plant: option 'gencls_x_d_prime' is for GENCLS records "
+                             "of DYR data; a PST machine carries its own x'_d")
+        case, machine_data, exciter_data, governor_data, pst_notes = pst_devices(
+            case_file, dynamic_data, exciters=exciters, governors=governors,
+            governor_rating_mva=ratings, sbase_mva=sbase_mva, skip=ibr, pf_tol=pf_tol)
+        notes += pst_notes
+    for g in (() if isinstance(dynamic_data, PstDynamicData) else case.generators):
         if g.name == ibr:
             continue
         recs = by_unit.get(g.name, ())
@@ -265,3 +280,206 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         raise ValueError(f"imported_plant: {err}") from err
     plant.notes = tuple(notes)
     return plant
+
+
+# --------------------------------------------------------------------------- PST data
+#: The exciter a PST unit without ``exc_con`` data gets with ``exciters="typical"``.
+PST_TYPICAL_EXCITER = BlockData("sexs", {})
+
+
+def pst_machine_values(record: PstRecord, sbase_mva: float = 100.0) -> BlockData:
+    r"""The machine block of a PST ``mac_con`` record, on the system base.
+
+    With :math:`k = ` MVA base / ``sbase_mva``: reactances and :math:`r_a` ÷ k, H and the
+    damping :math:`d_0` × k (PST's swing equation :math:`2H\dot\omega = T_M - T_E -
+    d_0(\omega - 1)` on the machine base is the blocks' with D = :math:`d_0`).
+
+    ============================  =============================================================
+    PST model (``mac_indx``)      block and parameters
+    ============================  =============================================================
+    ``mac_em`` (:math:`x_d = 0`)  ``classical``: H, D, ``x_d_prime`` (col 7), ``R_s`` (col 5)
+    ``mac_tra`` (:math:`x''_d=0`) ``two-axis``: H, D, ``x_d``, ``x_d_prime``, ``x_q``,
+                                  ``x_q_prime``, ``T_d0_prime``, ``T_q0_prime``, ``R_s``
+                                  (the leakage :math:`x_l` and the subtransient columns are not
+                                  part of the transient-reactance model)
+    ============================  =============================================================
+    """
+    v = record.values
+    k = v["mbase"] / sbase_mva
+    base = {"H": v["H"] * k, "D": v["d_0"] * k, "x_d_prime": v["x_d_prime"] / k,
+            "R_s": v["r_a"] / k}
+    if record.model == "classical":
+        return BlockData("classical", base)
+    if record.model == "two-axis":
+        return BlockData("two-axis", {**base, "x_d": v["x_d"] / k, "x_q": v["x_q"] / k,
+                                      "x_q_prime": v["x_q_prime"] / k,
+                                      "T_d0_prime": v["T_d0_prime"],
+                                      "T_q0_prime": v["T_q0_prime"]})
+    raise ValueError(f"pst_machine_values: record model {record.model!r} (line {record.line}); "
+                     "accepted: 'classical' or 'two-axis'")
+
+
+def pst_saturation(record: PstRecord) -> tuple[float, float]:
+    r"""PST's exponential saturation :math:`S_E(E) = A e^{B|E|}` of a DC exciter record.
+
+    As ``exc_dc12`` computes it from columns 12-15: :math:`B = \ln(S_{E2}E_2/(S_{E1}E_1))/
+    (E_2 - E_1)`, :math:`A = S_{E1}e^{-BE_1}` (with :math:`E_2 = 0`, columns 13 and 15 are
+    A and B themselves).  The curve passes through :math:`(E_1, S_{E1})` and
+    :math:`(E_2, S_{E2}E_2/E_1)`.  Returns ``(A, B)``.
+    """
+    v = record.values
+    if v["E_2"] == 0:
+        return v["S_E1"], v["S_E2"]
+    if not (v["E_1"] > 0 and v["E_2"] != v["E_1"] and v["S_E1"] > 0 and v["S_E2"] > 0):
+        raise ValueError(f"pst_saturation: exc_con line {record.line}: E_1 = {v['E_1']!r}, "
+                         f"S_E1 = {v['S_E1']!r}, E_2 = {v['E_2']!r}, S_E2 = {v['S_E2']!r}; "
+                         "accepted: E_1 > 0, E_2 != E_1, S_E1 > 0, S_E2 > 0 (or E_2 = 0: A, B)")
+    b = math.log(v["S_E2"] * v["E_2"] / (v["E_1"] * v["S_E1"])) / (v["E_2"] - v["E_1"])
+    return v["S_E1"] * math.exp(-b * v["E_1"]), b
+
+
+def pst_exciter_values(record: PstRecord) -> BlockData:
+    r"""The exciter block of a PST DC1 record (``exc_con`` type 1, PST's ``exc_dc12``).
+
+    PST's DC1: transducer :math:`1/(1 + sT_R)` (bypassed at :math:`T_R = 0`), lead-lag
+    :math:`(1 + sT_C)/(1 + sT_B)` (bypassed at :math:`T_B = 0`), regulator
+    :math:`K_A/(1 + sT_A)` with non-windup limits :math:`V_{R,min}, V_{R,max}`, field
+    :math:`T_E\dot E_{fd} = V_R - (K_E + S_E(E_{fd}))E_{fd}`, rate feedback
+    :math:`sK_F/(1 + sT_F)` from :math:`E_{fd}` subtracted from the voltage error,
+    :math:`S_E` PST's exponential (:func:`pst_saturation`).
+
+    * :math:`T_R = 0` and :math:`T_B = 0` (every record of ``datanp48.m``): the IEEE Type-1
+      block ``"ieee-t1"`` (:func:`blocks.exciters.ieee_t1_exciter`: :math:`K_A, T_A, K_E, T_E,
+      K_F, T_F, V_{R,max}, V_{R,min}`, ``A_sat`` = A, ``B_sat`` = B), which is this structure
+      with PST's saturation curve itself: the mapping is exact.
+    * Otherwise IEEEX1 (:func:`blocks.exciters.ieeex1_exciter`, transducer and lead-lag as
+      given) with its quadratic saturation through PST's two points, ``S_E2`` =
+      :math:`S_{E2}E_2/E_1` (exact at :math:`E_1`, :math:`E_2` only: between them the two
+      curves differ, by a factor 20 at 2.37 pu for :math:`(2, 0.0016), (3, 1.73)`).
+    """
+    v = record.values
+    if record.model != "DC1":
+        raise ValueError(f"pst_exciter_values: record model {record.model!r} (line "
+                         f"{record.line}); accepted: 'DC1'")
+    a_sat, b_sat = pst_saturation(record)
+    common = {"K_A": v["K_A"], "T_A": v["T_A"], "V_R_max": v["V_R_max"],
+              "V_R_min": v["V_R_min"], "K_E": v["K_E"], "T_E": v["T_E"], "K_F": v["K_F"],
+              "T_F": v["T_F"]}
+    if v["T_R"] == 0 and v["T_B"] == 0:
+        return BlockData("ieee-t1", {**common, "A_sat": a_sat, "B_sat": b_sat})
+    lead_lag = v["T_B"] > 0
+    return BlockData("ieeex1", {
+        **common, "transducer": v["T_R"] > 0, "lead_lag": lead_lag, "T_R": v["T_R"],
+        "T_B": v["T_B"] if lead_lag else 0.0, "T_C": v["T_C"] if lead_lag else 0.0,
+        "E_1": v["E_1"], "S_E1": v["S_E1"], "E_2": v["E_2"],
+        "S_E2": v["S_E2"] * v["E_2"] / v["E_1"]})
+
+
+def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: str = "dyr",
+                governors: str = "dyr", governor_rating_mva: Mapping[str, float] | None = None,
+                sbase_mva: float = 100.0, skip: str | None = None, pf_tol: float = 1e-12
+                ) -> tuple[Any, dict, dict, dict, list[str]]:
+    r"""The case and the device data :func:`network_plant` takes, from PST dynamic data.
+
+    * Machines: :func:`pst_machine_values` (``mac_em`` classical, ``mac_tra`` two-axis).
+    * Exciters (``exciters="dyr"``: the file's): :func:`pst_exciter_values`.  PST's
+      DC1 data often have a self-excited field (:math:`K_E < 0`); where the operating
+      :math:`E_{fd}` lies on the falling branch of the field characteristic
+      :math:`(K_E + S_E(E_{fd}))E_{fd}` (below the saturation knee), the exciter blocks accept no
+      steady state (they need a rising field characteristic), and that unit keeps a constant
+      field voltage (named in the notes, with the block's reason).  ``"typical"`` also puts
+      SEXS on the two-axis units without ``exc_con`` data; ``"none"``: constant field
+      voltages.  Classical machines take no exciter.
+    * Governors: the file's ``tg_con`` as finally assigned (``datanp48.m`` leaves it empty:
+      constant mechanical torques); ``"typical"``: TGOV1 (typical data on the rating, default
+      the machine base) on every unit; ``"none"``: constant torques.  PST's ``tg`` records
+      themselves are not mapped: a non-empty final ``tg_con`` with ``governors="dyr"`` is
+      refused.
+    * A swing/PV bus without a machine (unit id ``'0'``, :func:`~etadesign.network.io_pst.
+      read_pst`) keeps its power-flow output as a negative constant-power load of the same
+      power (then converted like every load), as PST's ``red_ybus`` does; its bus becomes PQ.
+
+    Returns
+    -------
+    (case, machine_data, exciter_data, governor_data, notes)
+    """
+    case = case_file.case
+    by_unit = dynamic_data.check_against(case_file)
+    if governors == "dyr" and dynamic_data.of_model("TG"):
+        raise ValueError("imported_plant: the PST file's tg_con governors are not mapped to a "
+                         "governor block; use governors='typical' or 'none'")
+    ratings = dict(governor_rating_mva or {})
+    notes: list[str] = []
+    bare = [g for g in case.generators if case_file.units[g.name][1] == NO_MACHINE
+            and g.name != skip]
+    pf = solve_power_flow(case, tol=pf_tol)
+    if bare:
+        if any(g.bus == case.slack_bus.number for g in bare):
+            raise ValueError(f"imported_plant: the swing bus {case.slack_bus.number} has no "
+                             "machine in the PST data")
+        gone = {g.name for g in bare}
+        keep_bus = {g.bus for g in case.generators if g.name not in gone}
+        buses = [replace(b, kind="pq", v_set=pf.vm_by_bus[b.number],
+                         angle_set_deg=pf.va_deg_by_bus[b.number])
+                 if any(g.bus == b.number for g in bare) and b.number not in keep_bus else b
+                 for b in case.buses]
+        loads = list(case.loads) + [Load(g.bus, -pf.gen_p[g.name], -pf.gen_q[g.name],
+                                         name=f"{g.name} (no machine data)") for g in bare]
+        case = replace(case, buses=buses, loads=loads,
+                       generators=[g for g in case.generators if g.name not in gone])
+        for g in bare:
+            notes.append(f"{g.name}: no machine in the PST data; its power-flow output "
+                         f"{pf.gen_p[g.name]:.6g} + j{pf.gen_q[g.name]:.6g} pu is a negative "
+                         f"load at bus {g.bus} (PQ), as in PST.")
+    machine_data: dict[str, BlockData] = {}
+    exciter_data: dict[str, BlockData | None] = {}
+    governor_data: dict[str, BlockData | None] = {}
+    held = []
+    for g in case.generators:
+        if g.name == skip:
+            continue
+        recs = by_unit.get(g.name, ())
+        macs = [r for r in recs if r.model in ("classical", "two-axis")]
+        if len(macs) != 1:
+            raise ValueError(f"imported_plant: unit {g.name!r} has {len(macs)} machine records "
+                             "in the PST data; accepted: one")
+        md = pst_machine_values(macs[0], sbase_mva)
+        machine_data[g.name] = md
+        excs = [r for r in recs if r.model == "DC1"]
+        ed: BlockData | None = None
+        if md.model == "two-axis" and exciters != "none":
+            if excs:
+                ed = pst_exciter_values(excs[0])
+                i = case.bus_index[g.bus]
+                _, ins = two_axis_initial_conditions(
+                    md.values, pf.v[i], complex(pf.gen_p[g.name], pf.gen_q[g.name]))
+                setpoint = ieee_t1_setpoint if ed.model == "ieee-t1" else ieeex1_setpoint
+                try:
+                    setpoint(ins["E_fd"], abs(pf.v[i]), {
+                        k: v for k, v in ed.values.items()
+                        if k not in ("transducer", "lead_lag")})
+                except ValueError as err:
+                    held.append(g.name)
+                    notes.append(f"{g.name}: its DC1 exciter (line {excs[0].line}) is not used, "
+                                 f"constant E_fd = {ins['E_fd']:.4g} pu: {err}")
+                    ed = None
+            elif exciters == "typical":
+                ed = PST_TYPICAL_EXCITER
+                notes.append(f"{g.name}: no exc_con record; SEXS with the block's typical "
+                             "data.")
+        exciter_data[g.name] = ed
+        if governors == "typical":
+            mbase = case_file.mbase_mva.get(g.name, 0.0) or sbase_mva
+            rating = float(ratings.get(g.name, mbase))
+            if not (math.isfinite(rating) and rating > 0):
+                raise ValueError(f"imported_plant: governor_rating_mva[{g.name!r}] = "
+                                 f"{rating!r}; accepted: finite and > 0")
+            governor_data[g.name] = BlockData("tgov1", tgov1_values(rating, sbase_mva))
+            notes.append(f"{g.name}: TGOV1 with typical data on {rating:g} MVA.")
+        else:
+            governor_data[g.name] = None
+    if governors == "dyr" and dynamic_data.governor_data:
+        notes.append(f"the file's tg_con data ({len(dynamic_data.governor_data)} governors) "
+                     "are disabled by a later 'tg_con = [];' in the file: constant mechanical "
+                     "torques")
+    return case, machine_data, exciter_data, governor_data, notes
