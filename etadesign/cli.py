@@ -206,6 +206,22 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             "max_abs_va_diff_deg": max(abs(result.va_deg_by_bus[n] - v)
                                        for n, v in cf.stored_va_deg.items()),
         }
+        from etadesign.cases.stored import with_stored_q_limits
+        pinned_case, pinned = with_stored_q_limits(cf)
+        pinned = [n for n in pinned if " at q_m" in n]
+        if pinned:          # the stored state has units at a Q limit: compare that state too
+            try:
+                lim = solve_power_flow(pinned_case, tol=POWERFLOW_TOL)
+            except PowerFlowError as err:
+                print(f"etadesign powerflow: {err}", file=sys.stderr)
+                return 1
+            res["stored_solution"]["at_stored_q_limits"] = {
+                "buses_at_a_limit": len(pinned),
+                "max_abs_vm_diff_pu": max(abs(lim.vm_by_bus[n] - v)
+                                          for n, v in cf.stored_vm.items()),
+                "max_abs_va_diff_deg": max(abs(lim.va_deg_by_bus[n] - v)
+                                           for n, v in cf.stored_va_deg.items()),
+            }
     if dynamic is not None:
         models: dict[str, int] = {}
         for r in dynamic.records:
@@ -226,6 +242,11 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             print(f"against the file's stored solution: max |dV| = "
                   f"{st['max_abs_vm_diff_pu']:.2e} pu, max |d angle| = "
                   f"{st['max_abs_va_diff_deg']:.2e} deg")
+            if "at_stored_q_limits" in st:
+                q = st["at_stored_q_limits"]
+                print(f"with the {q['buses_at_a_limit']} bus(es) the stored solution holds at "
+                      f"a Q limit made PQ there: max |dV| = {q['max_abs_vm_diff_pu']:.2e} pu, "
+                      f"max |d angle| = {q['max_abs_va_diff_deg']:.2e} deg")
         if "dynamic" in res:
             dyn = res["dynamic"]
             models = ", ".join(f"{m} x{k}" for m, k in dyn["models"].items())
