@@ -207,7 +207,10 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
                                        for n, v in cf.stored_va_deg.items()),
         }
         from etadesign.cases.stored import with_stored_q_limits
-        pinned_case, pinned = with_stored_q_limits(cf)
+        try:
+            pinned_case, pinned = with_stored_q_limits(cf)
+        except ValueError:      # a unit off its set point without a finite limit there
+            pinned_case, pinned = cf.case, []
         pinned = [n for n in pinned if " at q_m" in n]
         if pinned:          # the stored state has units at a Q limit: compare that state too
             try:
