@@ -44,7 +44,8 @@ import numpy as np
 from etadesign.design.requirements import PLACEMENTS, RequirementError
 
 __all__ = ["CASES", "DesignModel", "MatrixModel", "LoopModel", "LoadStepRun", "UNCERTAINTIES",
-           "loop_model", "placement_signals", "plant_factory", "with_law"]
+           "RUN_STATE_BOUND", "loop_model", "placement_signals", "plant_factory", "run_bounds",
+           "with_law"]
 
 #: Built-in cases of :func:`loop_model`.
 CASES = ("thevenin", "wscc9")
@@ -80,6 +81,12 @@ UNCERTAINTIES: dict[str, tuple[str, str]] = {
     "estimator_T_m": ("s", "time constant of the remote CF estimator (bandwidth 1/T_m), "
                            "est_k.T_m"),
 }
+
+#: Divergence bound of the design runs: the eta wash-out state w carries the law's value
+#: (about omega_o |Y| |dv|, 20 for the 0.5 pu load step once T_wo is below a second), which
+#: the simulator's default bound (20 max(1, |x0|)) would read as a divergence; the
+#: voltage and frequency bounds are the default ones.
+RUN_STATE_BOUND = 1000.0
 
 #: Relative step of the central differences in the parameters.
 _REL_STEP = 1e-6
@@ -179,6 +186,13 @@ class LoadStepRun:
     peak_current: float
     ok: bool
     note: str = ""
+
+
+def run_bounds() -> Any:
+    """The RunBounds of the design runs (:data:`RUN_STATE_BOUND`)."""
+    from etadesign.simulate import RunBounds
+
+    return RunBounds(state_bound=RUN_STATE_BOUND)
 
 
 def plant_factory(case: str) -> Callable[..., Any]:
@@ -324,7 +338,7 @@ class LoopModel(DesignModel):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SimulationWarning)
                 r = simulate(self.cl, sc, engine="fast", params=self.loop_values(values),
-                             rtol=rtol, atol=atol)
+                             rtol=rtol, atol=atol, bounds=run_bounds())
         except (SimulationError, ValueError, RuntimeError) as exc:
             run = LoadStepRun(math.inf, math.inf, math.inf, False, str(exc).splitlines()[0])
         else:

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from etadesign.design.model import loop_model, placement_signals, with_law
+from etadesign.design.model import loop_model, placement_signals, run_bounds, with_law
 from etadesign.design.requirements import SIGMA_MIN, RequirementError, Requirements, corner_points
 from etadesign.design.spectral import tolerated_delay
 
@@ -80,7 +80,8 @@ def _run(cl: Any, t_final: float, t_mu: float) -> dict[str, Any]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SimulationWarning)
-            r = simulate(cl, load_step_scenario(t_final=t_final), engine="fast")
+            r = simulate(cl, load_step_scenario(t_final=t_final), engine="fast",
+                         bounds=run_bounds())
     except SimulationError as exc:
         return {"ok": False, "note": str(exc).splitlines()[0]}
     y = dict(zip(r.output_labels, r.outputs, strict=True))
