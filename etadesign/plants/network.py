@@ -371,15 +371,34 @@ class _Topology:
 
 class _NumericForm:
     """The DAE form's residual, its z-Jacobian and the right-hand side, outputs and device
-    currents, lambdified from the expressions the compiled engine compiles."""
+    currents, lambdified from the expressions the compiled engine compiles (each generated on
+    first use: a plant that is only ever compiled, from the cache, never pays for them)."""
 
     def __init__(self, tr: Any) -> None:
-        args = [tr.x, tr.u, tr.z, tr.p]
-        self.h = sp.lambdify(args, list(tr.h), modules="math", cse=True)
-        self.h_z = sp.lambdify(args, list(sp.Matrix(tr.h).jacobian(tr.z)), modules="math",
-                               cse=True)
-        self.fgx = sp.lambdify(args + [[tr.ok]], list(tr.f) + list(tr.g) + list(tr.aux),
-                               modules="math", cse=True)
+        self.tr = tr
+        self.args = [tr.x, tr.u, tr.z, tr.p]
+        self._h = self._h_z = self._fgx = None
+
+    @property
+    def h(self) -> Any:
+        if self._h is None:
+            self._h = sp.lambdify(self.args, list(self.tr.h), modules="math", cse=True)
+        return self._h
+
+    @property
+    def h_z(self) -> Any:
+        if self._h_z is None:
+            jac = sp.Matrix(self.tr.h).jacobian(self.tr.z)
+            self._h_z = sp.lambdify(self.args, list(jac), modules="math", cse=True)
+        return self._h_z
+
+    @property
+    def fgx(self) -> Any:
+        if self._fgx is None:
+            tr = self.tr
+            self._fgx = sp.lambdify(self.args + [[tr.ok]], list(tr.f) + list(tr.g)
+                                    + list(tr.aux), modules="math", cse=True)
+        return self._fgx
 
 
 # --------------------------------------------------------------------------- the plant
@@ -728,12 +747,26 @@ class NetworkPlant(ct.NonlinearIOSystem):
         zp[0::2], zp[1::2] = vp.real, vp.imag
         self._z_op = np.concatenate([zp] * (2 if (has_ibr and source == "voltage") else 1))
         self._z_last = self._z_op
-        dx = self._evaluate(self.x0, self.u0)[0]
-        self.residual = float(np.max(np.abs(dx))) if dx.size else 0.0
-        if not self.residual < EQUILIBRIUM_TOL:
-            worst = int(np.argmax(np.abs(dx)))
-            raise RuntimeError(f"{owner}: no equilibrium at the power-flow point; max |dx/dt| "
-                               f"= {self.residual:.3g} at state {state_names[worst]!r}")
+        self._residual: float | None = None
+
+    @property
+    def residual(self) -> float:
+        """``max |dx/dt|`` at ``(x0, u0)``, evaluated on first use (the DAE form is then
+        built and lambdified: a plant only ever compiled from the cache never needs it).
+
+        Raises ``RuntimeError`` naming the worst state if it is not below
+        :data:`EQUILIBRIUM_TOL` (no equilibrium at the power-flow point).
+        """
+        if self._residual is None:
+            dx = self._evaluate(self.x0, self.u0, self._nominal)[0]
+            res = float(np.max(np.abs(dx))) if dx.size else 0.0
+            if not res < EQUILIBRIUM_TOL:
+                worst = int(np.argmax(np.abs(dx)))
+                raise RuntimeError(f"{self.name}: no equilibrium at the power-flow point; max "
+                                   f"|dx/dt| = {res:.3g} at state "
+                                   f"{self.state_labels[worst]!r}")
+            self._residual = res
+        return self._residual
 
     # ------------------------------------------------------------------ properties
     @property
@@ -944,6 +977,7 @@ class NetworkPlant(ct.NonlinearIOSystem):
         if not isinstance(state, NetworkState):
             raise TypeError(f"with_network: state = {state!r} is not a NetworkState")
         self._topology(state)
+        self._numeric()                  # built once, on this plant, and shared by its views
         view = copy.copy(self)
         view._state = state
         view.updfcn, view.outfcn = view._updfcn, view._outfcn

@@ -359,7 +359,11 @@ def network_runtime(plant) -> tuple[Callable[[], np.ndarray],
     """The DAE form's run-time callables without the form itself: ``(p_values, z_values)``
     (:class:`AlgebraicTrace`), for a compiled form loaded from the cache."""
     def z_values(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return plant._network_z(np.asarray(x, float), np.asarray(u, float))[0]
+        x, u = np.asarray(x, float), np.asarray(u, float)
+        if plant.network == plant.nominal_network and np.array_equal(x, plant.x0) \
+                and np.array_equal(u, plant.u0):
+            return plant._z_op.copy()           # the power flow's solution (no sympy work)
+        return plant._network_z(x, u)[0]
 
     return plant._fast_parameters, z_values
 
