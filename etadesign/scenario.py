@@ -26,7 +26,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["Event", "RunParameters", "run_parameters", "LoadStep", "LoadChange", "Fault",
+__all__ = ["Event", "RunParameters", "run_parameters", "event_update", "LoadStep",
+           "LoadChange", "Fault",
            "FaultClear", "BranchTrip", "GeneratorTrip", "SetpointChange", "Scenario",
            "load_step_scenario", "parse_event",
            "EVENT_KEYS", "check_events_against_case", "read_number"]
@@ -56,8 +57,19 @@ def run_parameters(cl: Any, blocks: Mapping[str, Any] | None = None) -> RunParam
                          blocks=dict(blocks or {}))
 
 
+def event_update(ev: Any, cl: Any, x: np.ndarray, u: np.ndarray,
+                 p: RunParameters) -> tuple[np.ndarray, RunParameters]:
+    """``ev.update(cl, x, u, p)``; for an event that only has the in-place form
+    ``apply(cl, u, x)`` (a user's own input event), its result as the new inputs and ``p``
+    unchanged."""
+    if hasattr(ev, "update"):
+        return ev.update(cl, x, u, p)
+    return np.asarray(ev.apply(cl, np.array(u, dtype=float), x), dtype=float), p
+
+
 class Event(Protocol):
-    """What the simulator needs of a perturbation."""
+    """What the simulator needs of a perturbation (:func:`event_update` also accepts an
+    object with ``t`` and the in-place ``apply(cl, u, x) -> u`` only)."""
 
     t: float
 
@@ -154,8 +166,9 @@ class Scenario:
         object.__setattr__(self, "t_final", float(tf))
         flat = []
         for ev in self.events:
-            if not hasattr(ev, "update") or not hasattr(ev, "t"):
-                raise TypeError(f"Scenario: {ev!r} is not an event (needs 't' and 'update')")
+            if not (hasattr(ev, "update") or hasattr(ev, "apply")) or not hasattr(ev, "t"):
+                raise TypeError(f"Scenario: {ev!r} is not an event (needs 't' and 'update', "
+                                "or 'apply')")
             flat.append(ev)
             flat.extend(getattr(ev, "children", tuple)())
         for ev in flat:
