@@ -70,7 +70,7 @@ from etadesign.fast.integrate import (
 )
 from etadesign.ibr import ClosedLoop
 from etadesign.metrics import complex_frequency, cumulative_mu, log_voltage
-from etadesign.scenario import RunParameters, Scenario, run_parameters
+from etadesign.scenario import RunParameters, Scenario, event_update, run_parameters
 
 __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning",
            "DivergenceWarning", "OperatingLimitWarning", "RunBounds", "OutputGrid",
@@ -78,7 +78,7 @@ __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning
            "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
            "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode",
            "rightmost_of",
-           "no_solution_error", "warn_flagged", "FAST_METHODS"]
+           "no_solution_error", "warn_flagged", "FAST_METHODS", "network_registers"]
 
 ENGINES = ("python-control", "fast")
 #: Solvers of the compiled engine (the fixed-step methods of
@@ -609,7 +609,7 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
     unstable = bool(lam.real > UNSTABLE_REAL_PART)
     if fused is not None:       # the checks moved the algebraic solve's warm start
         fused.refresh_parameters(reseed=True)
-        _network_registers(fused, cl, p_run)
+        network_registers(fused, cl, p_run)
     base = fused
 
     bnds = [0.0] + [ev.t for ev in scenario.events] + [scenario.t_final]
@@ -621,11 +621,11 @@ def simulate(cl: ClosedLoop, scenario: Scenario, *, engine: str = "python-contro
         for k in range(len(bnds) - 1):
             if k > 0:           # the event: new inputs and run-time parameters, nothing mutated
                 ev = next(ev_iter)
-                u, p_new = ev.update(cl, x, u, p_run)
+                u, p_new = event_update(ev, cl, x, u, p_run)
                 if base is not None:
                     if p_new.blocks != p_run.blocks:     # the same compiled program
                         fused = base.with_params(p_new.blocks)
-                    _network_registers(fused, cl, p_new)
+                    network_registers(fused, cl, p_new)
                 elif p_new != p_run:
                     sys = _loop_system(cl, p_new, loops)
                     seg_loop = SimpleNamespace(sys=sys)
@@ -733,8 +733,9 @@ def warn_flagged(resp: SimulationResult, owner: str) -> None:
                       + "; ".join(resp.bound_violations), OperatingLimitWarning, stacklevel=3)
 
 
-def _network_registers(fused: Any, cl: ClosedLoop, p: RunParameters) -> None:
-    """Write the network state of ``p`` into the compiled model's parameter registers."""
+def network_registers(fused: Any, cl: ClosedLoop, p: RunParameters) -> None:
+    """Write the network state of ``p`` (:class:`~etadesign.scenario.RunParameters`) into
+    the compiled model's parameter registers (``fused.algebraic``; nothing else changes)."""
     if fused.algebraic is not None and p.network is not None:
         fused.algebraic.set_parameters(cl.plant.network_parameters(p.network))
 
