@@ -49,9 +49,11 @@ Discontinuities: an event makes :math:`z` jump (an algebraic response to a new
 input); the jump reaches :math:`w` at :math:`t_{ev} + \tau`, where a
 breakpoint ends a segment so that no step straddles it (the kink it leaves in
 :math:`\dot z` is propagated once more, to :math:`t_{ev} + 2\tau`).  Events are
-applied between segments as :func:`etadesign.simulate.simulate` does
-(``ev.apply``, then ``FusedSystem.refresh_parameters``; events that
-``changes_equations`` recompile).  The delayed signal must not feed through
+applied between segments as :func:`etadesign.simulate.simulate` does, as data
+(``ev.update`` maps the state, the inputs and the run-time parameters to new
+inputs and parameters: the network state into the compiled model's registers,
+block parameters by ``FusedSystem.with_params``; nothing is recompiled or
+mutated).  The delayed signal must not feed through
 to itself (a neutral system), which is checked.
 
 With every delay zero no connection is opened and the same fixed-step method
@@ -79,7 +81,7 @@ from etadesign.fast.integrate import (
     hermite_interpolate,
 )
 from etadesign.ibr import ClosedLoop
-from etadesign.scenario import Scenario
+from etadesign.scenario import Scenario, event_update, run_parameters
 from etadesign.simulate import (
     UNSTABLE_REAL_PART,
     ZERO_MODE_TOL,
@@ -88,9 +90,9 @@ from etadesign.simulate import (
     angle_states,
     check_run,
     derived_outputs,
+    network_registers,
     no_solution_error,
     output_rate,
-    restore,
     rightmost_mode,
     warn_flagged,
 )
@@ -491,11 +493,11 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     t_start = _time.perf_counter()
     taus = np.array([lk.tau for lk in links])
     h_max = float(min(dt, taus.min())) if taus.size else float(dt)
-    if hasattr(cl.plant, "reset"):
-        cl.plant.reset()                 # a network plant starts from its pre-event topology
+    p_run = run_parameters(cl)           # the nominal network; events map it (no mutation)
     opened = _open(cl, links)
-    fused = opened.fused
+    fused = base = opened.fused
     fused.refresh_parameters(reseed=True)
+    network_registers(fused, cl, p_run)
     nw = len(links)
     x = cl.x0.copy()
     u_cl = cl.u0.copy()
@@ -540,19 +542,17 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     D_out: list[tuple[np.ndarray, list[str]]] = []
     labels_all = labels_cl + [f"{lk.name}_source" for lk in links]
     t_grid_arr = None if t_grid is None else np.sort(np.asarray(t_grid, float))
-    cl.undo = []
     seg_bounds = [0.0] + [m[0] for m in marks] + [scenario.t_final]
     try:
         for k in range(len(seg_bounds) - 1):
             t0, t1 = seg_bounds[k], seg_bounds[k + 1]
             if k > 0 and marks[k - 1][1] == "event":
                 ev = scenario.events[marks[k - 1][2]]
-                u_cl = ev.apply(cl, u_cl, x)
-                if getattr(ev, "changes_equations", False):
-                    cl._fused = None
-                    opened = _open(cl, links)
-                    fused = opened.fused
-                fused.refresh_parameters()
+                u_cl, p_new = event_update(ev, cl, x, u_cl, p_run)
+                if p_new.blocks != p_run.blocks:        # the same compiled program
+                    fused = base.with_params(p_new.blocks)
+                network_registers(fused, cl, p_new)
+                p_run = p_new
             # the right-hand values at the segment start (after the event or the jump)
             u_full = np.concatenate([u_cl, hist.delayed(t0)])
             if k > 0 and marks[k - 1][1] == "event" and stop_bounds.solvable_idx is not None:
@@ -595,8 +595,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                 break
         dy_end = D_out[-1][:, -1] if derived else \
             output_rate(cl, X_out[-1][:, -1:], U_out[-1][:, -1:], fused)[:, 0]
-    finally:
-        restore(cl, fused)
+    finally:                    # the compiled form back at the nominal network
+        base.refresh_parameters(reseed=True)
     t = np.concatenate(T_out)
     xs, us = np.hstack(X_out), np.hstack(U_out)
     ys_all = np.hstack(Y_out)               # the closed loop's outputs, then the sources z
