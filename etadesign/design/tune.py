@@ -97,6 +97,8 @@ class Candidate:
     ----------
     start, values : dict
         Start point and result (parameter -> value).
+    feasible_start : dict
+        Where SLSQP started: the start, or where the feasibility phase moved it.
     objective : float
     constraints : dict
         Constraint name -> g (>= 0 when met).
@@ -115,9 +117,11 @@ class Candidate:
     time_domain_ok: bool
     iterations: int
     message: str
+    feasible_start: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"start": self.start, "values": self.values, "objective": _finite(self.objective),
+        return {"start": self.start, "feasible_start": self.feasible_start,
+                "values": self.values, "objective": _finite(self.objective),
                 "constraints": {k: _finite(v) for k, v in self.constraints.items()},
                 "feasible": self.feasible, "time_domain_ok": self.time_domain_ok,
                 "iterations": self.iterations, "message": self.message}
@@ -369,7 +373,8 @@ def optimise(model: DesignModel, req: Requirements, names: Sequence[str],
         z0s += [lo + p * (hi - lo) for p in pts]
 
     cands = []
-    for z0 in z0s:
+    for z_start in z0s:
+        z0 = z_start
         f0, _ = obj_and_current(z0)
         scale = abs(f0) if math.isfinite(f0) and f0 != 0 else 1.0
         memo: dict[bytes, Any] = {}
@@ -444,8 +449,10 @@ def optimise(model: DesignModel, req: Requirements, names: Sequence[str],
                                   t_final=max(model.t_mu, 30.0))
             td = run.ok
         feas = all(val >= -FEASIBLE_TOL for val in g.values()) and math.isfinite(f)
-        cands.append(Candidate(start={n: float(math.exp(a)) for n, a in zip(names, z0,
+        cands.append(Candidate(start={n: float(math.exp(a)) for n, a in zip(names, z_start,
                                                                               strict=True)},
+                               feasible_start={n: float(math.exp(a))
+                                               for n, a in zip(names, z0, strict=True)},
                                values={n: v[n] for n in names}, objective=float(f),
                                constraints=g, feasible=bool(feas), time_domain_ok=bool(td),
                                iterations=int(res.nit), message=str(res.message)))

@@ -16,6 +16,7 @@ import pytest
 
 from etadesign.analysis.linear import linearise
 from etadesign.design import RequirementError, Requirements, tune
+from etadesign.design.model import loop_model
 from etadesign.design.render import TUNE_JSON_KEYS, write_tune
 from etadesign.design.verify import decaying, verify
 from etadesign.ibr import IBRConfig, build_closed_loop
@@ -54,13 +55,15 @@ def test_the_tuned_thevenin_loop_meets_its_requirements_from_scratch(tuned):
 
 
 @pytest.mark.slow
-def test_the_objective_is_not_worse_than_the_start_when_the_start_is_feasible(tuned):
-    _, res = tuned
-    start = res.candidates[0].start
-    v = verify("thevenin", start, Requirements(zeta_min=0.08, gain_margin=2.0),
-               time_domain=False)
-    if all(r["met"] for r in v["requirements"].values()):
-        assert res.objective["value"] <= res.objective["baseline"] * (1 + 1e-6)
+def test_the_objective_is_not_worse_than_where_the_descent_started(tuned):
+    """SLSQP starts at a feasible point (the start, or the feasibility phase's result):
+    the tuned mu is not above mu there."""
+    req, res = tuned
+    best = res.candidates[0]
+    v = verify("thevenin", best.feasible_start, req, time_domain=False)
+    assert all(r["met"] for r in v["requirements"].values())
+    mu_start = loop_model("thevenin", req.placement).load_step(best.feasible_start).mu_local
+    assert res.objective["value"] <= mu_start * (1 + 1e-6)
     assert math.isfinite(res.objective["value"])
 
 
