@@ -10,9 +10,9 @@ to the next integration segment (the compiled model's parameter registers, or py
 parameters again, so no discontinuous input is ever fed to an adaptive solver and a scenario
 run twice gives the same result.
 
-``apply(closed_loop, u, x)`` is the in-place form of the same map for drivers that keep the
-parameters in the plant and the blocks (it sets the plant's own network state, or a block's
-values, and records the change in ``closed_loop.undo``).
+``apply(closed_loop, u, x)`` is the in-place form of the input and network events (it returns
+the new inputs, or sets the network plant's own state, as its in-place methods do); a
+set-point change has no in-place form: it exists only as run-time parameters.
 """
 
 from __future__ import annotations
@@ -423,7 +423,6 @@ class SetpointChange:
     t: float
     block: str
     values: tuple[tuple[str, float], ...]
-    changes_equations = True
 
     def __post_init__(self) -> None:
         _check_time("SetpointChange", self.t)
@@ -460,13 +459,6 @@ class SetpointChange:
         blocks = dict(p.blocks)
         blocks.update({f"{prefix}{k}": v for k, v in self.values})
         return u, replace(p, blocks=blocks)
-
-    def apply(self, cl: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """In-place form (module docstring): the block's values changed, the previous ones
-        recorded in ``cl.undo``."""
-        previous = self._target(cl).set_parameters(**dict(self.values))
-        cl.undo.append((self._target(cl), previous))
-        return u
 
     def describe(self) -> str:
         vals = ", ".join(f"{k} = {v:g}" for k, v in self.values)
