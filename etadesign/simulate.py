@@ -74,7 +74,7 @@ from etadesign.scenario import RunParameters, Scenario, event_update, run_parame
 
 __all__ = ["simulate", "SimulationError", "SimulationResult", "SimulationWarning",
            "DivergenceWarning", "OperatingLimitWarning", "RunBounds", "OutputGrid",
-           "output_grid", "output_rate", "derived_outputs", "restore", "ENGINES",
+           "output_grid", "output_rate", "derived_outputs", "ENGINES",
            "DEFAULT_BUDGET", "UNSTABLE_REAL_PART",
            "ZERO_MODE_TOL", "SHORT_SEGMENT", "check_run", "angle_states", "rightmost_mode",
            "rightmost_of",
@@ -764,26 +764,6 @@ def _loop_system(cl: ClosedLoop, p: RunParameters, cache: dict) -> ct.Interconne
         inputs=[n for _, n in cl.ext_inputs], outlist=[o for o, _ in cl.ext_outputs],
         outputs=[n for _, n in cl.ext_outputs], name=cl.sys.name, check_unused=False)
     return cache[key]
-
-
-def restore(cl: ClosedLoop, *fused) -> None:
-    """Undo what the in-place form of events (``Event.apply``) changed: the plant's network,
-    changed block parameters.
-
-    A network plant gets its pre-event topology back and every compiled form of the
-    loop (``cl``'s own and the ``fused`` given) re-reads its parameters; parameters
-    changed by set-point events are restored (and ``cl``'s compiled form dropped).
-    """
-    if hasattr(cl.plant, "reset"):
-        cl.plant.reset()
-        forms = {id(f): f for f in (*fused, getattr(cl, "_fused", None)) if f is not None}
-        for f in forms.values():
-            f.refresh_parameters(reseed=True)
-    for blk, previous in reversed(cl.undo):
-        blk.set_parameters(**previous)
-    if cl.undo:
-        cl._fused = None
-    cl.undo = []
 
 
 def _segment_python_control(sys, tk, u, x, method, rtol, atol, budget):
