@@ -100,7 +100,7 @@ def test_version(capsys):
                   "(default: 30.0)", "(default: fast)", "setpoint:block=vpi", "--plot"]),
     ("report", ["{thevenin,wscc9}", "(default: thevenin)", "(default: report)",
                 "(default: 5.0)", "(default: 0,5,10,20,50,100)"]),
-    ("powerflow", ["{wscc9,ieee39}|FILE", "(default: wscc9)"]),
+    ("powerflow", ["{wscc9,ieee39,npcc140,activsg2000}|FILE", "(default: wscc9)"]),
 ])
 def test_help_shows_choices_and_defaults(command, expected, capsys):
     with pytest.raises(SystemExit) as exc:
