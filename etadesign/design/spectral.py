@@ -37,7 +37,8 @@ from etadesign.analysis.delay import delay_eigenvalues
 from etadesign.analysis.delay_gain import rightmost_root
 
 __all__ = ["Sensitive", "spectral_abscissa", "em_damping", "delayed_rightmost",
-           "delayed_em_damping", "rightmost_roots", "continued_root", "tolerated_delay"]
+           "delayed_em_damping", "max_over_delays", "rightmost_roots", "continued_root",
+           "tolerated_delay"]
 
 
 @dataclass(frozen=True)
@@ -207,6 +208,35 @@ def delayed_em_damping(A0: np.ndarray, A1: np.ndarray, tau: float,
     s = complex(roots[idx[np.argmin(z)]])
     ds = _droot(s, A0, A1, tau, dA0, dA1)
     return Sensitive(float(z.min()), _dzeta(s, ds), s)
+
+
+def max_over_delays(A0: np.ndarray, A1: np.ndarray, tau: float,
+                    dA0: Sequence[np.ndarray], dA1: Sequence[np.ndarray], *, n_grid: int = 16,
+                    zero_tol: float = 1e-3) -> Sensitive:
+    r""":math:`\max_{0 < t \le \tau} \Re s^*(t)` of the rightmost root, with its gradient.
+
+    The rightmost real part is taken on ``n_grid`` delays evenly spaced in (0, tau], the
+    largest refined by a bounded scalar search between its neighbours; the gradient is that
+    of the rightmost root at the maximising delay (the envelope theorem).  Stability over the
+    whole interval, not only at its end, is what a delay margin means.
+    """
+    from scipy.optimize import minimize_scalar
+
+    def sig(t: float) -> float:
+        return rightmost_root(A0, A1, float(t), zero_tol=zero_tol).real
+
+    ts = np.linspace(tau / n_grid, tau, n_grid)
+    vals = np.array([sig(t) for t in ts])
+    k = int(np.argmax(vals))
+    t_best, v_best = float(ts[k]), float(vals[k])
+    if k < n_grid - 1:
+        lo = float(ts[k - 1]) if k > 0 else 0.5 * float(ts[0])
+        res = minimize_scalar(lambda t: -sig(t), bounds=(lo, float(ts[k + 1])),
+                              method="bounded", options={"xatol": 1e-4 * tau})
+        if -res.fun > v_best:
+            t_best, v_best = float(res.x), float(-res.fun)
+    r = delayed_rightmost(A0, A1, t_best, dA0, dA1, zero_tol=zero_tol)
+    return Sensitive(r.value, r.grad, r.root)
 
 
 def tolerated_delay(A0: np.ndarray, A1: np.ndarray, *, tau_max: float = 0.2,

@@ -22,9 +22,10 @@ damping                :math:`\min_{em}\zeta - \zeta_{min}` (with ``damping_with
                        also on the delayed loop's electromechanical roots)
 delay_margin           :math:`-\Re s^*(\tau_{req}) - \sigma_{min}`, the rightmost root of
                        the delay spectrum in the named placement (its four rightmost
-                       roots as separate rows), and the same at k/8 :math:`\tau_{req}`,
-                       k = 1..7 (stability at :math:`\tau_{req}` alone admits a loop
-                       unstable at a smaller delay)
+                       roots as separate rows), and
+                       :math:`-\max_{0<t\le\tau_{req}}\Re s^*(t) - \sigma_{min}`
+                       (stability at :math:`\tau_{req}` alone admits a loop unstable at a
+                       smaller delay; samples of t were exploited by the optimiser)
 gain_margin            the same with :math:`K_\eta \to g_m K_\eta`
 corner <k>             the rightmost root at corner k of the parameter box
 current                :math:`i_{max} - \max_t|\bar\imath(t)|` through the load step
@@ -58,6 +59,7 @@ from etadesign.design.spectral import (
     delayed_em_damping,
     delayed_rightmost,
     em_damping,
+    max_over_delays,
     rightmost_roots,
     tolerated_delay,
 )
@@ -80,10 +82,6 @@ OBJECTIVES = ("mu_local", "mu_total")
 
 #: Rightmost roots of the delayed loop given to the optimiser as separate constraints.
 ROOT_ROWS = 4
-
-#: Fractions of tau_req at which the delayed loop must be stable as well: stability at
-#: tau_req alone admits loops that are unstable at a smaller delay (a stability window).
-DELAY_FRACTIONS = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)
 
 #: Tolerance of a met constraint (g >= -FEASIBLE_TOL).
 FEASIBLE_TOL = 1e-6
@@ -256,9 +254,9 @@ def evaluate(model: DesignModel, req: Requirements, values: Mapping[str, float],
             out["delay_margin" if i == 0 else f"delay_margin_root_{i + 1}"] = (
                 -r.value - SIGMA_MIN, -r.grad)
         ach["delay_margin"] = (rs[0].value, rs[0].root)
-        for f in DELAY_FRACTIONS:      # no stability window below tau_req
-            r = delayed_rightmost(A0, A1, f * tau, dA0, dA1, zero_tol=zt)
-            out[f"delay_at_{f:g}_tau"] = (-r.value - SIGMA_MIN, -r.grad)
+        # no stability window below tau_req: the largest real part over (0, tau_req]
+        r = max_over_delays(A0, A1, tau, dA0, dA1, zero_tol=zt)
+        out["delay_window"] = (-r.value - SIGMA_MIN, -r.grad)
     if req.gain_margin is not None:
         g = req.gain_margin
         k = model.gain_name
