@@ -216,7 +216,8 @@ def max_over_delays(A0: np.ndarray, A1: np.ndarray, tau: float,
     r""":math:`\max_{0 < t \le \tau} \Re s^*(t)` of the rightmost root, with its gradient.
 
     The rightmost real part is taken on ``n_grid`` delays evenly spaced in (0, tau], the
-    largest refined by a bounded scalar search between its neighbours; the gradient is that
+    three largest interior local maxima refined by a bounded scalar search between their
+    neighbours; the gradient is that
     of the rightmost root at the maximising delay (the envelope theorem).  Stability over the
     whole interval, not only at its end, is what a delay margin means.
     """
@@ -229,9 +230,12 @@ def max_over_delays(A0: np.ndarray, A1: np.ndarray, tau: float,
     vals = np.array([sig(t) for t in ts])
     k = int(np.argmax(vals))
     t_best, v_best = float(ts[k]), float(vals[k])
-    if k < n_grid - 1:
-        lo = float(ts[k - 1]) if k > 0 else 0.5 * float(ts[0])
-        res = minimize_scalar(lambda t: -sig(t), bounds=(lo, float(ts[k + 1])),
+    # every interior local maximum of the samples (the three largest) is refined
+    peaks = [i for i in range(n_grid - 1)
+             if vals[i] >= vals[i + 1] and (i == 0 or vals[i] >= vals[i - 1])]
+    for i in sorted(peaks, key=lambda i: -vals[i])[:3]:
+        lo = float(ts[i - 1]) if i > 0 else 0.5 * float(ts[0])
+        res = minimize_scalar(lambda t: -sig(t), bounds=(lo, float(ts[i + 1])),
                               method="bounded", options={"xatol": 1e-4 * tau})
         if -res.fun > v_best:
             t_best, v_best = float(res.x), float(-res.fun)
