@@ -28,6 +28,7 @@ def test_signals_equal_the_public_sweep_of_the_interconnection():
     assert _max_rel(got, ref) < 1e-10
 
 
+@pytest.mark.slow
 def test_signals_of_the_network_loop_equal_the_public_sweep():
     cl, shared = network_loop("eta")
     fs = shared.with_params({})         # its own network solve: the shared model untouched
