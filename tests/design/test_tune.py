@@ -48,7 +48,7 @@ def _second_order(c: float) -> MatrixModel:
 def test_delay_margin_optimum_of_the_scalar_loop():
     tau = 0.1
     best = optimise(_scalar(), Requirements(delay_margin=tau), ["K"], {"K": (0.1, 100.0)},
-                    {"K": 1.0}, starts=2)[0]
+                    {"K": 1.0}, starts=1)[0]
     assert best.feasible
     assert best.values["K"] == pytest.approx(math.pi / (2 * tau), rel=1e-3)
 
@@ -56,10 +56,10 @@ def test_delay_margin_optimum_of_the_scalar_loop():
 def test_gain_margin_and_corners_tighten_the_scalar_optimum():
     tau, g = 0.1, 2.0
     best = optimise(_scalar(), Requirements(delay_margin=tau, gain_margin=g), ["K"],
-                    {"K": (0.1, 100.0)}, {"K": 1.0}, starts=2)[0]
+                    {"K": (0.1, 100.0)}, {"K": 1.0}, starts=1)[0]
     assert best.values["K"] == pytest.approx(math.pi / (2 * g * tau), rel=1e-3)
     best = optimise(_scalar("b"), Requirements(delay_margin=tau, corners={"b": (0.5, 3.0)}),
-                    ["K"], {"K": (0.1, 100.0)}, {"K": 1.0}, starts=2, fixed={"b": 1.0})[0]
+                    ["K"], {"K": (0.1, 100.0)}, {"K": 1.0}, starts=1, fixed={"b": 1.0})[0]
     assert best.values["K"] == pytest.approx(math.pi / (2 * 3.0 * tau), rel=1e-3)
 
 
