@@ -68,7 +68,7 @@ from etadesign.network.io_pst import NO_MACHINE, PstDynamicData, PstRecord
 from etadesign.plants.network import BlockData, NetworkPlant, network_plant
 
 __all__ = ["imported_plant", "IMPORTED_OPTIONS", "PST_TYPICAL_EXCITER", "pst_devices",
-           "pst_exciter_values", "pst_machine_values", "pst_saturation"]
+           "pst_exciter_values", "pst_governor_values", "pst_machine_values", "pst_saturation"]
 
 #: Accepted values of the ``exciters`` and ``governors`` options of :func:`imported_plant`.
 IMPORTED_OPTIONS: Mapping[str, tuple[str, ...]] = {
@@ -99,7 +99,7 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
                    load_model: str = "impedance", sbase_mva: float = 100.0,
                    ibr: str | None = None, ibr_bus: int | None = None,
                    ibr_adjacent_bus: int | None = None, pf_tol: float = 1e-12,
-                   name: str = "plant") -> NetworkPlant:
+                   name: str = "plant", pst_governors: bool = False) -> NetworkPlant:
     """The all-machine plant of an imported case and its dynamic data (module docstring).
 
     Parameters
@@ -136,6 +136,10 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         Power-flow tolerance (pu).
     name : str
         System name.
+    pst_governors : bool
+        PST data only: put back the file's ``tg_con`` data even where a later ``tg_con = [];``
+        disables them, each mapped to IEEEG1 by :func:`pst_governor_values` (with
+        ``governors="dyr"``).
 
     Returns
     -------
@@ -193,13 +197,17 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
     machine_data: dict[str, BlockData] = {}
     exciter_data: dict[str, BlockData | None] = {}
     governor_data: dict[str, BlockData | None] = {}
+    if pst_governors and not isinstance(dynamic_data, PstDynamicData):
+        raise ValueError("imported_plant: option 'pst_governors' = True is for PST dynamic "
+                         "data")
     if isinstance(dynamic_data, PstDynamicData):
         if xdp:
             raise ValueError("imported_plant: option 'gencls_x_d_prime' is for GENCLS records "
                              "of DYR data; a PST machine carries its own x'_d")
         case, machine_data, exciter_data, governor_data, pst_notes = pst_devices(
             case_file, dynamic_data, exciters=exciters, governors=governors,
-            governor_rating_mva=ratings, sbase_mva=sbase_mva, skip=ibr, pf_tol=pf_tol)
+            governor_rating_mva=ratings, sbase_mva=sbase_mva, skip=ibr, pf_tol=pf_tol,
+            pst_governors=pst_governors)
         notes += pst_notes
     for g in (() if isinstance(dynamic_data, PstDynamicData) else case.generators):
         if g.name == ibr:
@@ -375,10 +383,60 @@ def pst_exciter_values(record: PstRecord) -> BlockData:
         "S_E2": v["S_E2"] * v["E_2"] / v["E_1"]})
 
 
+def pst_governor_values(record: PstRecord, mbase_mva: float, sbase_mva: float = 100.0
+                        ) -> BlockData:
+    r"""The IEEEG1 block of a PST ``tg`` record (``tg_con`` type 1), on the system base.
+
+    PST's ``tg``: demand :math:`P_{ref} + (1/R)(\omega_{ref} - \omega)` limited to
+    :math:`[0, T_{max}]`, a servo lag :math:`1/(1 + sT_c)`, then
+    :math:`(1 + sT_3)/(1 + sT_s)` and :math:`(1 + sT_4)/(1 + sT_5)`, on the machine base
+    ``mbase_mva``.  The rule, with :math:`k` = ``mbase_mva / sbase_mva``:
+
+    * IEEEG1 gain :math:`K = k/R`; speed lead-lag :math:`T_2 = T_3`, :math:`T_1 = T_s`
+      (bypassed at :math:`T_s = 0`); servo :math:`T_3^{G1} = T_c`;
+    * valve limits :math:`[0, k T_{max}]`, no rate limits (:math:`\pm 10^9` pu/s);
+    * one turbine stage :math:`T_5^{G1} = T_5`, fractions :math:`K_1 = T_4/T_5` (at the valve)
+      and :math:`K_3 = 1 - K_1`, which is :math:`(1 + sT_4)/(1 + sT_5)`.
+
+    Between the limits the two are the same system (a lead-lag commutes with the lag; on the
+    constant :math:`P_{ref}` it is the identity); PST limits the demand ahead of the servo,
+    IEEEG1 the valve position after it.  Raises ``ValueError`` where the fractions would leave
+    [0, 1] (:math:`T_4 < 0` or :math:`T_4 > T_5`: a hydro unit's water-hammer zero) or
+    :math:`T_c \le 0`.
+    """
+    v = record.values
+    if record.model != "TG":
+        raise ValueError(f"pst_governor_values: record model {record.model!r} (line "
+                         f"{record.line}); accepted: 'TG'")
+    if not v["T_c"] > 0:
+        raise ValueError(f"tg_con line {record.line}: T_c = {v['T_c']!r}; accepted: a servo "
+                         "time constant > 0")
+    if v["T_5"] > 0:
+        k1 = v["T_4"] / v["T_5"]
+    elif v["T_4"] == 0:
+        k1 = 1.0
+    else:
+        k1 = math.inf
+    if not 0.0 <= k1 <= 1.0:
+        raise ValueError(f"tg_con line {record.line}: T_4 = {v['T_4']!r}, T_5 = {v['T_5']!r} "
+                         "give a turbine fraction T_4/T_5 outside [0, 1] (IEEEG1's fractions "
+                         "are >= 0)")
+    k = mbase_mva / sbase_mva
+    lead_lag = v["T_s"] > 0
+    fr = {f"K_{j}": 0.0 for j in range(1, 9)}
+    fr["K_1"], fr["K_3"] = k1, 1.0 - k1
+    return BlockData("ieeeg1", {
+        "lead_lag": lead_lag, "stages": (False, v["T_5"] > 0, False, False),
+        "K": v["inv_R"] * k, "T_1": v["T_s"] if lead_lag else 0.0,
+        "T_2": v["T_3"] if lead_lag else 0.0, "T_3": v["T_c"], "U_o": 1e9, "U_c": -1e9,
+        "P_max": v["T_max"] * k, "P_min": 0.0, "T_4": 0.0, "T_5": max(v["T_5"], 0.0),
+        "T_6": 0.0, "T_7": 0.0, **fr})
+
+
 def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: str = "dyr",
                 governors: str = "dyr", governor_rating_mva: Mapping[str, float] | None = None,
-                sbase_mva: float = 100.0, skip: str | None = None, pf_tol: float = 1e-12
-                ) -> tuple[Any, dict, dict, dict, list[str]]:
+                sbase_mva: float = 100.0, skip: str | None = None, pf_tol: float = 1e-12,
+                pst_governors: bool = False) -> tuple[Any, dict, dict, dict, list[str]]:
     r"""The case and the device data :func:`network_plant` takes, from PST dynamic data.
 
     * Machines: :func:`pst_machine_values` (``mac_em`` classical, ``mac_tra`` two-axis).
@@ -391,10 +449,12 @@ def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: 
       SEXS on the two-axis units without ``exc_con`` data; ``"none"``: constant field
       voltages.  Classical machines take no exciter.
     * Governors: the file's ``tg_con`` as finally assigned (``datanp48.m`` leaves it empty:
-      constant mechanical torques); ``"typical"``: TGOV1 (typical data on the rating, default
-      the machine base) on every unit; ``"none"``: constant torques.  PST's ``tg`` records
-      themselves are not mapped: a non-empty final ``tg_con`` with ``governors="dyr"`` is
-      refused.
+      constant mechanical torques), each record mapped to IEEEG1 (:func:`pst_governor_values`);
+      ``pst_governors=True`` puts back the last non-empty ``tg_con`` a later ``tg_con = [];``
+      disables; ``"typical"``: TGOV1 (typical data on the rating, default the machine base)
+      on every unit; ``"none"``: constant torques.  A record the rule cannot map (a turbine
+      lead-lag with :math:`T_4 < 0` or :math:`T_4 > T_5`, the hydro units) leaves its unit
+      at a constant torque, named in the notes.
     * A swing/PV bus without a machine (unit id ``'0'``, :func:`~etadesign.network.io_pst.
       read_pst`) keeps its power-flow output as a negative constant-power load of the same
       power (then converted like every load), as PST's ``red_ybus`` does; its bus becomes PQ.
@@ -405,9 +465,9 @@ def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: 
     """
     case = case_file.case
     by_unit = dynamic_data.check_against(case_file)
-    if governors == "dyr" and dynamic_data.of_model("TG"):
-        raise ValueError("imported_plant: the PST file's tg_con governors are not mapped to a "
-                         "governor block; use governors='typical' or 'none'")
+    tg_recs = dynamic_data.governor_data if pst_governors else dynamic_data.of_model("TG")
+    unit_of = {u: nm for nm, u in case_file.units.items()}
+    tg_of = {unit_of[(r.bus, r.id)]: r for r in tg_recs if (r.bus, r.id) in unit_of}
     ratings = dict(governor_rating_mva or {})
     notes: list[str] = []
     bare = [g for g in case.generators if case_file.units[g.name][1] == NO_MACHINE
@@ -476,9 +536,21 @@ def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: 
                                  f"{rating!r}; accepted: finite and > 0")
             governor_data[g.name] = BlockData("tgov1", tgov1_values(rating, sbase_mva))
             notes.append(f"{g.name}: TGOV1 with typical data on {rating:g} MVA.")
+        elif governors == "dyr" and g.name in tg_of:
+            try:
+                gd = pst_governor_values(tg_of[g.name], case_file.mbase_mva.get(g.name)
+                                         or sbase_mva, sbase_mva)
+                if not 0.0 <= pf.gen_p[g.name] <= gd.values["P_max"]:
+                    raise ValueError(f"tg_con line {tg_of[g.name].line}: the operating power "
+                                     f"{pf.gen_p[g.name]:.6g} pu lies outside the valve range "
+                                     f"[0, T_max] = [0, {gd.values['P_max']:.6g}] pu")
+                governor_data[g.name] = gd
+            except ValueError as err:
+                governor_data[g.name] = None
+                notes.append(f"{g.name}: constant mechanical torque: {err}")
         else:
             governor_data[g.name] = None
-    if governors == "dyr" and dynamic_data.governor_data:
+    if governors == "dyr" and dynamic_data.governor_data and not pst_governors:
         notes.append(f"the file's tg_con data ({len(dynamic_data.governor_data)} governors) "
                      "are disabled by a later 'tg_con = [];' in the file: constant mechanical "
                      "torques")

@@ -25,6 +25,7 @@ from etadesign.plants.imported import (
     imported_plant,
     pst_devices,
     pst_exciter_values,
+    pst_governor_values,
     pst_machine_values,
     pst_saturation,
 )
@@ -94,6 +95,36 @@ def test_device_choice_per_unit(npcc):
     assert sum(g is not None for g in gov_t.values()) == 48
 
 
+def test_governor_rule_and_the_disabled_tg_con(npcc):
+    """PST's tg (lag T_c, lead-lags T_3/T_s and T_4/T_5) as IEEEG1: the same transfer from
+    speed to power, (1 + sT_3)(1 + sT_4) / ((1 + sT_c)(1 + sT_s)(1 + sT_5)) K; hydro rows
+    (T_4 < 0) are not mapped."""
+    v = dict(type=1, machine=8, w_ref=1.0, inv_R=16.56, T_max=0.865, T_c=0.38, T_s=0.10,
+             T_3=0.0, T_4=1.68, T_5=6.0)
+    g = pst_governor_values(_rec("TG", **v), mbase_mva=1000.0)
+    assert g.model == "ieeeg1"
+    gv = g.values
+    assert (gv["K"], gv["P_max"], gv["P_min"]) == pytest.approx((165.6, 8.65, 0.0))
+    assert (gv["T_1"], gv["T_2"], gv["T_3"], gv["T_5"]) == (0.10, 0.0, 0.38, 6.0)
+    assert gv["stages"] == (False, True, False, False) and gv["lead_lag"]
+    # transfer at s = j w: K (1 + s T2)/(1 + s T1) / (1 + s T3) (K1 + K3 / (1 + s T5))
+    for w in (0.05, 0.7, 9.0):
+        s = 1j * w
+        g1 = (gv["K"] * (1 + s * gv["T_2"]) / (1 + s * gv["T_1"]) / (1 + s * gv["T_3"])
+              * (gv["K_1"] + gv["K_3"] / (1 + s * gv["T_5"])))
+        pst = (165.6 / ((1 + s * 0.38) * (1 + s * 0.10)) * (1 + s * 1.68) / (1 + s * 6.0))
+        assert g1 == pytest.approx(pst, rel=1e-12)
+    with pytest.raises(ValueError, match="T_4 = -0.16, T_5 = 0.08 give a turbine fraction"):
+        pst_governor_values(_rec("TG", **{**v, "T_4": -0.16, "T_5": 0.08}), 100.0)
+    _, _, _, gov, notes = pst_devices(npcc.case_file, npcc.dynamic, pst_governors=True)
+    assert sum(x is not None for x in gov.values()) == 19
+    assert sorted(n.split(":")[0] for n in notes if "constant mechanical torque" in n) == \
+        ["G47", "G48", "G54_16", "G54_17", "G55"]
+    with pytest.raises(ValueError, match="'pst_governors' = True is for PST dynamic data"):
+        imported_plant(load_case("ieee39").case_file, load_case("ieee39").dynamic,
+                       pst_governors=True)
+
+
 # --------------------------------------------------------------------------- plant
 @pytest.fixture(scope="module")
 def plant(npcc):
@@ -131,6 +162,13 @@ def test_plant_at_rest(plant):
     assert plant.residual < 1e-8
     assert len(plant.machines) == 48
     assert sum(1 for d in plant.devices if d.endswith("_exc")) == 12
+
+
+@pytest.mark.slow
+def test_plant_with_the_files_governors_at_rest(npcc):
+    p = imported_plant(npcc.case_file, npcc.dynamic, pst_governors=True)
+    assert p.residual < 1e-8
+    assert sum(1 for d in p.devices if d.endswith("_gov")) == 19
 
 
 @pytest.mark.slow
