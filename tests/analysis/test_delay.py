@@ -327,10 +327,13 @@ def test_delay_independent_stability(a, b):
 
 @pytest.mark.parametrize(("a", "b"), [(1.0, -0.5), (0.2, 0.3), (-1.0, 1.0), (2.0, -2.0)])
 def test_unstable_at_zero_delay(a, b):
-    # a + b >= 0: not asymptotically stable for any delay
+    # a + b >= 0: not asymptotically stable for any delay.  a + b = 0 puts a root at s = 0,
+    # double where a tau = 1 ((2, -2) at tau = 0.5): a double root is found to sqrt(eps)
+    # relative (about 1e-8), a simple one to rounding
     assert stability_boundary_scalar(a, b) == 0.0
     for tau in (0.05, 0.5, 3.0):
-        assert rightmost_real(a, b, tau) > -1e-10
+        double = a + b == 0.0 and a * tau == 1.0
+        assert rightmost_real(a, b, tau) > (-3e-8 if double else -1e-10)
 
 
 # ---------------------------------------------------------------------------

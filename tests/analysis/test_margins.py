@@ -86,10 +86,16 @@ def test_delayed_first_order_loop(K, tau):
     assert m.gain_margin == rel(math.sqrt(1.0 + wp * wp) / K)
     # delay margins add up: the undelayed loop's margin minus the delay
     assert m.delay_margin == rel(siso_margins(L).delay_margin - tau)
-    # at the delay margin the loop is on the stability boundary
-    edge = siso_margins(L, delay=tau + m.delay_margin)
-    assert abs(edge.phase_margin_deg) < 1e-6
-    assert edge.delay_margin == pytest.approx(0.0, abs=1e-9)
+    # the delay margin is the stability boundary: just inside it the loop is stable with a
+    # vanishing margin, just outside it is unstable (exactly on it the root sits on the axis to
+    # rounding, and a marginal loop gets no margins)
+    inside = siso_margins(L, delay=tau + m.delay_margin * (1.0 - 1e-7))
+    assert inside.closed_loop_stable is True
+    assert 0.0 < inside.phase_margin_deg < 1e-4
+    assert inside.delay_margin == pytest.approx(m.delay_margin * 1e-7, rel=1e-3)
+    outside = siso_margins(L, delay=tau + m.delay_margin * (1.0 + 1e-7))
+    assert outside.closed_loop_stable is False
+    assert math.isnan(outside.phase_margin_deg)
 
 
 def test_delay_on_frequency_response_data():
