@@ -65,9 +65,9 @@ def _points(cl, n: int, seed: int, spread: float = 0.02):
 
 def _compare(cl, fs, pts) -> tuple[float, float]:
     f_fast = np.array([fs.rhs(x, u) for x, u in pts])
-    f_ref = np.array([cl.sys._rhs(0.0, x, u) for x, u in pts])
+    f_ref = np.array([cl.sys.dynamics(0.0, x, u) for x, u in pts])
     y_fast = np.array([fs.out(x, u) for x, u in pts])
-    y_ref = np.array([cl.sys._out(0.0, x, u) for x, u in pts])
+    y_ref = np.array([cl.sys.output(0.0, x, u) for x, u in pts])
     return _max_rel(f_fast, f_ref), _max_rel(y_fast, y_ref)
 
 
@@ -88,12 +88,16 @@ def test_jacobians_equal_central_differences(name):
     cl, fs = _loop(name)
     for x, u in _points(cl, 2, seed=3):
         A, B = fs.linearize(x, u)
-        A_fd = _central_fd(lambda z, u=u: cl.sys._rhs(0.0, z, u), x)
-        B_fd = _central_fd(lambda v, x=x: cl.sys._rhs(0.0, x, v), u)
+        A_fd = _central_fd(lambda z, u=u: cl.sys.dynamics(0.0, z, u), x)
+        B_fd = _central_fd(lambda v, x=x: cl.sys.dynamics(0.0, x, v), u)
         assert _row_rel(A, A_fd) < 1e-6, name
         assert _row_rel(B, B_fd) < 1e-6, name
+        # outside the compiled pattern the differences are rounding: the network is solved
+        # by Newton's method to max|h| <= 1e-12 from a warm start, so a structural zero comes
+        # out at ~1e-13 of its row (measured), not exactly 0
         outside = fs.jac_pattern_x.toarray() == 0
-        assert np.all(A_fd[outside] == 0)
+        row = np.max(np.abs(A_fd), axis=1, keepdims=True)
+        assert np.all(np.abs(A_fd)[outside] <= 1e-10 * np.broadcast_to(row, A_fd.shape)[outside])
 
 
 def test_out_many_equals_pointwise():
@@ -102,8 +106,12 @@ def test_out_many_equals_pointwise():
     X = np.column_stack([x for x, _ in pts])
     U = np.column_stack([u for _, u in pts])
     Y = fs.out_many(X, U)
+    # each evaluation solves the network to max|h| <= 1e-12 from the previous solution, so the
+    # two paths agree to the solve's tolerance as the outputs amplify it (the exact CF outputs
+    # by up to ~100): 1e-10 (1 + |y|)
     for k, (x, u) in enumerate(pts):
-        np.testing.assert_allclose(Y[:, k], fs.out(x, u), rtol=0, atol=1e-11)
+        y = fs.out(x, u)
+        assert np.all(np.abs(Y[:, k] - y) <= 1e-10 * (1.0 + np.abs(y)))
 
 
 def test_equal_after_every_kind_of_event():
@@ -137,7 +145,7 @@ def test_unsolvable_network_is_flagged():
         plant.apply_fault(2, 0.0, 1e-8)
         fs.refresh_parameters()
         y = dict(zip(fs.output_labels, fs.out(cl.x0, cl.u0), strict=True))
-        y_ref = dict(zip(cl.sys.output_labels, cl.sys._out(0.0, cl.x0, cl.u0), strict=True))
+        y_ref = dict(zip(cl.sys.output_labels, cl.sys.output(0.0, cl.x0, cl.u0), strict=True))
         assert y["solvable"] == y_ref["solvable"] == 0.0
         assert y["v_h_mag"] == pytest.approx(y_ref["v_h_mag"], rel=1e-6)
     finally:
