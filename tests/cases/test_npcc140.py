@@ -177,19 +177,14 @@ def test_trip_initial_rocof_against_the_closed_form(npcc, plant):
     P_e(0-))/(2H) with P_e(0+) from the independent Norton solution, and the CoI RoCoF is
     -dP f0/(2 H_sys)."""
     p = plant
-    case = p.case if hasattr(p, "case") else None
-    case = case or pst_devices(npcc.case_file, npcc.dynamic)[0]
+    case = pst_devices(npcc.case_file, npcc.dynamic)[0]      # G46 as a load, as in the plant
     pf = solve_power_flow(case, tol=1e-12)
     xdp = {nm: p.devices[nm].values["x_d_prime"] for nm in p.machines}
     p0 = _norton_powers(case, pf, xdp, None)
     p1 = _norton_powers(case, pf, xdp, "G26")
     for nm in p.machines:
         assert p0[nm] == pytest.approx(pf.gen_p[nm], abs=1e-9)
-    try:
-        p.trip_generator("G26")
-        dx = p.evaluate(p.x0)[0]
-    finally:
-        p.reset()
+    dx = p.evaluate(p.x0, network=p.with_generator_tripped(p.nominal_network, "G26"))[0]
     h_sys = dp = num = 0.0
     for nm in p.machines:
         if nm == "G26":
