@@ -171,6 +171,9 @@ def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
       (50 ms: at least half a period of oscillations above 31 rad/s, those of
       the delay instabilities) over the linear phase (the windows more than
       two decades above the smallest and below the largest envelope).
+    * A run whose current limiter engages before the event (from rest: rounding grew into
+      saturation) is unstable if the envelope grew up to that time (fitted as a divergence's,
+      from 0 to the limiter's activation), undetermined otherwise.
     * Otherwise the growth rate of the oscillation envelope of ``signal``
       (the IBR current magnitude by default, :func:`envelope_growth_rate`,
       1 s windows) is fitted from 1 s after the event to the end of the run
@@ -215,6 +218,15 @@ def time_domain_verdict(resp: ct.TimeResponseData, t_event: float, *,
                                     band=2.0)
         out.update(growth_rate_1_s=rate, fit_window_s=[0.0, out["t_stop_s"]],
                    verdict="unstable")
+        return out
+    if limited.size and out["limiter_active_from_s"] <= t_event:
+        # the current reached its limit from rest, before the event: the equilibrium is
+        # unstable and rounding grew into saturation; that growth is fitted as a divergence's
+        t_lim = out["limiter_active_from_s"]
+        rate = envelope_growth_rate(t, s, window=fast_window, t_from=0.0, t_to=t_lim, band=2.0)
+        out.update(divergence_after_event_s=None, growth_rate_1_s=rate,
+                   fit_window_s=[0.0, t_lim],
+                   verdict="unstable" if rate > tol else "undetermined")
         return out
     t_end = float(t[-1]) if not limited.size else float(t[limited[0]])
     t_from = t_event + 1.0
@@ -363,14 +375,16 @@ def delay_study(points: Sequence[tuple[float, float]] = ((0.0, 1.0), (0.05, 0.2)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             resp = simulate_delayed(cl, scenario, {placement: tau}, dt=dt,
-                                    check_stability=False)
+                                    rightmost_root=root)   # the map's exact root, computed once
         flagged = [w for w in caught if issubclass(w.category, SimulationWarning)]
         for w in caught:              # anything else reaches the user as it came
             if not issubclass(w.category, SimulationWarning):
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         v = time_domain_verdict(resp, t_ev)
         st = run_status(resp)
-        verdict = v["verdict"] if st["normal"] or resp.diverged else st["status"]
+        # a run flagged only by the map's root is judged in the time domain like a normal one
+        verdict = v["verdict"] if st["status"] in ("normal", "diverged", "linearly unstable") \
+            else st["status"]
         y = dict(zip(resp.output_labels, resp.outputs, strict=True))
         t5 = 5.0 if resp.time[-1] >= 5.0 and st["normal"] else None
         map_stable = bool(root.real < 0)

@@ -381,7 +381,8 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
                      v_bounds: tuple[float, float] = (0.2, 2.0), rtol: float = 1e-6,
                      atol: float = 1e-8, newton_tol: float = 1e-3, max_newton: int = 6,
                      derived: bool = True, bounds: Any = None,
-                     check_stability: bool | None = None) -> Any:
+                     check_stability: bool | None = None,
+                     rightmost_root: complex | None = None) -> Any:
     r"""Simulate ``cl`` through ``scenario`` with pure delays on some of its connections.
 
     The retarded system :math:`\dot x = f(x, u, w)`, :math:`w(t) = z(t-\tau)`
@@ -436,6 +437,11 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
         0.5 s for the 19-state Thevenin eta loop with one BLAS thread, 7 s with
         the BLAS threads competing on a loaded 2-core machine; far more for the
         9-bus loop, whose delay studies take the verdict from the delay-gain map).
+    rightmost_root : complex, optional
+        The exact rightmost root of the delayed loop at the initial equilibrium when it is
+        already known (the delay-gain map computes it for the same loop and delays); it sets
+        ``linearly_unstable`` and ``rightmost_eigenvalue`` in place of ``check_stability``'s
+        computation.
 
     Returns
     -------
@@ -513,8 +519,15 @@ def simulate_delayed(cl: ClosedLoop, scenario: Scenario, delays: Mapping[str, fl
     movable[angle_states(fused.rhs, x, u_full0)] = False
     if check_stability is None:
         check_stability = x.size <= STABILITY_CHECK_MAX_STATES
-    lam = _initial_rightmost(opened, x, u_full0) if check_stability \
-        else complex(math.nan, math.nan)
+    if rightmost_root is not None:
+        lam = complex(rightmost_root)
+        if not (math.isfinite(lam.real) and math.isfinite(lam.imag)):
+            raise ValueError(f"simulate_delayed: parameter 'rightmost_root' = {rightmost_root!r}"
+                             "; accepted: a finite complex number")
+    elif check_stability:
+        lam = _initial_rightmost(opened, x, u_full0)
+    else:
+        lam = complex(math.nan, math.nan)
     fused.refresh_parameters(reseed=True)   # the checks moved the algebraic warm start
     stop_bounds = _Bounds((lo, hi), [(labels_cl.index(f"v_{b}_d"), labels_cl.index(f"v_{b}_q"))
                                      for b in cl.buses if f"v_{b}_d" in labels_cl],

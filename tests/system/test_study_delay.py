@@ -232,9 +232,15 @@ def test_time_domain_agrees_with_the_delay_gain_map(thevenin_verdicts):
         if sigma > 0:
             assert row["growth_rate_1_s"] == pytest.approx(sigma, rel=0.25)
     by = {(r["placement"], r["tau_s"]): r for r in thevenin_verdicts}
-    # the remote placement at 50 ms diverges, and is reported rather than raised
-    assert by["remote", 0.05]["diverged"] and np.isfinite(by["remote", 0.05]["t_stop_s"])
-    assert by["remote", 0.05]["stop_reason"]
+    # the remote placement at 50 ms leaves its equilibrium before the event, from rounding:
+    # it diverges (reported rather than raised) or its current saturates in the limit first,
+    # which of the two depending on that rounding
+    bad = by["remote", 0.05]
+    if bad["diverged"]:
+        assert np.isfinite(bad["t_stop_s"]) and bad["stop_reason"]
+    else:
+        assert bad["limiter_active_from_s"] is not None and bad["limiter_active_from_s"] < 1.0
+        assert bad["status"] == "linearly unstable"
 
 
 def test_unstable_points_are_recorded_not_shown(thevenin_delay):
@@ -249,10 +255,16 @@ def test_unstable_points_are_recorded_not_shown(thevenin_delay):
     ok, bad = by["remote", 0.0], by["remote", 0.05]
     assert ok["status"] == "normal" and ok["normal"] and not ok["simulation_warnings"]
     assert ok["mu@5s"] > 0
-    assert bad["status"] == "diverged" and not bad["normal"]
-    assert bad["status_note"] == f"diverged at {bad['t_stop_s']:.3g} s"
+    # unstable at rest: it diverges, or saturates in the current limit and is flagged by the
+    # map's exact root (which of the two depends on rounding; see the test above)
+    assert bad["status"] in ("diverged", "linearly unstable") and not bad["normal"]
+    if bad["status"] == "diverged":
+        assert bad["status_note"] == f"diverged at {bad['t_stop_s']:.3g} s"
+    else:
+        root = bad["map_rightmost_root"]
+        assert bad["status_note"] == f"unstable: {root[0]:+.3g}±{abs(root[1]):.4g}j 1/s"
     assert bad["verdict"] == "unstable" and bad["mu@5s"] is None and bad["mu_meas@5s"] is None
-    assert any("diverged" in m for m in bad["simulation_warnings"])
+    assert any(bad["status"] in m or "unstable" in m for m in bad["simulation_warnings"])
     for r in thevenin_delay["rows"]:
         assert r["agrees"] == (r["verdict"] == ("stable" if r["map_stable"] else "unstable")
                                or (not r["map_stable"] and r["verdict"] == "out of bounds"))
@@ -288,7 +300,8 @@ def test_delay_figure_off_scale_note_matches_its_final_y_range(thevenin_delay):
                 assert f"{y[sel].max():.4g}" in note
             if y[sel].min() < lo:
                 assert f"{y[sel].min():.4g}" in note
-        assert "(diverges, × at " in note          # the diverging run leaves every panel
+        if any(r["diverged"] for r in rows):      # a diverging run leaves every panel
+            assert "(diverges, × at " in note
     plt.close(fig)
 
 
