@@ -21,8 +21,11 @@ from etadesign.design.discrete import (
     discretise,
 )
 from etadesign.design.requirements import PLACEMENTS, RequirementError, Requirements
+from etadesign.design.robust import RobustnessResult, robustness
 from etadesign.design.tune import TuneResult, optimise, tune
+from etadesign.design.verify import verify
 
 __all__ = ["PLACEMENTS", "Requirements", "RequirementError", "TuneResult", "optimise", "tune",
+           "RobustnessResult", "robustness", "verify",
            "DiscreteController", "SamplingRequirements", "controller_model", "discretise",
            "discretisation_study", "write_outputs"]
