@@ -416,8 +416,19 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 # --------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``etadesign`` command (``verify`` is dispatched first)."""
+#: Every command of ``etadesign``.
+_KNOWN_COMMANDS = ("report", "simulate", "powerflow", "sweep", "tune", "discretise", "verify")
+#: Commands whose parsers import their packages (python-control, the analysis layer); they
+#: are left out of the parser of another command, which then starts faster.
+_HEAVY_COMMANDS = ("discretise", "tune")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``etadesign`` command (``verify`` is dispatched first).
+
+    ``command``: the command about to be parsed; the parsers of :data:`_HEAVY_COMMANDS` are
+    built only for themselves or when it is None (every command: ``etadesign --help``).
+    """
     from etadesign import __version__
 
     parser = _Parser(prog="etadesign", description=__doc__, formatter_class=_Formatter)
@@ -531,13 +542,14 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--json", metavar="FILE", help="write the checks as JSON to FILE")
     ver.set_defaults(command_parser=ver)
 
-    from etadesign.design.command import add_cli_parser as add_discretise_parser
+    if command is None or command == "discretise":
+        from etadesign.design.command import add_cli_parser as add_discretise_parser
 
-    add_discretise_parser(sub, _Formatter)
+        add_discretise_parser(sub, _Formatter)
+    if command is None or command == "tune":
+        from etadesign.design.tune_command import add_tune_parser
 
-    from etadesign.design.tune_command import add_tune_parser
-
-    add_tune_parser(sub, _Formatter)
+        add_tune_parser(sub, _Formatter)
     return parser
 
 
@@ -548,7 +560,9 @@ def main(argv: list[str] | None = None) -> int:
     and one line on stderr (``SystemExit``).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    first = argv[0] if argv and not argv[0].startswith("-") else None
+    # a mistyped command gets the whole parser, and so argparse's list of choices
+    parser = build_parser(first if first in _KNOWN_COMMANDS else None)
     if argv[:1] == ["verify"]:
         from etadesign.symbolic import verify_main
 
