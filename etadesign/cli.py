@@ -93,6 +93,14 @@ def _delays_ms(text: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+def _sections(text: str) -> tuple[str, ...]:
+    """``--include``: comma-separated section names (checked against the case later)."""
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"{text!r} names no section")
+    return names
+
+
 def _prepare_out(parser: argparse.ArgumentParser, out: str, files: str) -> Path:
     """Create the output folder and prove it writable, before any work."""
     if not isinstance(out, str) or not out.strip():
@@ -161,6 +169,12 @@ def _report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.t_mu > args.tf:
         parser.error(f"argument --t-mu: {args.t_mu:g} s is beyond the horizon --tf = "
                      f"{args.tf:g} s; accepted: 0 <= t_mu <= tf")
+    from etadesign.report.extra import check_include
+
+    try:
+        include = check_include(args.include, args.case)
+    except ValueError as err:
+        parser.error(f"argument --include: {err}")
     out = _prepare_out(parser, args.out, "report.md, report.html, report.json, figures")
 
     from etadesign.report import comparison_markdown, write_report
@@ -169,7 +183,8 @@ def _report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.taus is not None:
         kw["taus"] = args.taus
     data = write_report(out, case=args.case, t_final=args.tf, t_mu=args.t_mu,
-                        analysis=not args.no_analysis, progress=not args.quiet, **kw)
+                        analysis=not args.no_analysis, progress=not args.quiet,
+                        include=include, **kw)
     print(comparison_markdown(data["comparison"], args.t_mu))
     print(f"\nreport written to {args.out}/ (report.md, report.html, report.json, "
           f"{', '.join(data['figures'])}, comparison.csv)")
@@ -453,6 +468,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     rep.add_argument("--taus", type=_delays_ms, default=None, metavar="MS,MS,...",
                      help="delays of the delay-gain map in ms, comma-separated, each >= 0 "
                           "(default: 0,5,10,20,50,100)")
+    rep.add_argument("--include", type=_sections, default=(), metavar="SECTION,...",
+                     help="optional sections, comma-separated: estimators (the CF estimators "
+                          "compared, ~40 s), noise (wscc9: noisy loads, ~1 min), tuning (the "
+                          "design tuned for zeta >= 5 %% and a 50 ms delay, 1-4 min)")
     rep.set_defaults(func=_report, command_parser=rep)
 
     pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case", **fmt,

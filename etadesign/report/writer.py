@@ -20,6 +20,7 @@ import numpy as np
 from etadesign import __version__
 from etadesign.plants import wscc9_plant
 from etadesign.report.design import loop_figures, plot_delay_gain
+from etadesign.report.extra import check_include, extra_sections
 from etadesign.report.page import html_page
 from etadesign.report.plotting import plot_comparison
 from etadesign.report.progress import stages, tick
@@ -89,7 +90,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final: float = 30.0,
                  t_mu: float = 5.0, analysis: bool = True, progress: bool = True,
                  taus: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1),
-                 ) -> dict[str, Any]:
+                 include: tuple[str, ...] = ()) -> dict[str, Any]:
     """Run the default design study and write the report files into ``out``.
 
     Parameters
@@ -108,6 +109,9 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         Progress bars: one per study, named, and an overall count of the studies.
     taus : tuple of float
         Delays of the delay-gain map (s).
+    include : tuple of str
+        Optional sections after the default report (:mod:`etadesign.report.extra`):
+        ``"estimators"``, ``"noise"`` (wscc9 only), ``"tuning"``.
 
     Returns
     -------
@@ -116,10 +120,11 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
     """
     if case not in ("thevenin", "wscc9"):
         raise ValueError(f"write_report: case {case!r} is not one of ['thevenin', 'wscc9']")
+    include = check_include(include, case)      # before any run
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if case == "wscc9":
-        return _write_wscc9(out, t_final, t_mu, progress, analysis, taus)
+        return _write_wscc9(out, t_final, t_mu, progress, analysis, taus, include)
     bar = stages(progress, 2 if analysis else 1, "report (thevenin)")
     scenario = load_step_scenario(t_final=t_final)
     responses, summaries = compare_controls(scenario=scenario, t_mu=t_mu, progress=progress)
@@ -166,6 +171,10 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
         sections += _analysis_markdown(study)
     if bar is not None:
         bar.close()
+    extra, extra_md, extra_figs = extra_sections(out, case, include)
+    data.update(extra)
+    sections += extra_md
+    figures += extra_figs
     data["figures"] = figures
     data["verdict"] = report_verdict(data, analysis=analysis)
     data = _finite(data)
@@ -181,7 +190,7 @@ def write_report(out: str | Path = "report", *, case: str = "thevenin", t_final:
 
 
 def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysis: bool,
-                 taus: tuple[float, ...]) -> dict[str, Any]:
+                 taus: tuple[float, ...], include: tuple[str, ...] = ()) -> dict[str, Any]:
     """The 9-bus report: the method's studies beside its tables, and the linear study."""
     bar = stages(progress, WSCC9_STAGES + (1 if analysis else 0), "report (wscc9)")
     data9, md9, figs, load = wscc9_section(out, t_load=t_final, progress=progress,
@@ -196,6 +205,10 @@ def _write_wscc9(out: Path, t_final: float, t_mu: float, progress: bool, analysi
         md9 = md9 + _analysis_markdown(study)
     if bar is not None:
         bar.close()
+    extra, extra_md, extra_figs = extra_sections(out, "wscc9", include)
+    data9.update(extra)
+    md9 = md9 + extra_md
+    figs = figs + extra_figs
     rows = _rows(load.summaries)
     _write_csv(out / "comparison.csv", rows)
     first = load.responses.get("eta", next(iter(load.responses.values())))
