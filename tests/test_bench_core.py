@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.benchmark
+
 BENCH = Path(__file__).parent.parent / "benchmarks" / "bench_core.py"
 
 

@@ -4,6 +4,10 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.benchmark
+
 BENCH = Path(__file__).parent.parent / "benchmarks" / "bench_engines.py"
 
 
