@@ -44,10 +44,39 @@ from pathlib import Path
 T_FINAL = 100.0
 
 
+class _BothControls:
+    """The noise study's two controls as one task: ``params["control"]`` 0 or 1 picks one."""
+
+    def __init__(self, *tasks) -> None:
+        self.tasks = tasks
+
+    @property
+    def name(self) -> str:
+        return "noise wscc9 " + " + ".join(t.control for t in self.tasks)
+
+    @property
+    def cache_key(self) -> str:
+        return "|".join(t.cache_key for t in self.tasks)
+
+    def prepare(self) -> None:
+        for t in self.tasks:
+            t.prepare()
+
+    def __call__(self, point: dict) -> dict:
+        params = dict(point["params"])
+        task = self.tasks[int(params.pop("control"))]
+        out = task({"params": params, "seed": point["seed"]})
+        return {k: v for k, v in out.items() if k != "integration"}   # its wall time varies
+
+
 def _warm(task) -> int:
     """Build this worker's model and run it once (kernels loaded)."""
     task.prepare()
-    task({"params": {}, "seed": None})
+    if isinstance(task, _BothControls):
+        for k in range(len(task.tasks)):
+            task({"params": {"control": float(k), "noise_speed": 0.0}, "seed": None})
+    else:
+        task({"params": {}, "seed": None})
     return os.getpid()
 
 
@@ -58,6 +87,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--tf", type=float, default=T_FINAL)
     ap.add_argument("--warm", action="store_true", help="use the existing model cache")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--study", choices=["load_step", "noise"], default="load_step",
+                    help="load_step: the K_eta grid above; noise: the CF-estimation study's "
+                         "stochastic runs, 3 noise speeds x --seeds seeds x 2 controls "
+                         "(Standard and eta with their PLLs), --tf s each")
+    ap.add_argument("--seeds", type=int, default=4)
     args = ap.parse_args(argv)
     if not args.warm:
         os.environ["ETADESIGN_CACHE_DIR"] = tempfile.mkdtemp(prefix="etadesign-bench-")
@@ -68,8 +102,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
     from etadesign.sweep import LoadStepMuTask, grid_points, local_cluster, run_sweep
 
-    task = LoadStepMuTask(case="wscc9", control="eta", t_final=args.tf)
-    pts = grid_points({"eta.K_eta": [float(k) for k in np.linspace(0.3, 1.0, args.points)]})
+    if args.study == "noise":
+        from etadesign.studies.noise import NoiseTask
+
+        task = _BothControls(NoiseTask("standard_pll", t_final=args.tf),
+                             NoiseTask("eta_pll", t_final=args.tf))
+        pts = grid_points({"control": [0.0, 1.0], "noise_speed": [0.5, 2.0, 20.0]},
+                          seeds=range(args.seeds))
+    else:
+        task = LoadStepMuTask(case="wscc9", control="eta", t_final=args.tf)
+        pts = grid_points({"eta.K_eta": [float(k) for k in np.linspace(0.3, 1.0, args.points)]})
     base = Path(tempfile.mkdtemp(prefix="etadesign-bench-sweep-"))
     t = time.perf_counter()
     _warm(task)                                   # compile (or load) once, here
@@ -118,7 +160,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                  "ok": cold.n_ok, "identical": strip == [{k: v for k, v in r.items()
                                                            if k != "run"} for r in cold]})
     for r in rows:
-        print(json.dumps({"case": "wscc9_eta_load_step", "t_final_s": args.tf, **r}))
+        case = "wscc9_noise_study" if args.study == "noise" else "wscc9_eta_load_step"
+        print(json.dumps({"case": case, "t_final_s": args.tf, **r}))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=2)
