@@ -37,8 +37,8 @@ import sympy as sp
 from blocks import ops
 from blocks.cx import Cx
 
-__all__ = ["Param", "BlockSpec", "Block", "Cx", "factory", "check_choice", "check_ordered",
-           "check_positive_int"]
+__all__ = ["Param", "BlockSpec", "Block", "Cx", "Overlay", "factory", "check_choice",
+           "check_ordered", "check_positive_int"]
 
 
 # --------------------------------------------------------------------------- parameters
@@ -163,6 +163,27 @@ class _Vars:
             return self._values[name]
         except KeyError:
             raise AttributeError(f"{self._owner}: no {self._kind} named {name!r}") from None
+
+    def cx(self, stem: str) -> Cx:
+        """The complex signal ``stem_d + j stem_q``."""
+        return Cx(getattr(self, stem + "_d"), getattr(self, stem + "_q"))
+
+
+class Overlay:
+    """A namespace (states, inputs or parameters) with some names replaced.
+
+    Lets a block's equations run on another block's namespace with a few values substituted
+    (a wrapped machine at another terminal voltage, the PLL's gains rescaled), so the wrapped
+    equations are reused, not copied.
+    """
+
+    def __init__(self, base: Any, **values: Any) -> None:
+        self._base, self._values = base, values
+
+    def __getattr__(self, name: str) -> Any:
+        if name in self._values:
+            return self._values[name]
+        return getattr(self._base, name)
 
     def cx(self, stem: str) -> Cx:
         """The complex signal ``stem_d + j stem_q``."""

@@ -39,9 +39,7 @@ reading of the paper's values; the paper does not say which it uses.
 
 from __future__ import annotations
 
-from typing import Any
-
-from blocks.core import BlockSpec, Cx, Param, factory
+from blocks.core import BlockSpec, Cx, Overlay, Param, factory
 from blocks.estimators import srf_pll
 from blocks.outer import OMEGA_O
 
@@ -50,25 +48,13 @@ __all__ = ["frame_pll"]
 _SRF = srf_pll.spec()
 
 
-class _With:
-    """A parameter namespace with some names replaced."""
-
-    def __init__(self, base: Any, **values: Any) -> None:
-        self._base, self._values = base, values
-
-    def __getattr__(self, name: str) -> Any:
-        if name in self._values:
-            return self._values[name]
-        return getattr(self._base, name)
-
-
 def _frame_spec(normalised: bool = False) -> BlockSpec:
     if not isinstance(normalised, bool):
         raise TypeError(f"frame_pll: option 'normalised' = {normalised!r} must be a bool")
 
     def loop(u, p, m):
         g = 1 if normalised else m.mag(u.cx("v"))      # undo srf_pll's 1/|v|
-        return _With(p, Kp_w=p.K_p * g, Ki_w=p.K_i * g, omega_o=p.omega_b)
+        return Overlay(p, Kp_w=p.K_p * g, Ki_w=p.K_i * g, omega_o=p.omega_b)
 
     def dynamics(x, u, p, m):
         return dict(_SRF.dynamics(x, u, loop(u, p, m), m))

@@ -60,7 +60,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from blocks.core import Block, BlockSpec, Cx, check_choice
+from blocks.core import Block, BlockSpec, Cx, Overlay, check_choice
 from blocks.genrou import (
     genrou_initial_conditions,
     genrou_machine,
@@ -89,25 +89,10 @@ _FLUX = ("psi_d", "psi_q")
 _TERMINAL = ("P", "Q", "v_t", "v_rd", "v_rq")
 
 
-class _With:
-    """A namespace with some names replaced (the wrapped block's inputs at another voltage)."""
-
-    def __init__(self, base: Any, **values: Any) -> None:
-        self._base, self._values = base, values
-
-    def __getattr__(self, name: str) -> Any:
-        if name in self._values:
-            return self._values[name]
-        return getattr(self._base, name)
-
-    def cx(self, stem: str) -> Cx:
-        return Cx(getattr(self, stem + "_d"), getattr(self, stem + "_q"))
-
-
 def _stator(base: BlockSpec, x: Any, u: Any, p: Any, m: Any) -> tuple[Cx, Any]:
     """(current, inputs at v_eq) for the flux state of ``x``."""
     def current(v_d, v_q):
-        y = base.output(x, _With(u, v_d=v_d, v_q=v_q), p, m)
+        y = base.output(x, Overlay(u, v_d=v_d, v_q=v_q), p, m)
         return Cx(y["i_d"], y["i_q"])
 
     i_n = current(0, 0)
@@ -118,7 +103,7 @@ def _stator(base: BlockSpec, x: Any, u: Any, p: Any, m: Any) -> tuple[Cx, Any]:
     det = a11 * a22 - a12 * a21
     v_eq = Cx((a22 * rhs.d - a12 * rhs.q) / det, (a11 * rhs.q - a21 * rhs.d) / det)
     i = i_n + c1.scale(v_eq.d) + c2.scale(v_eq.q)
-    return i, _With(u, v_d=v_eq.d, v_q=v_eq.q)
+    return i, Overlay(u, v_d=v_eq.d, v_q=v_eq.q)
 
 
 def stator_flux_spec(model: str = "two-axis") -> BlockSpec:
