@@ -223,15 +223,21 @@ def lu_factor(M, piv):  # pragma: no cover - compiled
 
 
 @_jit
-def lu_solve(LU, piv, b):  # pragma: no cover - compiled
-    """Solve in place with the factors of :func:`lu_factor`."""
-    n = LU.shape[0]
-    for k in range(n):
+def apply_pivots(piv, b):  # pragma: no cover - compiled
+    """The row interchanges of :func:`lu_factor` applied to ``b`` in place."""
+    for k in range(b.shape[0]):
         p = piv[k]
         if p != k:
             tmp = b[k]
             b[k] = b[p]
             b[p] = tmp
+
+
+@_jit
+def lu_solve(LU, piv, b):  # pragma: no cover - compiled
+    """Solve in place with the factors of :func:`lu_factor`."""
+    n = LU.shape[0]
+    apply_pivots(piv, b)
     for i in range(n):
         s = b[i]
         for j in range(i):
@@ -453,12 +459,7 @@ def lu_solve_compressed(piv, nl, lrow, lcol, lval, uptr, ucol, uval, udiag,
                         b):  # pragma: no cover - compiled
     """:func:`lu_solve` on the factors kept by :func:`lu_compress` (only their nonzeros)."""
     n = b.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
+    apply_pivots(piv, b)
     for e in range(nl):
         b[lrow[e]] -= lval[e] * b[lcol[e]]
     for i in range(n - 1, -1, -1):
