@@ -4,7 +4,6 @@ import math
 
 import matplotlib
 import pytest
-from markdown_it import MarkdownIt
 
 from etadesign.report.estimators import (
     ESTIMATOR_FIGURE,
@@ -13,25 +12,7 @@ from etadesign.report.estimators import (
     estimator_section,
 )
 from etadesign.studies.estimators import EtaLoopFigures, LoopRow, compare_estimators
-
-
-def _cells(text):
-    """(header cells, data cells per row) of every GFM table."""
-    out, cur, head = [], None, False
-    for tok in MarkdownIt("commonmark").enable("table").parse(text):
-        if tok.type == "table_open":
-            cur = [0, []]
-        elif tok.type in ("thead_open", "thead_close"):
-            head = tok.type == "thead_open"
-        elif tok.type == "tr_open" and not head:
-            cur[1].append(0)
-        elif tok.type == "th_open":
-            cur[0] += 1
-        elif tok.type == "td_open":
-            cur[1][-1] += 1
-        elif tok.type == "table_close":
-            out.append((cur[0], cur[1]))
-    return out
+from tests.system.md_tables import md_tables
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +37,7 @@ def _loop_row(stable):
 def test_tables_parse_with_every_cell(small):
     loops = EtaLoopFigures((_loop_row(True), _loop_row(False)))
     text = estimator_markdown(small, loops, figure="estimators.png")
-    tabs = _cells(text)
+    tabs = md_tables(text)
     assert tabs == [(10, [10]), (11, [11, 11])]
     assert "unstable" in text and "a\\|b" in text and "![" in text
     assert "1.8 @ 1476" in text
@@ -82,7 +63,7 @@ def test_section_writes_its_figure_and_table(tmp_path):
                                           thresholds=False, t_noise=0.1, t_settle=0.3,
                                           substeps=1)
     assert figs == [ESTIMATOR_FIGURE] and (tmp_path / "out" / ESTIMATOR_FIGURE).is_file()
-    assert _cells("\n".join(lines)) == [(10, [10])]
+    assert md_tables("\n".join(lines)) == [(10, [10])]
     assert data["loops"] is None and data["thresholds"] == []
     assert data["comparison"]["rows"][0]["lag_omega_analytic_s"] == pytest.approx(
         math.sqrt(2) / 1000.0, rel=1e-12)
@@ -92,7 +73,7 @@ def test_section_writes_its_figure_and_table(tmp_path):
 def test_section_with_the_loops_and_threshold(tmp_path):
     data, lines, _ = estimator_section(tmp_path, plants=("thevenin",), t_noise=1.0)
     text = "\n".join(lines)
-    assert _cells(text) == [(10, [10] * 4), (11, [11] * 4)]
+    assert md_tables(text) == [(10, [10] * 4), (11, [11] * 4)]
     assert "Smallest Kalman ω_n keeping the thevenin eta loop stable" in text
     th = data["thresholds"][0]
     assert th["bracket_rad_s"][0] < th["threshold_rad_s"] < 1000.0

@@ -8,7 +8,6 @@ import re
 
 import numpy as np
 import pytest
-from markdown_it import MarkdownIt
 
 from etadesign.metrics import frequency_nadir, mu_split, rocof, signed_rocof
 from etadesign.report import (
@@ -21,28 +20,7 @@ from etadesign.report import (
 )
 from etadesign.scenario import load_step_scenario
 from etadesign.studies import METER_SETTLE_S, compare_controls
-
-
-def _md_tables(text: str) -> list[tuple[int, list[int]]]:
-    """(header cells, data cells per row) of every table of a GFM document."""
-    tokens = MarkdownIt("commonmark").enable("table").parse(text)
-    tables, cur, in_head = [], None, False
-    for tok in tokens:
-        if tok.type == "table_open":
-            cur = [0, []]
-        elif tok.type == "thead_open":
-            in_head = True
-        elif tok.type == "thead_close":
-            in_head = False
-        elif tok.type == "tr_open" and not in_head:
-            cur[1].append(0)
-        elif tok.type == "th_open":
-            cur[0] += 1
-        elif tok.type == "td_open":
-            cur[1][-1] += 1
-        elif tok.type == "table_close":
-            tables.append((cur[0], cur[1]))
-    return tables
+from tests.system.md_tables import md_tables
 
 
 def _html_tables(page: str) -> list[tuple[int, list[int]]]:
@@ -65,7 +43,7 @@ def test_markdown_table_escapes_pipes_and_renders_every_cell(tmp_path):
     head = ["control", "peak |i| (pu)", "max |i| − i_max"]
     rows = [["A|B", "1.0", "|x|"], ["C", "2.0", "3"]]
     text = "\n".join(markdown_table(head, rows))
-    assert _md_tables(text) == [(3, [3, 3])]
+    assert md_tables(text) == [(3, [3, 3])]
     html = html_page(text, tmp_path)
     assert _html_tables(html) == [(3, [3, 3])]
     assert "<th>peak |i| (pu)</th>" in html and "<td>A|B</td>" in html
@@ -97,7 +75,7 @@ def test_report_tables_of_every_section_render(tmp_path):
                         "\n".join(limits_table([lim, lim])), "\n".join(delay_table([dly])),
                         "\n".join(verdict_markdown(report_verdict(_fake_data([None, 1.5, 0.4]),
                                                                  analysis=True)))])
-    tables = _md_tables(text)
+    tables = md_tables(text)
     assert len(tables) == _pipe_tables_in_source(text) == 3
     assert [h for h, _ in tables] == [12, 11, 11]     # each with its run status column
     for head, rows in tables:
@@ -219,7 +197,7 @@ def test_report_tables_render_and_verdict_is_in_json(tmp_path):
 
     data = write_report(tmp_path, t_final=6.0, analysis=False, progress=False)
     text = (tmp_path / "report.md").read_text()
-    tables = _md_tables(text)
+    tables = md_tables(text)
     assert len(tables) == _pipe_tables_in_source(text) >= 1
     for head, rows in tables:
         assert rows and all(n == head for n in rows)
