@@ -3,8 +3,8 @@
 Commands: ``report`` (the design report), ``simulate`` (a network case through events),
 ``powerflow`` (Newton-Raphson power flow), ``sweep`` (a parameter sweep of a TOML spec,
 :mod:`etadesign.sweep.cli`), ``tune`` (the control tuned under requirements,
-:mod:`etadesign.design.tune_command`), ``discretise`` (the sampled controller and its C
-update step, :mod:`etadesign.design.command`) and ``verify`` (the symbolic checks).
+:mod:`etadesign.commands.tune`), ``discretise`` (the sampled controller and its C
+update step, :mod:`etadesign.commands.discretise`) and ``verify`` (the symbolic checks).
 
 A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
 generator the case does not have, an output folder that cannot be written) is reported on
@@ -562,11 +562,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     ver.set_defaults(command_parser=ver)
 
     if command is None or command == "discretise":
-        from etadesign.design.command import add_cli_parser as add_discretise_parser
+        from etadesign.commands.discretise import add_cli_parser as add_discretise_parser
 
         add_discretise_parser(sub, _Formatter)
     if command is None or command == "tune":
-        from etadesign.design.tune_command import add_tune_parser
+        from etadesign.commands.tune import add_tune_parser
 
         add_tune_parser(sub, _Formatter)
     return parser
