@@ -13,7 +13,7 @@ above (at module level or inside a function, and in ``if TYPE_CHECKING:`` blocks
  6  analysis              ``etadesign.analysis``, ``etadesign.symbolic``
  7  studies               ``etadesign.studies``, ``etadesign.design``, ``etadesign.sweep``
  8  report                ``etadesign.report``
- 9  cli                   ``etadesign.cli``
+ 9  cli                   ``etadesign.cli``, ``etadesign.commands``
 ==  ====================  ===================================================================
 
 The package root ``etadesign/__init__.py`` is outside the layers: it holds ``__version__`` and
@@ -57,7 +57,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("analysis", ("etadesign.analysis", "etadesign.symbolic")),
     ("studies", ("etadesign.studies", "etadesign.design", "etadesign.sweep")),
     ("report", ("etadesign.report",)),
-    ("cli", ("etadesign.cli",)),
+    ("cli", ("etadesign.cli", "etadesign.commands")),
 )
 
 #: Upward imports still present, each with its reason and where it is to go.  The test fails

@@ -102,8 +102,8 @@ def worked_case_markdown(record: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m etadesign.design.worked_case --out DIR [--placements P,P]``."""
-    from etadesign.design.render import json_ready
     from etadesign.design.requirements import PLACEMENTS
+    from etadesign.studies.result import json_ready
 
     p = argparse.ArgumentParser(prog="python -m etadesign.design.worked_case")
     p.add_argument("--out", required=True)

@@ -78,7 +78,7 @@ def extra_sections(out: Path, case: str, include: Sequence[str]
             figs.append(NOISE_FIGURE)
         else:
             from etadesign.design import Requirements, tune
-            from etadesign.design.render import tune_markdown
+            from etadesign.report.tuning import tune_markdown
 
             req = Requirements(zeta_min=0.05, delay_margin=0.05, placement="aligned")
             res = tune(case, req)

@@ -9,17 +9,33 @@ reads the result unchanged; fields cannot be reassigned.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
-__all__ = ["StudyRecord", "scenario_dict"]
+__all__ = ["StudyRecord", "json_ready", "scenario_dict"]
 
 
 def scenario_dict(scenario: Any) -> dict[str, Any]:
     """A scenario as JSON: ``name``, ``events`` (their descriptions), ``t_final_s``."""
     return {"name": scenario.name, "events": [e.describe() for e in scenario.events],
             "t_final_s": float(scenario.t_final)}
+
+
+def json_ready(value: Any) -> Any:
+    """Nested values with non-finite floats as None and complex numbers as [re, im]."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, complex):
+        return [json_ready(value.real), json_ready(value.imag)]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return value
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from etadesign.cli import main
     (["--pm-min", "-1"], "argument --pm-min: -1.0 is outside the accepted range [0, 90]"),
 ])
 def test_refusals_are_one_line_exit_2(args, message, tmp_path, capsys, monkeypatch):
-    import etadesign.design.command as command
+    import etadesign.commands.discretise as command
 
     def no_model(*a, **k):
         raise AssertionError("a model was built before the arguments were checked")

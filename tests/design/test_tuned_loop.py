@@ -17,10 +17,10 @@ import pytest
 from etadesign.analysis.linear import linearise
 from etadesign.design import RequirementError, Requirements, tune
 from etadesign.design.model import loop_model
-from etadesign.design.render import TUNE_JSON_KEYS, write_tune
 from etadesign.design.verify import decaying, verify
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.plants import thevenin_plant
+from etadesign.report.tuning import TUNE_JSON_KEYS, write_tune
 
 
 @pytest.fixture(scope="module")

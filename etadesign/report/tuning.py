@@ -1,4 +1,6 @@
-"""Rendering of a tuning result: ``tune.json``, a Markdown table, the Pareto figures.
+"""Rendering of a tuning result (:func:`etadesign.design.tune`): files, table, figures.
+
+``tune.json``, a Markdown table and the Pareto figures.
 
 Figures are drawn on a :class:`matplotlib.figure.Figure` with its own Agg canvas: the
 user's pyplot backend is never touched (no ``pyplot`` import, no ``matplotlib.use``).
@@ -7,33 +9,18 @@ user's pyplot backend is never touched (no ``pyplot`` import, no ``matplotlib.us
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 from etadesign.design.pareto import ParetoSamples
 from etadesign.design.tune import TuneResult
+from etadesign.studies.result import json_ready
 
-__all__ = ["TUNE_JSON_KEYS", "json_ready", "robustness_markdown", "tune_markdown", "write_tune",
+__all__ = ["TUNE_JSON_KEYS", "robustness_markdown", "tune_markdown", "write_tune",
            "plot_pareto"]
 
 #: The keys of ``tune.json``, exactly.
 TUNE_JSON_KEYS = ("params", "requirements", "objective", "verified")
-
-
-def json_ready(value: Any) -> Any:
-    """Nested values with non-finite floats as None and complex numbers as [re, im]."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, complex):
-        return [json_ready(value.real), json_ready(value.imag)]
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    return value
 
 
 def _fmt(v: Any) -> str:

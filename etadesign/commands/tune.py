@@ -172,9 +172,9 @@ def tune_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
             parser.error(f"argument --i-max: {req.i_max:g} pu is at or below the "
                          f"operating-point current {i0:.4g} pu; accepted: > {i0:.4g} pu")
     from etadesign.design.pareto import pareto_samples
-    from etadesign.design.render import write_tune
     from etadesign.design.tune import tune
     from etadesign.design.verify import verify
+    from etadesign.report.tuning import write_tune
 
     try:
         res = tune(args.case, req, params=names, objective=args.objective, t_mu=args.t_mu,
