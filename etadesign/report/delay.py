@@ -15,6 +15,7 @@ import numpy as np
 from etadesign.report.panels import plot_panels, signal
 from etadesign.report.plotting import robust_limits
 from etadesign.report.tables import markdown_table, status_cell
+from etadesign.studies.comparison import STATUS_WORDS
 from etadesign.studies.delay import GROWTH_TOL, delay_study, network_plant_supported, plant_name
 
 __all__ = ["delay_section", "delay_table", "plot_delay_runs", "point_label"]
@@ -52,7 +53,8 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
     a run that diverged ends with a cross at its stop time (at the axis edge when
     off scale), and the axes are scaled to the runs that did not (the diverging ones
     leave them within a few tens of ms).  Above each whole-run panel, the runs that
-    leave its final y range and their extremes there.
+    leave its final y range and their extremes there.  A run whose status is not normal
+    has its status word in the legend (``"... K_η = 1 [unstable]"``).
 
     Parameters
     ----------
@@ -113,6 +115,11 @@ def plot_delay_runs(rows: Sequence[dict[str, Any]], responses: Mapping[tuple, An
             if parts and ax in fig.axes[(k + 1) * n_cols - 1:(k + 1) * n_cols]:
                 ax.set_title("off scale: " + "; ".join(parts), fontsize=6.5, loc="left",
                              wrap=True)
+    words = {point_label(r): STATUS_WORDS.get(r.get("status") or "normal") for r in rows}
+    for legend in [*fig.legends, *(ax.get_legend() for ax in fig.axes)]:
+        for text in legend.get_texts() if legend is not None else ():
+            if words.get(text.get_text()):
+                text.set_text(f"{text.get_text()} [{words[text.get_text()]}]")
     return fig
 
 

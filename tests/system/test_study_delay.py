@@ -302,6 +302,17 @@ def test_delay_figure_off_scale_note_matches_its_final_y_range(thevenin_delay):
                 assert f"{y[sel].min():.4g}" in note
         if any(r["diverged"] for r in rows):      # a diverging run leaves every panel
             assert "(diverges, × at " in note
+    from etadesign.studies import STATUS_WORDS
+
+    texts = [tx.get_text() for leg in [*fig.legends, *(a.get_legend() for a in fig.axes)]
+             if leg is not None for tx in leg.get_texts()]
+    assert texts
+    for row in rows:        # the legend marks every run that is not normal, and only those
+        word = STATUS_WORDS.get(row["status"] or "normal")
+        marked = f"{point_label(row)} [{word}]"
+        assert (marked in texts) == (word is not None), (row["status"], texts)
+        assert word is not None or point_label(row) in texts
+    assert any(r["status"] != "normal" for r in rows)
     plt.close(fig)
 
 
