@@ -63,7 +63,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from etadesign.analysis.margins import json_safe
+from etadesign.analysis.json_values import json_safe
 
 __all__ = [
     "Mode",
