@@ -48,7 +48,11 @@ Without ``ibr`` every generator is a machine, and ``ibr_bus``, ``ibr_adjacent_bu
 name the buses of the interface outputs (``v_h_*``, ``i_hk_*``) and the frame reference (the
 angle of ``v_h`` is zero); by default the first generator's bus and the far end of its first
 branch.  ``ibr="G30"`` replaces that unit by the plant's IBR interface at its bus (the IBR
-inputs ``i_d, i_q`` or ``e_d, e_q`` of :func:`etadesign.plants.network_plant`).
+inputs ``i_d, i_q`` or ``e_d, e_q`` of :func:`etadesign.plants.network_plant`): the placement
+of :func:`etadesign.network.siting.site_ibrs` with ``transformer=None``.
+``siting=site_ibrs(case_file, ibr=["G30"])`` puts it on its own terminal bus h behind its
+step-up transformer instead, with the set points of that siting and the transformer's
+grid-side bus as k; the plant takes one IBR in this version.
 """
 
 from __future__ import annotations
@@ -65,6 +69,7 @@ from blocks.machines import two_axis_initial_conditions
 from etadesign.network import CaseFile, Load, solve_power_flow
 from etadesign.network.io_dyr import DynamicData
 from etadesign.network.io_pst import NO_MACHINE, PstDynamicData, PstRecord
+from etadesign.network.siting import SitedCase
 from etadesign.plants.network import BlockData, NetworkPlant, network_plant
 
 __all__ = ["imported_plant", "IMPORTED_OPTIONS", "PST_TYPICAL_EXCITER", "pst_devices",
@@ -99,7 +104,8 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
                    load_model: str = "impedance", sbase_mva: float = 100.0,
                    ibr: str | None = None, ibr_bus: int | None = None,
                    ibr_adjacent_bus: int | None = None, pf_tol: float = 1e-12,
-                   name: str = "plant", pst_governors: bool = False) -> NetworkPlant:
+                   name: str = "plant", pst_governors: bool = False,
+                   siting: SitedCase | None = None) -> NetworkPlant:
     """The all-machine plant of an imported case and its dynamic data (module docstring).
 
     Parameters
@@ -140,6 +146,11 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         PST data only: put back the file's ``tg_con`` data even where a later ``tg_con = [];``
         disables them, each mapped to IEEEG1 by :func:`pst_governor_values` (with
         ``governors="dyr"``).
+    siting : SitedCase, optional
+        The siting of one IBR in this case (:func:`etadesign.network.siting.site_ibrs` of
+        ``case_file``): the plant is built on its case (terminal bus, step-up transformer,
+        set points), ``ibr`` is its IBR, ``ibr_bus`` its terminal bus and ``ibr_adjacent_bus``
+        the transformer's grid-side bus (each may be left out or must agree).
 
     Returns
     -------
@@ -180,6 +191,25 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
             raise ValueError(f"imported_plant: option {what!r} names {unknown}, not units of "
                              f"the case (units {gen_names})")
     notes: list[str] = []
+    if siting is not None:
+        if not isinstance(siting, SitedCase) or siting.case_file is None \
+                or siting.original != case:
+            raise ValueError("imported_plant: option 'siting' must be site_ibrs(case_file, ...) "
+                             "of this case_file")
+        if len(siting.ibrs) != 1:
+            raise ValueError(f"imported_plant: option 'siting' has {len(siting.ibrs)} IBRs "
+                             f"{list(siting.names)}; accepted: one (the plant takes one IBR in "
+                             "this version)")
+        one = siting.ibrs[0]
+        for opt, given, own in (("ibr", ibr, one.name), ("ibr_bus", ibr_bus, one.terminal_bus),
+                                ("ibr_adjacent_bus", ibr_adjacent_bus, one.remote_bus)):
+            if given is not None and given != own:
+                raise ValueError(f"imported_plant: option {opt!r} = {given!r} but the siting "
+                                 f"gives {own!r}")
+        ibr, ibr_adjacent_bus = one.name, one.remote_bus
+        case_file = siting.case_file
+        case = case_file.case
+        notes += list(siting.notes)
     if ibr is not None:
         if ibr not in gen_names:
             raise ValueError(f"imported_plant: option 'ibr' = {ibr!r} is not a unit of the "
