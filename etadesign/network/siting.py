@@ -25,19 +25,20 @@ to the unit's original bus::
   terminal) and its reactive limits ``q_min``, ``q_max`` (at its terminal). Its voltage
   (``regulate``):
 
-  - ``"grid"`` (default): the IBR holds bus k, the point of interconnection, at the unit's
-    voltage set point (as a plant controller regulating its high-voltage side does), through
-    the terminal magnitude :math:`|v_h|` solved for it (below). With :math:`R_t = 0` the grid
-    (every original bus) keeps the original power-flow solution exactly, whatever
-    :math:`X_t`, and the terminal voltage and reactive output follow from the one branch:
+  - ``"terminal"`` (default): the IBR holds its terminal h at the unit's set point, as its
+    voltage control does in the time domain (the voltage PI acts on :math:`|v_h|`); bus k
+    becomes PQ (unless a machine stays there). As :math:`X_t \to 0` the grid voltages tend to
+    the original ones (O(X_t)).
+  - ``"grid"``: the IBR holds bus k, the point of interconnection, at the unit's set point
+    (as a plant controller regulating its high-voltage side does), through the terminal
+    magnitude :math:`|v_h|` solved for it (below). With :math:`R_t = 0` the grid (every
+    original bus) keeps the original power-flow solution exactly, whatever :math:`X_t`, and
+    the terminal voltage and reactive output follow from the one branch:
     :math:`v_h = v_k + Z\,i`, :math:`i = (S_0/v_k)^*`, :math:`Q_h = Q_0 + X|i|^2`. With
     :math:`R_t > 0` the slack supplies the transformer's loss :math:`R|i|^2`. Where bus k keeps
     a machine (a unit of several at one bus), the machine holds its voltage and the IBR
     delivers the unit's original reactive output :math:`Q_0` at k; where several IBRs share
     bus k, the first listed holds the voltage and the others deliver their :math:`Q_0`.
-  - ``"terminal"``: the IBR holds its terminal h at the unit's set point; bus k becomes PQ
-    (unless a machine stays there). As :math:`X_t \to 0` the grid voltages tend to the
-    original ones.
 
 * **Remote bus.** Bus k is the IBR's η remote bus (the far end of its one branch, the
   transformer); h has that branch only, so the single-branch η law applies.
@@ -85,7 +86,7 @@ __all__ = ["REGULATE", "SHARE_RULES", "SitedCase", "SitedIBR", "StepUpTransforme
 #: achieved share nearest to the requested one (at least one unit).
 SHARE_RULES: tuple[str, ...] = ("largest", "nearest")
 #: The bus an IBR's voltage set point holds (module docstring).
-REGULATE: tuple[str, ...] = ("grid", "terminal")
+REGULATE: tuple[str, ...] = ("terminal", "grid")
 
 _UNIT_NAME = re.compile(r"^G\d+(_\S+)?$")
 
@@ -400,7 +401,7 @@ def _with_voltages(case: Case, terminals: Mapping[int, float], names: Mapping[st
 def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
               share: float | None = None, rule: str = "largest",
               transformer: StepUpTransformer | Mapping[str, StepUpTransformer] | None
-              = StepUpTransformer(), regulate: str = "grid",
+              = StepUpTransformer(), regulate: str = "terminal",
               pf_tol: float = 1e-12) -> SitedCase:
     r"""Replace generators of ``case`` by IBRs behind step-up transformers (module docstring).
 
@@ -420,8 +421,9 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
         The step-up transformer of every IBR, or unit name -> transformer (units not named
         get the default :class:`StepUpTransformer`); None: no transformer, the IBR at the
         unit's own bus.
-    regulate : {'grid', 'terminal'}
-        The bus whose voltage each IBR holds at the unit's set point (module docstring).
+    regulate : {'terminal', 'grid'}
+        The bus whose voltage each IBR holds at the unit's set point: its terminal (default)
+        or the transformer's grid side (module docstring).
     pf_tol : float
         Tolerance of the power flows (pu) and of the grid-mode set-point iteration.
 

@@ -109,7 +109,7 @@ def test_lossless_grid_rule_reproduces_the_original_and_the_one_branch_closed_fo
     """R_t = 0, grid bus held: every original bus keeps its voltage (to rounding), whatever
     X_t; the terminal voltage and Q follow from the transformer alone."""
     names = ("G30", "G32", "G38", "G39")
-    s = site_ibrs(ieee39.case_file, ibr=names, transformer=LOSSLESS)
+    s = site_ibrs(ieee39.case_file, ibr=names, transformer=LOSSLESS, regulate="grid")
     pf = solve_power_flow(s.case, tol=1e-12)
     assert _max_dv(pf, pf39, ieee39.case.bus_numbers) < 1e-10
     assert pf.slack_p == pytest.approx(pf39.slack_p, abs=1e-9)
@@ -135,7 +135,7 @@ def test_lossless_grid_rule_reproduces_the_original_and_the_one_branch_closed_fo
 def test_default_transformer_grid_rule(ieee39, pf39):
     """X_t = 0.1 pu, X/R = 40 on the rating: the grid bus at the unit's set point, P at the
     terminal, the solved transformer obeys its branch equation; the slack covers R|i|^2."""
-    s = site_ibrs(ieee39.case_file, ibr="G30,G38")
+    s = site_ibrs(ieee39.case_file, ibr="G30,G38", regulate="grid")
     pf = solve_power_flow(s.case, tol=1e-12)
     loss = 0.0
     for row in ibr_summary(s, pf):
@@ -181,9 +181,16 @@ def test_terminal_rule_tends_to_the_original_as_x_t_vanishes(ieee39, pf39):
 
 
 def test_units_sharing_a_bus(npcc140, pf140):
-    """G54_16 and G54_17 share bus 54: alone, G54_16 delivers its share of Q there (G54_17
-    holds the voltage); both, the first holds bus 54 and the second delivers its Q."""
-    one = site_ibrs(npcc140.case_file, ibr=["G54_16"])
+    """G54_16 and G54_17 share bus 54. Terminal rule: G54_16's terminal 1054 and bus 54 (still
+    G54_17's) both at the set point. Grid rule: alone, G54_16 delivers its share of Q at bus 54
+    (G54_17 holds the voltage); both, the first holds bus 54 and the second delivers its Q."""
+    term = site_ibrs(npcc140.case_file, ibr=["G54_16"])
+    assert term.regulate == "terminal" and term.case.bus(54).kind == "pv"
+    pf = solve_power_flow(term.case, tol=1e-12)
+    v_set = npcc140.case.bus(54).v_set
+    assert (pf.vm_by_bus[1054], pf.vm_by_bus[54]) == pytest.approx((v_set, v_set), abs=1e-14)
+    assert pf.gen_p["G54_16"] == pytest.approx(npcc140.case.generator("G54_16").p, abs=1e-10)
+    one = site_ibrs(npcc140.case_file, ibr=["G54_16"], regulate="grid")
     ibr = one.ibr("G54_16")
     assert ibr.terminal_bus == 1054 and ibr.target == "q"
     assert one.case.bus(54).kind == "pv"
@@ -191,7 +198,8 @@ def test_units_sharing_a_bus(npcc140, pf140):
     row = ibr_summary(one, pf)[0]
     assert row["q_grid_pu"] == pytest.approx(pf140.gen_q["G54_16"], abs=1e-9)
     assert row["grid_vm_pu"] == pytest.approx(npcc140.case.bus(54).v_set, abs=1e-12)
-    both = site_ibrs(npcc140.case_file, ibr=["G54_17", "G54_16"], transformer=LOSSLESS)
+    both = site_ibrs(npcc140.case_file, ibr=["G54_17", "G54_16"], transformer=LOSSLESS,
+                     regulate="grid")
     assert [(b.name, b.terminal_bus, b.target) for b in both.ibrs] == [
         ("G54_16", 1054, "v"), ("G54_17", 2054, "q")]
     assert both.case.bus(54).kind == "pq"
@@ -202,7 +210,7 @@ def test_units_sharing_a_bus(npcc140, pf140):
 
 
 def test_npcc140_share_sited_power_flow(npcc140, pf140):
-    s = site_ibrs(npcc140.case_file, share=0.3)
+    s = site_ibrs(npcc140.case_file, share=0.3, regulate="grid")
     pf = solve_power_flow(s.case, tol=1e-10)
     assert len(s.case.buses) == 146 and len(s.case.branches) == len(npcc140.case.branches) + 6
     for row in ibr_summary(s, pf):
