@@ -13,15 +13,11 @@
 """
 
 from etadesign.design.codegen import write_outputs
-from etadesign.design.discrete import (
-    DiscreteController,
-    SamplingRequirements,
-    controller_model,
-    discretisation_study,
-    discretise,
-)
+from etadesign.design.controller_split import controller_model
 from etadesign.design.requirements import PLACEMENTS, RequirementError, Requirements
 from etadesign.design.robust import RobustnessResult, robustness
+from etadesign.design.sampled_controller import DiscreteController, discretise
+from etadesign.design.sampled_loop import SamplingRequirements, discretisation_study
 from etadesign.design.tune import TuneResult, optimise, tune
 from etadesign.design.verify import verify
 

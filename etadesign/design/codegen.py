@@ -2,15 +2,15 @@ r"""C99 code of the sampled controller's update step, generated from its one def
 
 Nothing here writes the control law again.  The generated source holds
 
-* the discrete matrices of :class:`etadesign.design.discrete.DiscreteController` (``Ap``,
-  ``Bpy``, ``Bpw``, ``Cp``, ``Dpy``, ``Aq``, ``Bq``, ``Cq``, ``Dq``) and its operating point
-  (``y0``, ``z0``, ``l0``, ``u0``) as ``static const double`` arrays, every number printed
+* the discrete matrices of :class:`etadesign.design.sampled_controller.DiscreteController`
+  (``Ap``, ``Bpy``, ``Bpw``, ``Cp``, ``Dpy``, ``Aq``, ``Bq``, ``Cq``, ``Dq``) and its operating
+  point (``y0``, ``z0``, ``l0``, ``u0``) as ``static const double`` arrays, every number printed
   with Python's shortest round-trip ``repr`` (a C compiler reads it back to the same double);
 * the circle limiter printed by sympy's C99 printer from the limiter block's own trace
   (:meth:`blocks.core.BlockSpec.trace`, parameters kept as the named constants ``i_max``,
   ``K_wu``), the same expressions the Python update evaluates;
-* the update step of :mod:`etadesign.design.discrete` (one sample of computation delay), a
-  fixed sequence of matrix-vector products over fixed-size arrays: no dynamic allocation,
+* the update step of :mod:`etadesign.design.sampled_controller` (one sample of computation
+  delay), a fixed sequence of matrix-vector products over fixed-size arrays: no dynamic allocation,
   no library call but ``sqrt``/``pow`` of ``<math.h>``.
 
 Interface (prefix ``etactl`` by default)::
@@ -35,7 +35,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
-from etadesign.design.discrete import DiscreteController
+from etadesign.design.sampled_controller import DiscreteController
 
 __all__ = ["c_sources", "harness_source", "write_outputs", "C_MATRICES"]
 
