@@ -122,6 +122,138 @@ def _user_error(parser: argparse.ArgumentParser, err: Exception, where: str = ""
     parser.error(f"{where}{err}")
 
 
+# --------------------------------------------------------------------------- IBR siting
+def _names(text: str) -> tuple[str, ...]:
+    """``--ibr``: comma-separated generator names (checked against the case later)."""
+    names = tuple(t.strip() for t in text.split(","))
+    if not names or any(not n for n in names):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected generator names separated by "
+                                         "commas, e.g. G30,G32")
+    return names
+
+
+def _share(text: str) -> float:
+    """``--ibr-share``: a number in (0, 1]."""
+    try:
+        v = read_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and 0.0 < v <= 1.0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, 1] (a "
+                                         "share of the dispatched generation)")
+    return v
+
+
+def _x_over_r(text: str) -> float:
+    """``--ibr-x-over-r``: a number > 0, ``inf`` for a lossless transformer."""
+    try:
+        v = read_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf] "
+                                         "(inf: no resistance)")
+    return v
+
+
+def _add_ibr_options(p: argparse.ArgumentParser, *, by_share: bool) -> None:
+    """The siting options (``etadesign.network.siting``) of ``powerflow`` and ``simulate``."""
+    if by_share:
+        p.add_argument("--ibr", type=_names, default=None, metavar="G<bus>,...",
+                       help="replace these generators by IBRs, each on a terminal bus of its "
+                            "own behind a step-up transformer to the unit's bus (its remote "
+                            "bus k); exclusive with --ibr-share")
+        p.add_argument("--ibr-share", type=_share, default=None, metavar="S",
+                       help="replace this share (0, 1] of the dispatched generation by IBRs, "
+                            "the units chosen by --ibr-rule (the slack bus's units stay "
+                            "machines)")
+        p.add_argument("--ibr-rule", default="largest", choices=["largest", "nearest"],
+                       help="share rule: the largest units first until the share is reached, "
+                            "or as many of them as come nearest to it")
+    else:
+        p.add_argument("--ibr", type=_names, default=None, metavar="G<bus>",
+                       help="imported case: replace this generator by the IBR (--control), "
+                            "on a terminal bus of its own behind a step-up transformer to the "
+                            "unit's bus (its remote bus k); time-domain runs take one IBR in "
+                            "this version")
+    p.add_argument("--ibr-regulate", default="terminal", choices=["terminal", "grid"],
+                   help="with --ibr: the bus each IBR holds at the unit's voltage set point "
+                        "(its terminal, or the transformer's grid side)")
+    p.add_argument("--ibr-x-t", type=_number_type("pu", positive=True), default=0.1,
+                   metavar="PU", help="with --ibr: step-up transformer reactance, pu on its "
+                                      "rating max(machine base, unit output)")
+    p.add_argument("--ibr-x-over-r", type=_x_over_r, default=40.0, metavar="X/R",
+                   help="with --ibr: the transformer's X/R (inf: lossless)")
+
+
+def _site(parser: argparse.ArgumentParser, args: argparse.Namespace, loaded: Any) -> Any:
+    """The :class:`~etadesign.network.siting.SitedCase` the ``--ibr`` options ask for, or
+    None; every mistake one line and exit code 2."""
+    share = getattr(args, "ibr_share", None)
+    if args.ibr is None and share is None:
+        given = [f for f, v, d in (("--ibr-regulate", args.ibr_regulate, "terminal"),
+                                   ("--ibr-x-t", args.ibr_x_t, 0.1),
+                                   ("--ibr-x-over-r", args.ibr_x_over_r, 40.0),
+                                   ("--ibr-rule", getattr(args, "ibr_rule", "largest"),
+                                    "largest")) if v != d]
+        if given:
+            parser.error(f"argument {given[0]}: only with --ibr"
+                         + (" or --ibr-share" if hasattr(args, "ibr_share") else ""))
+        return None
+    if args.ibr is not None and share is not None:
+        parser.error("argument --ibr-share: not allowed with argument --ibr (give the "
+                     "generators or a share)")
+    from etadesign.network.siting import StepUpTransformer, site_ibrs
+
+    try:
+        return site_ibrs(loaded.case_file if loaded.case_file is not None else loaded.case,
+                         ibr=args.ibr, share=share, rule=getattr(args, "ibr_rule", "largest"),
+                         transformer=StepUpTransformer(x_pu=args.ibr_x_t,
+                                                       x_over_r=args.ibr_x_over_r),
+                         regulate=args.ibr_regulate)
+    except ValueError as err:
+        parser.error(f"argument {'--ibr' if args.ibr is not None else '--ibr-share'}: {err}")
+
+
+def _ibr_params(parser: argparse.ArgumentParser, items: list[str] | None,
+                ibr_names: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    """``--param PART.NAME=VALUE`` (or ``G<bus>.PART.NAME=VALUE`` for the IBR ``G<bus>``):
+    the IBR's part overrides (:class:`etadesign.ibr.IBRConfig`), by part."""
+    if not items:
+        return {}
+    flat: dict[str, float] = {}
+    for item in items:
+        key, eq, val = item.partition("=")
+        key = key.strip()
+        try:
+            v = read_number(val) if eq else math.nan
+        except ValueError:
+            v = math.nan
+        if not eq or not key or not math.isfinite(v):
+            parser.error(f"argument --param: {item!r}; accepted: PART.NAME=NUMBER (finite), "
+                         f"PART one of {', '.join(_PARTS)}")
+        flat[key] = v
+    from etadesign.network.siting import ibr_parameters
+
+    try:
+        per = ibr_parameters(ibr_names or ("IBR",), flat)
+    except ValueError as err:
+        parser.error(f"argument --param: {err}")
+    out: dict[str, dict[str, float]] = {}
+    for key, v in next(iter(per.values())).items():
+        part, _, name = key.partition(".")
+        if part not in _PARTS or not name or "." in name:
+            parser.error(f"argument --param: {key!r}; accepted: PART.NAME with PART one of "
+                         f"{', '.join(_PARTS)}")
+        out.setdefault(_PARTS[part], {})[name] = v
+    return out
+
+
+#: ``--param`` parts -> the :class:`etadesign.ibr.IBRConfig` field of their overrides.
+_PARTS = {"droop": "droop", "vpi": "vpi", "eta": "eta", "limiter": "limiter",
+          "inner": "inner", "estimator": "estimator_params", "regfm": "regfm"}
+
+
 # --------------------------------------------------------------------------- cases
 def _resolve_case(parser: argparse.ArgumentParser, name: str, dyr: str | None, *,
                   original: bool = False, dyr_ignore_unsupported: bool = False) -> tuple:
@@ -205,13 +337,20 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     loaded, dynamic = _resolve_case(parser, args.case, args.dyr, original=args.original,
                                     dyr_ignore_unsupported=args.dyr_ignore_unsupported)
     try:
-        result = solve_power_flow(loaded.case, tol=POWERFLOW_TOL)
+        sited = _site(parser, args, loaded)
+        result = solve_power_flow(loaded.case if sited is None else sited.case,
+                                  tol=POWERFLOW_TOL)
     except PowerFlowError as err:
         print(f"etadesign powerflow: {err}", file=sys.stderr)
         return 1
     res = power_flow_to_dict(result)
     res["method"] = "newton-raphson"
     res["tolerance_pu"] = POWERFLOW_TOL
+    if sited is not None:
+        from etadesign.network.siting import ibr_summary
+
+        res["ibrs"] = ibr_summary(sited, result)
+        res["siting"] = sited.to_dict()
     cf = loaded.case_file
     if cf is not None:
         res["source"] = {"path": cf.path, "format": cf.format, "notes": list(cf.notes)}
@@ -255,6 +394,17 @@ def _powerflow(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
             print(f"bus {b['bus']}: |V| = {b['vm_pu']:.4f} pu, angle = {b['va_deg']:8.3f} deg")
         for g in res["generators"]:
             print(f"{g['name']}: P = {g['p_pu']:.4f} pu, Q = {g['q_pu']:.4f} pu")
+        if sited is not None:
+            st = res["siting"]
+            share = "" if st["share_requested"] is None else \
+                f"share {st['share_requested']:g} by rule {st['rule']!r}: "
+            print(f"IBRs ({share}{len(res['ibrs'])}, {100 * st['share_achieved']:.2f} % of "
+                  f"the dispatched generation; regulate {st['regulate']!r}):")
+            for b in res["ibrs"]:
+                print(f"{b['name']}: terminal bus {b['terminal_bus']} -> bus {b['bus']}: "
+                      f"P = {b['p_pu']:.4f} pu, Q = {b['q_pu']:.4f} pu, |V| = "
+                      f"{b['vm_pu']:.4f} pu ({b['va_deg']:.3f} deg); at bus {b['bus']}: "
+                      f"|V| = {b['grid_vm_pu']:.4f} pu")
         if "stored_solution" in res:
             st = res["stored_solution"]
             print(f"against the file's stored solution: max |dV| = "
@@ -294,13 +444,21 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         except (ValueError, TypeError) as err:
             _user_error(parser, err, f"argument --event {spec!r}: ")
     imported = args.case != "wscc9"
-    dynamic = loaded = None
-    if imported:            # an all-machine imported case: its own machines and controls
+    dynamic = loaded = sited = None
+    if args.ibr is not None and len(args.ibr) > 1:
+        parser.error(f"argument --ibr: time-domain runs take one IBR in this version (got "
+                     f"{len(args.ibr)}: {','.join(args.ibr)}); etadesign powerflow --ibr "
+                     "takes any number")
+    if args.param and args.original:
+        parser.error("argument --param: the --original system has no IBR")
+    if imported:            # an imported case: its own machines and controls (and the IBR)
         loaded, dynamic = _resolve_case(parser, args.case, args.dyr)
-        if not args.original:
-            parser.error(f"argument --original: required for an imported case ({args.case!r}): "
-                         "only its all-machine system is simulated (no IBR replacement of its "
-                         "generators yet)")
+        if args.ibr is not None and args.original:
+            parser.error("argument --ibr: not allowed with argument --original (the "
+                         "all-machine system has no IBR)")
+        if not args.original and args.ibr is None:
+            parser.error(f"argument --original: required for an imported case ({args.case!r}) "
+                         "unless --ibr G<bus> replaces one of its generators by the IBR")
         for flag, given, instead in (("--machine", args.machine is not None, "its .dyr records"),
                                      ("--no-exciters", args.no_exciters, "--exciters none"),
                                      ("--no-governors", args.no_governors, "--governors none")):
@@ -312,17 +470,25 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if dynamic is None:
             parser.error(f"argument --dyr: case {args.case!r} has no dynamic data; give its "
                          "machines' .dyr file")
-        case = loaded.case
+        sited = _site(parser, args, loaded)
+        case = loaded.case if sited is None else sited.case
     else:
         for flag, val in (("--dyr", args.dyr), ("--exciters", args.exciters),
                           ("--governors", args.governors),
-                          ("--governor-rating", args.governor_rating)):
+                          ("--governor-rating", args.governor_rating),
+                          ("--ibr", args.ibr)):
             if val is not None:
-                parser.error(f"argument {flag}: only for an imported case (not wscc9)")
+                parser.error(f"argument {flag}: only for an imported case (not wscc9"
+                             + (", whose IBR replaces its bus-2 unit)" if flag == "--ibr"
+                                else ")"))
+        _site(parser, args, None)       # the siting options without --ibr: refused
         case = wscc9(original=args.original)
+    parts = _ibr_params(parser, args.param, () if sited is None else sited.names)
     machine = "dyr" if imported else (args.machine or "two-axis")
+    devices = None if sited is None else \
+        [g.name for g in case.generators if g.name not in sited.names] + ["IBR"]
     try:
-        check_events_against_case(events, case)
+        check_events_against_case(events, case, devices)
     except ValueError as err:
         _user_error(parser, err, "argument --event: ")
     if control == "none" and any(isinstance(ev, SetpointChange) for ev in events):
@@ -347,7 +513,8 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 {g.name: args.governor_rating for g in case.generators}
             try:
                 plant = imported_plant(loaded.case_file, dynamic, exciters=exciters,
-                                       governors=governors, governor_rating_mva=ratings)
+                                       governors=governors, governor_rating_mva=ratings,
+                                       siting=sited)
             except ValueError as err:
                 if governors == "typical" and "governor" in str(err):
                     raise ValueError(f"argument --governors: {err} (give the typical "
@@ -360,7 +527,7 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                 machine=machine, exciters=False if args.no_exciters else None,
                                 governors=not args.no_governors,
                                 agc=False if args.no_agc else None, frame=args.frame)
-        cl = build_closed_loop(plant, IBRConfig(control=control))
+        cl = build_closed_loop(plant, IBRConfig(control=control, **parts))
         blocks = {s.name: s for s in cl.sys.syslist if hasattr(s, "set_parameters")}
         for ev in events:        # set-point events: block and values checked before the run
             if isinstance(ev, SetpointChange):
@@ -385,18 +552,28 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if imported:
         cf = loaded.case_file
         head: dict[str, Any] = {
-            "case": args.case, "original": True, "control": control, "machine": machine,
+            "case": args.case, "original": sited is None, "control": control,
+            "machine": machine,
             "exciters": exciters, "governors": governors, "agc": False, "frame": args.frame,
             "source": {"path": cf.path, "format": cf.format, "dyr": dynamic.path,
                        "governor_rating_mva": args.governor_rating,
                        "notes": list(cf.notes) + list(getattr(plant, "notes", ()))}}
+        if sited is not None:
+            from etadesign.network import solve_power_flow
+            from etadesign.network.siting import ibr_summary
+
+            head["ibr"] = ibr_summary(sited, solve_power_flow(sited.case))[0]
+            head["siting"] = sited.to_dict()
+    if parts:
+        head["params"] = parts
     else:
         head = {
             "case": "wscc9", "original": args.original, "control": control,
             "machine": machine, "exciters": not args.no_exciters,
             "governors": not args.no_governors, "agc": not args.no_agc,
             "frame": args.frame}
-    label = f"{control} on {args.case} ({machine})"
+    label = f"{control} on {args.case} ({machine})" + ("" if sited is None else
+                                                        f", IBR in place of {sited.names[0]}")
     meta: dict[str, Any] = {
         **head, "events": resp.events, "t_final_s": args.tf,
         "engine": resp.engine, "solver": resp.method, "wall_time_s": resp.wall_time,
@@ -490,7 +667,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                     help="wscc9 only: the all-machine original system (G2 instead of the IBR)")
     pf.add_argument("--json", action="store_true",
                     help="print JSON (buses, generators, branches, iterations, "
-                         "max_mismatch_pu, tolerance_pu)")
+                         "max_mismatch_pu, tolerance_pu; with --ibr/--ibr-share also ibrs "
+                         "and siting)")
+    _add_ibr_options(pf, by_share=True)
     pf.set_defaults(func=_powerflow, command_parser=pf)
 
     sim = sub.add_parser("simulate", help="simulate a network case through events", **fmt,
@@ -542,6 +721,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                           "IBR) | setpoint:block=vpi,v_ref=1.03,t=1 (any parameter of a block of "
                           "the IBR's closed loop: droop, vpi, eta, limiter, inner, ...); times in "
                           "s, before --tf (default: no event)")
+    _add_ibr_options(sim, by_share=False)
+    sim.add_argument("--param", action="append", metavar="PART.NAME=VALUE",
+                     help="a parameter of the IBR's closed loop (repeatable): PART one of "
+                          "droop, vpi, eta, limiter, inner, estimator, regfm, e.g. "
+                          "limiter.i_max=9.5 (pu on the case base); G<bus>.PART.NAME=VALUE "
+                          "addresses the IBR in place of G<bus>")
     sim.add_argument("--tf", type=_positive_float, default=30.0, help="final time (s)")
     sim.add_argument("--engine", default="fast", choices=["fast", "python-control"],
                      help="compiled engine or python-control's reference")
