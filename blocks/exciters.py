@@ -15,6 +15,21 @@ with the saturation function :math:`S_E(E_{fd}) = A\,e^{B E_{fd}}`
 (:math:`A = 0.0039`, :math:`B = 1.555`).  The rate feedback :math:`K_F s/(1 + sT_F)` of
 :math:`E_{fd}` appears as the state :math:`R_f`: :math:`R_f - (K_F/T_F)E_{fd}` is the
 feedback signal.
+
+**Self-excited fields** (:math:`K_E < 0`, common in DC1 data).  At rest the regulator output
+holds :math:`V_R = g(E_{fd}) = (K_E + S_E(E_{fd}))E_{fd}`.  For :math:`B \ge 0` the slope
+:math:`g'(E) = K_E + S_E(E)(1 + BE)` rises with E on :math:`E \ge 0`, so g has one minimum
+(the knee :math:`E^*`, :math:`g'(E^*) = 0`) and two monotone branches: the rising branch
+:math:`E > E^*` (the field's own loop stable) and the falling branch :math:`0 \le E < E^*`
+(only with :math:`K_E + S_E(0) < 0`: the field alone is unstable, pole :math:`-g'/T_E > 0`,
+and the regulator's feedback through the machine holds it, with :math:`V_R < 0`).  The
+parameter ``branch`` (+1 rising, -1 falling) says on which branch the steady state lies; on
+each branch the root of :math:`g(E) = V_R` is unique and regular.  Accepted: any finite
+:math:`K_E` whose operating :math:`E_{fd}` lies on the named branch, i.e. every :math:`K_E`
+except the knee value :math:`K_E = -S_E(E_{fd})(1 + BE_{fd})`, where the steady state is a
+double root (:math:`dE_{fd}/dV_R` infinite, no regular initial state).  Whether the falling
+branch is stable is the closed loop's property (machine and network included): check it on
+the plant's linearisation.
 """
 
 from __future__ import annotations
@@ -27,7 +42,8 @@ from blocks.core import BlockSpec, Param, check_choice, check_ordered, factory
 from blocks.saturation import check_saturation_points, saturation_line, saturation_product
 
 __all__ = ["ieee_t1_exciter", "exciter_values", "ieee_t1_setpoint", "field_slope",
-           "k_e_lower_bound", "ieeex1_exciter", "ieeex1_setpoint", "ieeex1_field_voltage",
+           "field_branch", "ieeex1_field_slope", "k_e_lower_bound", "ieeex1_exciter",
+           "ieeex1_setpoint", "ieeex1_field_voltage",
            "ieeex1_values", "ieeet1_values", "sexs_exciter", "sexs_setpoint", "sexs_values"]
 
 _POS = dict(low=0.0, low_open=True)
@@ -62,6 +78,74 @@ def k_e_lower_bound(values: Mapping[str, float], e_fd: float) -> float:
     operating point): :func:`ieee_t1_setpoint` refuses it.
     """
     return -values["A_sat"] * math.exp(values["B_sat"] * e_fd) * (1.0 + values["B_sat"] * e_fd)
+
+
+def field_branch(slope: float) -> float:
+    r"""The ``branch`` value of a steady state whose field slope :math:`g'(E_{fd})` is ``slope``.
+
+    +1.0 on the rising branch (:math:`g' > 0`), -1.0 on the falling branch (:math:`g' < 0`);
+    ``ValueError`` at the knee (:math:`g' = 0`, or not finite), where the steady state is not
+    a regular root.  ``slope``: :func:`field_slope` (IEEE-T1) or :func:`ieeex1_field_slope`.
+    """
+    if not (math.isfinite(slope) and slope != 0.0):
+        raise ValueError(f"field_branch: field slope g'(E_fd) = {slope!r}; accepted: finite "
+                         "and nonzero (at the knee g' = 0 the steady state is a double root)")
+    return 1.0 if slope > 0 else -1.0
+
+
+def _check_branch(values: Any, owner: str) -> None:
+    if values["branch"] not in (1.0, -1.0):
+        raise ValueError(f"{owner}: parameter 'branch' = {values['branch']!r}; accepted: +1 "
+                         "(rising branch of the field characteristic) or -1 (falling branch)")
+
+
+def _solve_e_fd_falling(p: Any, v_r: float) -> float:
+    r"""E_fd on the falling branch :math:`0 \le E < E^*` with :math:`g(E) = V_R` (bisection).
+
+    g decreases strictly from g(0) = 0 to its minimum at the knee :math:`E^*` (found by
+    bisection on the increasing slope g'), so the root exists and is unique when
+    :math:`g(E^*) < V_R \le 0`; otherwise ``ValueError`` naming K_E.
+    """
+    def g(z: float) -> float:
+        return (p.K_E + p.A_sat * math.exp(p.B_sat * z)) * z
+
+    if p.B_sat == 0:
+        slope = p.K_E + p.A_sat
+        if slope < 0:
+            return v_r / slope
+        knee, g_min = 0.0, 0.0
+    else:
+        knee, g_min = 0.0, 0.0
+        if field_slope(p, 0.0) < 0:
+            lo, hi = 0.0, 1.0 / p.B_sat
+            while field_slope(p, hi) < 0:
+                lo, hi = hi, 2.0 * hi
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if field_slope(p, mid) < 0 else (lo, mid)
+                if hi - lo <= 1e-16 * hi:
+                    break
+            knee = lo
+            g_min = g(knee)
+        if g_min < v_r <= 0:
+            lo, hi = 0.0, knee                    # g(lo) >= v_r > g(hi)
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if g(mid) >= v_r else (lo, mid)
+                if hi - lo <= 1e-16 * max(hi, 1e-300):
+                    break
+            e = 0.5 * (lo + hi)
+            for _ in range(3):                    # polish (g' < 0 away from the knee)
+                d = field_slope(p, e)
+                if d < 0:
+                    e_new = e - (g(e) - v_r) / d
+                    if 0.0 <= e_new < knee:
+                        e = e_new
+            return e
+    raise ValueError(f"ieee_t1_exciter: parameter 'K_E' = {p.K_E!r} with branch = -1: no steady "
+                     f"state with (K_E + S_E(E_fd)) E_fd = V_R = {v_r:.6g} on the falling branch "
+                     f"(accepted: K_E + A_sat < 0 and g(knee) = {g_min:.6g} < V_R <= 0, knee "
+                     f"E_fd = {knee:.6g} pu)")
 
 
 def _solve_e_fd(p: Any, v_r: float) -> float:
@@ -118,7 +202,7 @@ def _ieee_t1_spec() -> BlockSpec:
 
     def init(u, p):
         v_r = p.K_A * (p.V_ref - u.v_t)
-        e_fd = _solve_e_fd(p, v_r)
+        e_fd = _solve_e_fd(p, v_r) if p.branch > 0 else _solve_e_fd_falling(p, v_r)
         return {"E_fd": e_fd, "R_f": p.K_F / p.T_F * e_fd, "V_R": v_r}
 
     return BlockSpec(
@@ -137,10 +221,17 @@ def _ieee_t1_spec() -> BlockSpec:
             Param("V_ref", 1.0, "pu", "voltage set point (from the operating point)"),
             Param("V_R_max", 1e9, "pu", "upper limit of V_R (example 7.1 gives none)"),
             Param("V_R_min", -1e9, "pu", "lower limit of V_R (example 7.1 gives none)"),
+            Param("branch", 1.0, "-", "branch of the field characteristic at rest: +1 rising, "
+                  "-1 falling (self-excited field below the knee)", low=-1.0, high=1.0),
         ),
         dynamics=dynamics, output=output, init=init,
-        check=lambda values, owner: check_ordered(values, owner, "V_R_min", "V_R_max"),
+        check=_check_t1,
     )
+
+
+def _check_t1(values: Mapping[str, Any], owner: str) -> None:
+    check_ordered(values, owner, "V_R_min", "V_R_max")
+    _check_branch(values, owner)
 
 
 @factory(_ieee_t1_spec)
@@ -157,7 +248,8 @@ def ieee_t1_exciter():
     points outwards).  Steady state for a given ``V_ref`` and ``v_t``:
     :math:`V_R = K_A(V_{ref} - V_t)`, :math:`(K_E + S_E(E_{fd}))E_{fd} = V_R`,
     :math:`R_f = (K_F/T_F)E_{fd}`; conversely :func:`ieee_t1_setpoint` gives the ``V_ref``
-    that holds a required :math:`E_{fd}`.
+    that holds a required :math:`E_{fd}`.  A self-excited field (:math:`K_E < 0`) may rest on
+    the falling branch of :math:`(K_E + S_E(E))E` (``branch = -1``, module docstring).
 
     ::
 
@@ -180,14 +272,25 @@ def ieee_t1_setpoint(e_fd: float, v_t: float, values: Mapping[str, float]) -> fl
 
     :math:`V_{ref} = V_t + (K_E + S_E(E_{fd}))E_{fd}/K_A`.
 
-    Raises ``ValueError`` naming ``K_E`` when it is not above :func:`k_e_lower_bound` at
-    ``e_fd`` (no regular steady state to initialise to).
+    Raises ``ValueError`` naming ``K_E`` when ``e_fd`` does not lie on the branch of the field
+    characteristic that ``values["branch"]`` names (default +1): on the rising branch K_E must
+    be above :func:`k_e_lower_bound` at ``e_fd``, on the falling branch (-1) below it with
+    :math:`E_{fd} \ge 0` (module docstring).
     """
-    if not field_slope(values, e_fd) > 0:
+    branch = values.get("branch", 1.0)
+    slope = field_slope(values, e_fd)
+    bound = k_e_lower_bound(values, e_fd)
+    if branch > 0 and not slope > 0:
         raise ValueError(f"ieee_t1_exciter: parameter 'K_E' = {values['K_E']!r} is outside the "
-                         f"accepted range ({k_e_lower_bound(values, e_fd):.6g}, inf) at the "
+                         f"accepted range ({bound:.6g}, inf) at the "
                          f"operating field voltage E_fd = {e_fd:.6g} pu (K_E > -S_E(E_fd)(1 + "
-                         "B_sat E_fd): the field characteristic must rise at the steady state)")
+                         "B_sat E_fd): the field characteristic must rise at the steady state; "
+                         "below the bound, on the falling branch, give branch = -1)")
+    if branch < 0 and not (slope < 0 and (e_fd >= 0 or values["B_sat"] == 0)):
+        raise ValueError(f"ieee_t1_exciter: parameter 'K_E' = {values['K_E']!r} with branch = "
+                         f"-1 is outside the accepted range (-inf, {bound:.6g}) at the operating "
+                         f"field voltage E_fd = {e_fd:.6g} pu (the falling branch: K_E < "
+                         "-S_E(E_fd)(1 + B_sat E_fd), E_fd >= 0)")
     s_e = values["A_sat"] * math.exp(values["B_sat"] * e_fd)
     return v_t + (values["K_E"] + s_e) * e_fd / values["K_A"]
 
@@ -239,7 +342,7 @@ def _ieeex1_spec(transducer: bool = True, lead_lag: bool = True) -> BlockSpec:
 
     def init(u, p):
         v_r = p.K_A * (p.V_ref - u.v_t)
-        e_fd = ieeex1_field_voltage(v_r, p)
+        e_fd = ieeex1_field_voltage(v_r, p, branch=p.branch)
         out = {"E_fd": e_fd, "R_f": p.K_F / p.T_F * e_fd, "V_R": v_r}
         if transducer:
             out["V_m"] = u.v_t
@@ -249,6 +352,7 @@ def _ieeex1_spec(transducer: bool = True, lead_lag: bool = True) -> BlockSpec:
 
     def check(values, owner):
         check_ordered(values, owner, "V_R_min", "V_R_max")
+        _check_branch(values, owner)
         check_saturation_points(owner, values["E_1"], values["S_E1"], values["E_2"],
                                 values["S_E2"], ("E_1", "S_E1", "E_2", "S_E2"))
         for opt, names in (("transducer", ("T_R",)), ("lead_lag", ("T_B", "T_C"))):
@@ -282,6 +386,8 @@ def _ieeex1_spec(transducer: bool = True, lead_lag: bool = True) -> BlockSpec:
             Param("E_2", 2.0, "pu", "second field voltage of the saturation data", **_POS),
             Param("S_E2", 0.0, "-", "saturation S_E(E_2)", low=0.0),
             Param("V_ref", 1.0, "pu", "voltage set point (from the operating point)"),
+            Param("branch", 1.0, "-", "branch of the field characteristic at rest: +1 rising, "
+                  "-1 falling (self-excited field below the knee)", low=-1.0, high=1.0),
         ),
         dynamics=dynamics, output=output, init=init, check=check,
     )
@@ -314,7 +420,9 @@ def ieeex1_exciter():
     limits are constants (not scaled by :math:`V_t`).  PSS/E's rule that computes
     :math:`K_E` when the data give 0 is not applied: :math:`K_E = 0` is a plain value.
     Steady state: :math:`V_R = K_A(V_{ref} - V_t) = K_E E_{fd} + S_E(E_{fd})E_{fd}`
-    (:func:`ieeex1_field_voltage`), the inverse :func:`ieeex1_setpoint`.
+    (:func:`ieeex1_field_voltage`), the inverse :func:`ieeex1_setpoint`; with
+    :math:`K_E < 0` below the saturation knee it lies on the falling branch (``branch = -1``,
+    :math:`E_{fd} = V_R/K_E`, :math:`V_R < 0`; module docstring).
 
     ::
 
@@ -334,20 +442,30 @@ def _dc1_line(get: Any) -> tuple[float, float]:
     return a, saturation_line(1.0, *pts) - a
 
 
-def ieeex1_field_voltage(v_r: float, values: Any) -> float:
+def ieeex1_field_slope(values: Any, e_fd: float) -> float:
+    r"""Slope :math:`g'(E) = K_E + 2b\max(a + bE, 0)` of IEEEX1's field characteristic
+    :math:`g(E) = K_E E + \max(a + bE, 0)^2` at ``e_fd`` (``values``: mapping or namespace)."""
+    get = values.__getitem__ if isinstance(values, Mapping) else values.__getattr__
+    a, b = _dc1_line(get)
+    return get("K_E") + 2 * b * max(a + b * e_fd, 0.0)
+
+
+def ieeex1_field_voltage(v_r: float, values: Any, branch: float = 1.0) -> float:
     r"""Steady-state :math:`E_{fd}` of IEEEX1 for the regulator output ``v_r`` (closed form).
 
     Solves :math:`K_E E + \max(a + bE, 0)^2 = V_R` (the saturation line of
     :mod:`blocks.saturation`): :math:`E = V_R/K_E` below the saturation knee, else the root of
-    :math:`b^2E^2 + (K_E + 2ab)E + a^2 - V_R = 0` on the rising branch.  Raises ``ValueError``
-    naming ``K_E`` when no root has a rising field characteristic
-    (:math:`K_E + 2b\max(a + bE, 0) > 0`).  ``values``: mapping or parameter namespace.
+    :math:`b^2E^2 + (K_E + 2ab)E + a^2 - V_R = 0`, on the branch ``branch`` names: +1 the
+    rising branch (:func:`ieeex1_field_slope` > 0), -1 the falling one (< 0, a self-excited
+    field, :math:`K_E < 0`).  g' increases with E, so each branch is an interval on which g
+    is monotone and the root is unique.  Raises ``ValueError`` naming ``K_E`` when the branch
+    has no root.  ``values``: mapping or parameter namespace.
     """
     get = values.__getitem__ if isinstance(values, Mapping) else values.__getattr__
     a, b = _dc1_line(get)
     k_e = get("K_E")
     cands = []
-    if k_e > 0 and a + b * v_r / k_e <= 0:
+    if k_e != 0 and a + b * v_r / k_e <= 0:
         cands.append(v_r / k_e)
     if b > 0:
         qa, qb, qc = b * b, k_e + 2 * a * b, a * a - v_r
@@ -357,11 +475,13 @@ def ieeex1_field_voltage(v_r: float, values: Any) -> float:
                 e = (-qb + sgn * math.sqrt(disc)) / (2 * qa)
                 if a + b * e > 0:
                     cands.append(e)
-    ok = [e for e in cands if k_e + 2 * b * max(a + b * e, 0.0) > 0]
+    ok = [e for e in cands if (k_e + 2 * b * max(a + b * e, 0.0)) * branch > 0]
     if not ok:
+        side = "a rising" if branch > 0 else "the falling"
         raise ValueError(f"ieeex1_exciter: parameter 'K_E' = {k_e!r} gives no steady state with "
-                         f"K_E E_fd + S_E(E_fd) E_fd = V_R = {v_r:.6g} on a rising field "
-                         "characteristic; accepted: K_E + d(S_E E)/dE > 0 at the operating E_fd")
+                         f"K_E E_fd + S_E(E_fd) E_fd = V_R = {v_r:.6g} on {side} field "
+                         f"characteristic (branch = {branch:g}); accepted: K_E + d(S_E E)/dE "
+                         f"{'>' if branch > 0 else '<'} 0 at the operating E_fd")
     return max(ok)
 
 
@@ -369,14 +489,18 @@ def ieeex1_setpoint(e_fd: float, v_t: float, values: Mapping[str, float]) -> flo
     r"""Voltage set point of IEEEX1 that holds ``e_fd`` at terminal voltage ``v_t``.
 
     :math:`V_{ref} = V_t + (K_E E_{fd} + S_E(E_{fd})E_{fd})/K_A`.  Raises ``ValueError`` when
-    the field characteristic does not rise at ``e_fd`` (naming ``K_E``) or the regulator output
+    ``e_fd`` does not lie on the branch ``values["branch"]`` names (default +1: the field
+    characteristic must rise there; -1: fall, naming ``K_E``) or the regulator output
     :math:`V_R` lies outside ``[V_R_min, V_R_max]`` (naming the limit).
     """
-    a, b = _dc1_line(values.__getitem__)
-    if not values["K_E"] + 2 * b * max(a + b * e_fd, 0.0) > 0:
+    branch = values.get("branch", 1.0)
+    if not ieeex1_field_slope(values, e_fd) * branch > 0:
+        trend = "rise" if branch > 0 else "fall"
         raise ValueError(f"ieeex1_exciter: parameter 'K_E' = {values['K_E']!r}: the field "
-                         f"characteristic does not rise at E_fd = {e_fd:.6g} pu; accepted: "
-                         "K_E + d(S_E E)/dE > 0 there")
+                         f"characteristic does not {trend} at E_fd = {e_fd:.6g} pu (branch = "
+                         f"{branch:g}); accepted: K_E + d(S_E E)/dE "
+                         f"{'>' if branch > 0 else '<'} 0 there"
+                         + ("; on the falling branch give branch = -1" if branch > 0 else ""))
     v_r = values["K_E"] * e_fd + saturation_product(e_fd, values["E_1"], values["S_E1"],
                                                     values["E_2"], values["S_E2"])
     for lim, ok in (("V_R_max", v_r <= values["V_R_max"]), ("V_R_min", v_r >= values["V_R_min"])):

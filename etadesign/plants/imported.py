@@ -31,6 +31,10 @@ Modelling decisions (each one listed in the plant's ``notes`` when it applies):
   :math:`|\psi''|`.
 * **GENCLS** records carry H and D only; the transient reactance is the RAW generator
   record's source reactance, given here as ``gencls_x_d_prime`` (machine base).
+* **Self-excited DC exciters** (IEEEX1/IEEET1 or PST DC1 data with :math:`K_E < 0`) whose
+  operating field voltage lies on the falling branch of the field characteristic
+  :math:`(K_E + S_E(E_{fd}))E_{fd}` (below the saturation knee) rest there with ``branch = -1``
+  (:mod:`blocks.exciters`): the regulator holds them with :math:`V_R < 0`.
 * **Units without an exciter record** keep their field voltage at the operating value
   (``exciters="dyr"``), or get :func:`blocks.exciters.sexs_exciter` with the block's defaults
   (``exciters="typical"``: :math:`T_A/T_B = 0.1`, :math:`T_B = 10` s, :math:`K = 100`,
@@ -63,7 +67,14 @@ from dataclasses import replace
 from typing import Any
 
 from blocks.dyr import block_from_dyr
-from blocks.exciters import ieee_t1_setpoint, ieeex1_setpoint
+from blocks.exciters import (
+    field_branch,
+    field_slope,
+    ieee_t1_setpoint,
+    ieeex1_field_slope,
+    ieeex1_setpoint,
+)
+from blocks.genrou import genrou_initial_conditions, gensal_initial_conditions
 from blocks.governors import tgov1_values
 from blocks.machines import two_axis_initial_conditions
 from etadesign.network import CaseFile, Load, solve_power_flow
@@ -227,6 +238,7 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
     machine_data: dict[str, BlockData] = {}
     exciter_data: dict[str, BlockData | None] = {}
     governor_data: dict[str, BlockData | None] = {}
+    pf_dyr = None
     if pst_governors and not isinstance(dynamic_data, PstDynamicData):
         raise ValueError("imported_plant: option 'pst_governors' = True is for PST dynamic "
                          "data")
@@ -272,8 +284,13 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         if exciters == "none" or not has_field:
             exciter_data[g.name] = None
         elif erec is not None:
-            exciter_data[g.name] = BlockData(_EXCITERS[erec.model],
-                                             block_from_dyr(erec, mbase, sbase_mva)[1])
+            ed = BlockData(_EXCITERS[erec.model], block_from_dyr(erec, mbase, sbase_mva)[1])
+            if ed.model == "ieeex1" and ed.values["K_E"] < 0:
+                if pf_dyr is None:
+                    pf_dyr = solve_power_flow(case, tol=pf_tol)
+                ed = _self_excited(ed, g.name, erec.line, machine_data[g.name], pf_dyr,
+                                   case.bus_index[g.bus], notes)
+            exciter_data[g.name] = ed
         elif exciters == "typical":
             exciter_data[g.name] = BlockData("sexs", {})
             notes.append(f"{g.name}: no exciter record; SEXS with the block's typical data.")
@@ -318,6 +335,36 @@ def imported_plant(case_file: CaseFile, dynamic_data: DynamicData, *,
         raise ValueError(f"imported_plant: {err}") from err
     plant.notes = tuple(notes)
     return plant
+
+
+_FIELD_INIT = {"genrou": genrou_initial_conditions, "gensal": gensal_initial_conditions,
+               "two-axis": two_axis_initial_conditions}
+
+
+def _self_excited(ed: BlockData, unit: str, line: int, md: BlockData, pf: Any, k: int,
+                  notes: list[str]) -> BlockData:
+    r"""``ed`` with ``branch = -1`` where the unit's operating :math:`E_{fd}` lies on the
+    falling branch of its DC exciter's field characteristic (a self-excited field,
+    :math:`K_E < 0`, below the knee: the regulator holds it with :math:`V_R < 0`); noted.
+
+    The slope at the operating point decides (:func:`blocks.exciters.field_slope`,
+    :func:`blocks.exciters.ieeex1_field_slope`); at the knee (slope 0) the data are returned
+    unchanged and the exciter's set point refuses them.
+    """
+    _, ins = _FIELD_INIT[md.model](md.values, pf.v[k],
+                                   complex(pf.gen_p[unit], pf.gen_q[unit]))
+    e_fd = ins["E_fd"]
+    slope = (field_slope if ed.model == "ieee-t1" else ieeex1_field_slope)(ed.values, e_fd)
+    try:
+        branch = field_branch(slope)
+    except ValueError:
+        return ed
+    if branch > 0:
+        return ed
+    notes.append(f"{unit}: self-excited exciter field (line {line}, K_E = {ed.values['K_E']:g}) "
+                 f"at rest on the falling branch of its field characteristic (E_fd = "
+                 f"{e_fd:.4g} pu, slope {slope:.3g}): branch = -1, held by the regulator.")
+    return BlockData(ed.model, {**ed.values, "branch": -1.0})
 
 
 # --------------------------------------------------------------------------- PST data
@@ -473,10 +520,11 @@ def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: 
     * Exciters (``exciters="dyr"``: the file's): :func:`pst_exciter_values`.  PST's
       DC1 data often have a self-excited field (:math:`K_E < 0`); where the operating
       :math:`E_{fd}` lies on the falling branch of the field characteristic
-      :math:`(K_E + S_E(E_{fd}))E_{fd}` (below the saturation knee), the exciter blocks accept no
-      steady state (they need a rising field characteristic), and that unit keeps a constant
-      field voltage (named in the notes, with the block's reason).  ``"typical"`` also puts
-      SEXS on the two-axis units without ``exc_con`` data; ``"none"``: constant field
+      :math:`(K_E + S_E(E_{fd}))E_{fd}` (below the saturation knee, :math:`V_R < 0`), the
+      exciter gets ``branch = -1`` (its steady state on that branch, held by the regulator;
+      named in the notes); a unit whose set point is still refused (at the knee, or a
+      regulator limit) keeps a constant field voltage, named with the reason.  ``"typical"``
+      also puts SEXS on the two-axis units without ``exc_con`` data; ``"none"``: constant field
       voltages.  Classical machines take no exciter.
     * Governors: the file's ``tg_con`` as finally assigned (``datanp48.m`` leaves it empty:
       constant mechanical torques), each record mapped to IEEEG1 (:func:`pst_governor_values`);
@@ -539,8 +587,9 @@ def pst_devices(case_file: CaseFile, dynamic_data: PstDynamicData, *, exciters: 
         ed: BlockData | None = None
         if md.model == "two-axis" and exciters != "none":
             if excs:
-                ed = pst_exciter_values(excs[0])
                 i = case.bus_index[g.bus]
+                ed = _self_excited(pst_exciter_values(excs[0]), g.name, excs[0].line, md, pf,
+                                   i, notes)
                 _, ins = two_axis_initial_conditions(
                     md.values, pf.v[i], complex(pf.gen_p[g.name], pf.gen_q[g.name]))
                 setpoint = ieee_t1_setpoint if ed.model == "ieee-t1" else ieeex1_setpoint

@@ -131,3 +131,106 @@ def test_sexs_limits_and_data():
     s.set_parameters(V_ref=1.5)
     dx, _ = s.evaluate([3.0, 0.5], [1.0])
     assert dx[0] == 0.0
+
+
+# --------------------------------------------------------------------------- self-excited fields
+T1_SAT = dict(A_sat=0.0039, B_sat=1.555)
+
+
+def _g(k_e, e):
+    """IEEE-T1's field characteristic (K_E + A e^{B E}) E at rest."""
+    return (k_e + T1_SAT["A_sat"] * np.exp(T1_SAT["B_sat"] * e)) * e
+
+
+@pytest.mark.parametrize("k_e,e_fd", [(-0.2, 1.08), (-1.0, 1.79), (-0.05, 0.6), (-0.0392, 0.01)])
+def test_ieee_t1_falling_branch_rests_at_its_analytic_steady_state(k_e, e_fd):
+    """K_E below -S_E(E_fd)(1 + B E_fd): the steady state on the falling branch (branch = -1)
+    is the operating E_fd, with V_R = (K_E + S_E(E_fd)) E_fd < 0 and R_f = K_F/T_F E_fd."""
+    from blocks.exciters import field_branch, field_slope, ieee_t1_setpoint, k_e_lower_bound
+    vals = ieee_t1_exciter.spec().resolve({"K_E": k_e, "branch": -1.0, **T1_SAT})
+    assert k_e < k_e_lower_bound(vals, e_fd)
+    assert field_branch(field_slope(vals, e_fd)) == -1.0
+    v_t = 1.02
+    v_ref = ieee_t1_setpoint(e_fd, v_t, vals)
+    exc = ieee_t1_exciter(K_E=k_e, branch=-1.0, V_ref=v_ref, **T1_SAT)
+    x = exc.initial_state([v_t])
+    # V_R = K_A (V_ref - v_t) carries the rounding of V_ref: relative 2 eps v_t K_A / |V_R|
+    rel = 1e-12 + 2 * np.finfo(float).eps * v_t * exc.values["K_A"] / abs(_g(k_e, e_fd))
+    assert x[0] == pytest.approx(e_fd, rel=rel)
+    assert x[2] == pytest.approx(_g(k_e, e_fd), rel=rel) and x[2] < 0
+    assert x[1] == pytest.approx(exc.values["K_F"] / exc.values["T_F"] * e_fd, rel=1e-12)
+    assert np.max(np.abs(exc.evaluate(x, [v_t])[0])) < 1e-12
+    # the same V_R on the rising branch (the default) is the other root, right of the knee
+    rising = ieee_t1_exciter(K_E=k_e, V_ref=v_ref, **T1_SAT).initial_state([v_t])[0]
+    assert rising > e_fd and _g(k_e, rising) == pytest.approx(x[2], rel=1e-10)
+    assert field_slope(vals, rising) > 0
+
+
+def test_ieee_t1_branch_refusals_name_the_parameter_and_the_range():
+    from blocks.exciters import field_branch, field_slope, ieee_t1_setpoint, k_e_lower_bound
+    vals = ieee_t1_exciter.spec().resolve({"K_E": -0.2, "branch": -1.0, **T1_SAT})
+    bound = k_e_lower_bound(vals, 2.5)
+    with pytest.raises(ValueError) as err:         # E_fd = 2.5 is on the rising branch
+        ieee_t1_setpoint(2.5, 1.0, vals)
+    assert "'K_E' = -0.2 with branch = -1" in str(err.value)
+    assert f"(-inf, {bound:.6g})" in str(err.value)
+    with pytest.raises(ValueError, match="below the bound, on the falling branch, give branch"):
+        ieee_t1_setpoint(1.08, 1.0, {**vals, "branch": 1.0})
+    with pytest.raises(ValueError, match="'branch' = 0.5; accepted: \\+1"):
+        ieee_t1_exciter(branch=0.5)
+    # at the knee g'(E) = 0 the steady state is a double root: no branch
+    knee_k_e = k_e_lower_bound(vals, 1.3)
+    with pytest.raises(ValueError, match="double root"):
+        field_branch(field_slope({**vals, "K_E": knee_k_e}, 1.3))
+    # a V_R below the knee's minimum of g has no falling-branch root
+    exc = ieee_t1_exciter(K_E=-0.2, branch=-1.0, V_ref=1.0 - 1.0 / 20.0, **T1_SAT)
+    with pytest.raises(ValueError, match="'K_E' = -0.2 with branch = -1: no steady state"):
+        exc.initial_state([1.0])
+
+
+def test_ieeex1_falling_branch_below_the_knee_is_v_r_over_k_e(x1):
+    """Below the saturation knee IEEEX1's field characteristic is K_E E: with K_E < 0 the
+    falling-branch steady state is E_fd = V_R/K_E exactly (V_R < 0)."""
+    from blocks.exciters import ieeex1_field_slope
+    vals = {**x1.values, "branch": -1.0}
+    e_fd, v_t = 0.8, 1.0
+    assert ieeex1_field_slope(vals, e_fd) == X1["K_E"]
+    v_ref = ieeex1_setpoint(e_fd, v_t, vals)
+    assert X1["K_A"] * (v_ref - v_t) == pytest.approx(X1["K_E"] * e_fd, rel=1e-14)
+    assert ieeex1_field_voltage(X1["K_E"] * e_fd, vals, branch=-1.0) == pytest.approx(
+        e_fd, rel=1e-14)
+    exc = ieeex1_exciter(name="xf", **{**X1, "branch": -1.0, "V_ref": v_ref})
+    xs = exc.initial_state([v_t])
+    assert xs[0] == pytest.approx(e_fd, rel=1e-14)
+    assert np.max(np.abs(exc.evaluate(xs, [v_t])[0])) < 1e-12
+    with pytest.raises(ValueError, match="does not fall at E_fd = 3.5"):
+        ieeex1_setpoint(3.5, v_t, vals)
+
+
+def test_falling_branch_is_held_by_the_regulator():
+    """The falling-branch field alone is unstable (dE_fd'/dE_fd = -g'/T_E > 0 with V_R
+    fixed); closed through a machine whose terminal voltage rises with the field,
+    v_t = v_0 + k (E_fd - E_0), the regulator makes it stable when K_A k > |g'| (and a
+    weak regulator leaves it unstable): the steady state is well posed as part of a loop."""
+    from blocks.exciters import field_slope, ieee_t1_setpoint
+    k_e, e0, v0, k = -0.2, 1.08, 1.0, 0.3
+    vals = ieee_t1_exciter.spec().resolve({"K_E": k_e, "branch": -1.0, **T1_SAT})
+    slope = field_slope(vals, e0)
+    assert slope < 0
+
+    def rightmost(k_a):
+        v_ref = ieee_t1_setpoint(e0, v0, {**vals, "K_A": k_a})
+        exc = ieee_t1_exciter(K_E=k_e, branch=-1.0, K_A=k_a, V_ref=v_ref, **T1_SAT)
+        x0 = exc.initial_state([v0])
+
+        def f(x):
+            return exc.evaluate(x, [v0 + k * (x[0] - e0)])[0]
+
+        h = 1e-7
+        jac = np.column_stack([(f(x0 + h * e) - f(x0 - h * e)) / (2 * h) for e in np.eye(3)])
+        # the E_fd row alone (V_R held): the field's own pole
+        assert jac[0, 0] == pytest.approx(-slope / exc.values["T_E"], rel=1e-6)
+        return np.max(np.linalg.eigvals(jac).real)
+
+    assert rightmost(20.0) < -0.1          # K_A k = 6 >> |g'| = 0.13
+    assert rightmost(0.1) > 0              # K_A k = 0.03 < |g'|
