@@ -84,8 +84,12 @@ def test_device_choice_per_unit(npcc):
     assert sum(m.model == "two-axis" for m in mach.values()) == 27
     assert sum(m.model == "classical" for m in mach.values()) == 21
     used = sorted(nm for nm, e in exc.items() if e is not None)
-    held = sorted(n.split(":")[0] for n in notes if "DC1 exciter" in n)
-    assert len(used) + len(held) == 24 and len(held) == 12
+    assert len(used) == 24 and not any("DC1 exciter" in n for n in notes)   # none held
+    # self-excited fields below the knee rest on the falling branch (branch = -1), noted
+    falling = sorted(nm for nm, e in exc.items() if e is not None
+                     and e.values.get("branch") == -1.0)
+    assert len(falling) == 12 and all(exc[nm].values["K_E"] < 0 for nm in falling)
+    assert sorted(n.split(":")[0] for n in notes if "falling branch" in n) == falling
     assert all(e.model == "ieee-t1" for e in exc.values() if e is not None)
     assert all(g is None for g in gov.values())
     assert any("tg_con data (24 governors) are disabled" in n for n in notes)
@@ -161,7 +165,7 @@ def _norton_powers(case, pf, xdp: dict[str, float], tripped: str | None) -> dict
 def test_plant_at_rest(plant):
     assert plant.residual < 1e-8
     assert len(plant.machines) == 48
-    assert sum(1 for d in plant.devices if d.endswith("_exc")) == 12
+    assert sum(1 for d in plant.devices if d.endswith("_exc")) == 24
 
 
 @pytest.mark.slow
