@@ -14,11 +14,13 @@
 
 from etadesign.design.codegen import write_outputs
 from etadesign.design.controller_split import controller_model
+from etadesign.design.multistart import optimise
 from etadesign.design.requirements import PLACEMENTS, RequirementError, Requirements
 from etadesign.design.robust import RobustnessResult, robustness
 from etadesign.design.sampled_controller import DiscreteController, discretise
 from etadesign.design.sampled_loop import SamplingRequirements, discretisation_study
-from etadesign.design.tune import TuneResult, optimise, tune
+from etadesign.design.tune import tune
+from etadesign.design.tune_result import TuneResult
 from etadesign.design.verify import verify
 
 __all__ = ["PLACEMENTS", "Requirements", "RequirementError", "TuneResult", "optimise", "tune",
