@@ -564,14 +564,14 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
             head["ibr"] = ibr_summary(sited, solve_power_flow(sited.case))[0]
             head["siting"] = sited.to_dict()
-    if parts:
-        head["params"] = parts
     else:
         head = {
             "case": "wscc9", "original": args.original, "control": control,
             "machine": machine, "exciters": not args.no_exciters,
             "governors": not args.no_governors, "agc": not args.no_agc,
             "frame": args.frame}
+    if parts:
+        head["params"] = parts
     label = f"{control} on {args.case} ({machine})" + ("" if sited is None else
                                                         f", IBR in place of {sited.names[0]}")
     meta: dict[str, Any] = {
