@@ -30,8 +30,11 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from blocks import ops
+
 __all__ = ["Check", "SEED", "N_POINTS", "TOL_IDENTITY", "is_zero", "to_jets",
-           "sample_residual", "identity_check", "checks_table", "checks_json", "mixed_residual"]
+           "sample_residual", "identity_check", "checks_table", "checks_json", "mixed_residual",
+           "drop_eps2"]
 
 #: Seed of every random sample of the symbolic layer.
 SEED = 20240611
@@ -134,6 +137,15 @@ def is_zero(expr: Any, thorough: bool = True) -> bool:
         if re != e and im != 0:
             return is_zero(re) and is_zero(im)
     return False
+
+
+def drop_eps2(expr: sp.Expr) -> sp.Expr:
+    r"""``expr`` with the magnitude regularisation ``blocks.ops.EPS2`` (1e-24 pu^2) set to 0.
+
+    The blocks' magnitudes are :math:`\sqrt{|z|^2 + \epsilon^2}`; a proof on their
+    traced expressions drops :math:`\epsilon^2` (the numerical checks keep it).
+    """
+    return expr.xreplace({sp.Float(ops.EPS2): 0})
 
 
 def _jet_name(f: sp.Expr, k: int) -> str:

@@ -28,12 +28,10 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from etadesign.symbolic.cf_forms import cf_from_definition, j, park_cf, real_function, t
 from etadesign.symbolic.checks import Check, identity_check, to_jets
-from etadesign.symbolic.identities import cf_from_definition, park_cf, t
 
 __all__ = ["Erratum", "ERRATA", "errata_checks", "errata_table"]
-
-j = sp.I
 
 
 @dataclass(frozen=True)
@@ -61,14 +59,8 @@ ERRATA = (
 )
 
 
-def _f(name: str, positive: bool = False) -> sp.Expr:
-    if positive:
-        return sp.Function(name, real=True, positive=True)(t)
-    return sp.Function(name, real=True)(t)
-
-
 def _park_omega() -> tuple[Check, Check, list[Check]]:
-    vd, vq, th = _f("v_d"), _f("v_q"), _f("theta_dq")
+    vd, vq, th = real_function("v_d"), real_function("v_q"), real_function("theta_dq")
     eta = cf_from_definition(vd, vq, th)
     dvd, dvq = sp.diff(vd, t), sp.diff(vq, t)
     # the imaginary part of the definition minus omega_dq (from the jets, where re/im are safe)
@@ -98,7 +90,8 @@ def _park_omega() -> tuple[Check, Check, list[Check]]:
 
 
 def _cf_definition() -> tuple[Check, Check]:
-    m, a, vh = _f("u_mag", positive=True), _f("alpha"), _f("v_h", positive=True)
+    m, a = real_function("u_mag", positive=True), real_function("alpha")
+    vh = real_function("v_h", positive=True)
     u = m * sp.exp(j * a)
     e = ERRATA[1]
     printed = (sp.diff(vh, t) / vh + j * sp.diff(a, t)) * u
