@@ -6,12 +6,18 @@ Modules, one job each:
   and numerical residual tools, the table and JSON renderers;
 * :mod:`~etadesign.symbolic.identities`: the method's identities (complex
   frequency, Park derivative, branch current dynamics, eta-control
-  reductions, limiter and back-calculation, REGFM_A1 P-f, mu as arc length);
+  reductions, limiter and back-calculation, REGFM_A1 P-f, mu as arc length),
+  gathered from :mod:`~etadesign.symbolic.cf_identities`,
+  :mod:`~etadesign.symbolic.eta_identities`, :mod:`~etadesign.symbolic.limiter_identities`
+  and :mod:`~etadesign.symbolic.regfm_identities`, on the symbols and CF forms of
+  :mod:`~etadesign.symbolic.cf_forms`;
 * :mod:`~etadesign.symbolic.errata`: the paper's printed forms against their
   corrections;
 * :mod:`~etadesign.symbolic.smallsignal`: the symbolic closed loop built from
-  the subsystems' traces along python-control's connection maps, its Jacobian
-  and loop transfer function against the numerical linearisation;
+  the subsystems' traces along python-control's connection maps
+  (:mod:`~etadesign.symbolic.interconnect`), its Jacobian and loop transfer function
+  against the numerical linearisation, and the estimators' transfer functions
+  (:mod:`~etadesign.symbolic.estimator_transfer`);
 * :mod:`~etadesign.symbolic.agreement`: every block's generated update and
   output functions against independently written expected equations.
 

@@ -1,30 +1,10 @@
 r"""Small-signal checks: the symbolic closed loop against the implemented interconnection.
 
-:class:`SymbolicInterconnect` rebuilds an ``InterconnectedSystem`` from its
-subsystems' traced equations (``Block.trace``, parameter values
-substituted): every subsystem input is replaced by the expression python-control
-computes for it,
-
-.. math::
-
-    u_{sub} = M\,y_{sub} + B_{in}\,u_{ext},
-
-with :math:`M` the ``connect_map`` and :math:`B_{in}` the ``input_map`` and each
-output :math:`y_{sub}` by its traced expression :math:`g(x, u_{sub})`, in the
-order the signals depend on each other (an algebraic loop is reported).  The
-Jacobian of the resulting closed loop :math:`\dot x = F(x, u_{ext})` follows
-from the chain rule of the subsystems' symbolic partial derivatives,
-
-.. math::
-
-    \frac{dF}{dx} = \frac{\partial f}{\partial x} + \frac{\partial f}{\partial u_{sub}}
-    \frac{du_{sub}}{dx},\qquad
-    \frac{du_{sub}}{dx} = M\left(\frac{\partial g}{\partial x}
-    + \frac{\partial g}{\partial u_{sub}}\frac{du_{sub}}{dx}\right),
-
-accumulated signal by signal in the same order: exact up to rounding, without
-finite differences.  A loop can be broken at named subsystem inputs (they
-become external inputs) to obtain a loop transfer function.
+:class:`~etadesign.symbolic.interconnect.SymbolicInterconnect`
+(:mod:`etadesign.symbolic.interconnect`) rebuilds an interconnection from its subsystems'
+traced equations and linearises it exactly by the chain rule; the estimators' transfer
+functions are checked in :mod:`etadesign.symbolic.estimator_transfer`.  Their public names
+are importable from here too.
 
 Checks:
 
@@ -45,19 +25,19 @@ Checks:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import control as ct
 import numpy as np
 import sympy as sp
-from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
-from blocks import ops
-from blocks.estimators import cf_filter, rho_pll, srf_pll
+from blocks.estimators import cf_filter
 from blocks.eta import eta_control
-from etadesign.symbolic.checks import N_POINTS, SEED, Check, is_zero
+from etadesign.symbolic.checks import N_POINTS, SEED, Check, drop_eps2, is_zero
+from etadesign.symbolic.estimator_transfer import rho_pll_transfer, srf_pll_transfer
+from etadesign.symbolic.interconnect import LinearModel, SymbolicInterconnect
+from etadesign.symbolic.interconnect import compile_block as compile_block
 
 __all__ = ["SymbolicInterconnect", "LinearModel", "eta_closed_loop", "central_jacobian",
            "smallsignal_jacobian", "smallsignal_eta_path", "smallsignal_loop_tf",
@@ -66,297 +46,6 @@ __all__ = ["SymbolicInterconnect", "LinearModel", "eta_closed_loop", "central_ja
 
 #: Frequencies (rad/s) of the frequency-response comparisons.
 FREQUENCIES = np.array([0.05, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0])
-
-
-@dataclass
-class LinearModel:
-    """A linear model ``dx = A x + B u``, ``y = C x + D u`` with signal names."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    states: list[str]
-    inputs: list[str]
-    outputs: list[str]
-
-    def frequency_response(self, omega: Iterable[float]) -> np.ndarray:
-        """``G(j omega)`` as an array (noutputs, ninputs, len(omega))."""
-        w = np.asarray(list(omega), dtype=float)
-        n = self.A.shape[0]
-        out = np.empty((self.C.shape[0], self.B.shape[1], w.size), dtype=complex)
-        for k, wk in enumerate(w):
-            out[:, :, k] = self.C @ np.linalg.solve(1j * wk * np.eye(n) - self.A, self.B) + self.D
-        return out
-
-
-class SymbolicInterconnect:
-    """Symbolic closed loop of a python-control ``InterconnectedSystem`` of blocks.
-
-    Parameters
-    ----------
-    sys : control.InterconnectedSystem
-        Interconnection whose subsystems carry a ``trace`` (``blocks.core.Block``).
-    cut : sequence of str
-        Subsystem inputs (``"<subsystem>.<input>"``) to detach from the
-        connection map; each becomes an external input named as given.
-
-    Attributes
-    ----------
-    x : list of sympy.Symbol
-        States, named as ``sys.state_labels``.
-    u : list of sympy.Symbol
-        External inputs (``sys.input_labels`` followed by the cut inputs).
-    signals : dict
-        Subsystem signal symbol -> expression in ``x``, ``u`` and earlier
-        signals, in dependency order.
-    f : list of sympy.Expr
-        Right-hand side in the subsystem signal symbols (substitute
-        ``signals`` in order, or call :meth:`substituted`, for ``F(x, u)``).
-    """
-
-    def __init__(self, sys: Any, cut: Sequence[str] = ()):
-        self.sys = sys
-        self.cut = list(cut)
-        self.x: list[sp.Symbol] = []
-        self._in_sym: list[sp.Symbol] = []
-        self._out_sym: list[sp.Symbol] = []
-        self._in_names: list[str] = []
-        self._out_names: list[str] = []
-        self._blocks = []          # (sys, state slice, input slice, output slice, f, g, xs, us)
-        self.f: list[sp.Expr] = []
-        xo = uo = yo = 0
-        for s in sys.syslist:
-            tr = getattr(s, "trace", None)
-            if tr is None:
-                raise TypeError(f"SymbolicInterconnect: subsystem {s.name!r} has no trace")
-            xs = [sp.Symbol(f"{s.name}_{n}", real=True) for n in s.state_labels]
-            us = [sp.Symbol(f"{s.name}__{n}", real=True) for n in s.input_labels]
-            ys = [sp.Symbol(f"{s.name}__out__{n}", real=True) for n in s.output_labels]
-            rep = dict(zip(tr.x, xs, strict=True))
-            rep.update(zip(tr.u, us, strict=True))
-            f = [sp.sympify(e).xreplace(rep) for e in tr.f]
-            g = [sp.sympify(e).xreplace(rep) for e in tr.g]
-            self._blocks.append((s, slice(xo, xo + s.nstates), slice(uo, uo + s.ninputs),
-                                 slice(yo, yo + s.noutputs), f, g, xs, us))
-            self.x += xs
-            self.f += f
-            self._in_sym += us
-            self._out_sym += ys
-            self._in_names += [f"{s.name}.{n}" for n in s.input_labels]
-            self._out_names += [f"{s.name}.{n}" for n in s.output_labels]
-            xo, uo, yo = xo + s.nstates, uo + s.ninputs, yo + s.noutputs
-        if [str(v) for v in self.x] != list(sys.state_labels):
-            raise ValueError("SymbolicInterconnect: state naming differs from the system's")
-        unknown = sorted(set(self.cut) - set(self._in_names))
-        if unknown:
-            raise ValueError(f"SymbolicInterconnect: no subsystem inputs {unknown}")
-        ext = [sp.Symbol(n, real=True) for n in sys.input_labels]
-        cut_syms = [sp.Symbol(c.replace(".", "__cut__"), real=True) for c in self.cut]
-        self.u = ext + cut_syms
-        # input expressions from the connection and input maps
-        M, Bin = np.asarray(sys.connect_map), np.asarray(sys.input_map)
-        in_expr: dict[sp.Symbol, sp.Expr] = {}
-        for i, usym in enumerate(self._in_sym):
-            name = self._in_names[i]
-            if name in self.cut:
-                in_expr[usym] = cut_syms[self.cut.index(name)]
-                continue
-            e = sp.S(0)
-            for jj in np.nonzero(M[i])[0]:
-                e += _num(M[i, jj]) * self._out_sym[jj]
-            for k in np.nonzero(Bin[i])[0]:
-                e += _num(Bin[i, k]) * ext[k]
-            in_expr[usym] = e
-        out_expr: dict[sp.Symbol, sp.Expr] = {}
-        for b in self._blocks:
-            out_expr.update(zip(self._out_sym[b[3]], b[5], strict=True))
-        self._expr = {**in_expr, **out_expr}
-        self.signals = {s: self._expr[s] for s in self._order()}
-
-    # -- structure -------------------------------------------------------------
-    def _order(self) -> list[sp.Symbol]:
-        """Signals sorted so that each depends only on earlier ones (DFS)."""
-        sigs = set(self._expr)
-        deps = {s: [d for d in e.free_symbols if d in sigs] for s, e in self._expr.items()}
-        order: list[sp.Symbol] = []
-        state: dict[sp.Symbol, int] = {}
-
-        def visit(s: sp.Symbol, path: list[sp.Symbol]) -> None:
-            st = state.get(s, 0)
-            if st == 2:
-                return
-            if st == 1:
-                loop = " -> ".join(str(p) for p in path[path.index(s):] + [s])
-                raise RuntimeError(f"SymbolicInterconnect: algebraic loop {loop}")
-            state[s] = 1
-            for d in sorted(deps[s], key=str):
-                visit(d, path + [s])
-            state[s] = 2
-            order.append(s)
-
-        for s in sorted(sigs, key=str):
-            visit(s, [])
-        return order
-
-    def signal(self, name: str) -> sp.Symbol:
-        """Symbol of a subsystem output ``"<subsystem>.<output>"``."""
-        return self._out_sym[self._out_names.index(name)]
-
-    def substituted(self, exprs: Sequence[sp.Expr] | None = None) -> list[sp.Expr]:
-        """``exprs`` (default :attr:`f`) with every signal substituted: functions of x, u."""
-        full: dict[sp.Symbol, sp.Expr] = {}
-        for s, e in self.signals.items():
-            full[s] = e.xreplace(full)
-        return [sp.sympify(e).xreplace(full) for e in (self.f if exprs is None else exprs)]
-
-    # -- numerics --------------------------------------------------------------
-    def _compiled(self) -> tuple[dict[sp.Symbol, tuple[Any, ...]], list[tuple[Any, ...]]]:
-        """Per signal: how to evaluate it; per block: its compiled program."""
-        if getattr(self, "_cache", None) is None:
-            progs = [compile_block(b[6] + b[7], list(b[5]) + list(b[4])) for b in self._blocks]
-            cache: dict[sp.Symbol, tuple[Any, ...]] = {}
-            owner = {}
-            for bi, b in enumerate(self._blocks):
-                for k, ysym in enumerate(self._out_sym[b[3]]):
-                    owner[ysym] = (bi, k)
-            for sig, e in self.signals.items():
-                if sig in owner:
-                    cache[sig] = ("out", *owner[sig])
-                else:
-                    cache[sig] = ("in", [(a, float(e.coeff(a))) for a in
-                                         sorted(e.free_symbols, key=str)])
-            self._cache = (cache, progs)
-        return self._cache
-
-    def evaluate(self, x: Sequence[float], u: Sequence[float] | None = None,
-                 jacobian: bool = False):
-        """dx/dt and all subsystem signals at (x, u); with derivatives if ``jacobian``.
-
-        Signals are evaluated in dependency order (a subsystem's program is
-        run with the inputs known so far; an output never reads an input it
-        does not depend on).  Returns ``(dxdt, values)`` or
-        ``(dxdt, values, dF, dsig)``: ``dF`` is d(dx/dt)/d(x, u) and ``dsig``
-        maps each signal to its total derivative (a row over x then u),
-        accumulated by the chain rule from the subsystems' exact partial
-        derivatives.
-        """
-        x = np.asarray(x, dtype=float)
-        u = np.zeros(len(self.u)) if u is None else np.asarray(u, dtype=float)
-        nxu = x.size + u.size
-        val: dict[sp.Symbol, float] = dict(zip(self.x, x, strict=True))
-        val.update(zip(self.u, u, strict=True))
-        eye = np.eye(nxu)
-        der: dict[sp.Symbol, np.ndarray] = {s: eye[k] for k, s in enumerate(self.x + self.u)}
-        nan = float("nan")
-        cache, progs = self._compiled()
-
-        def chain(args: Sequence[sp.Symbol], row: Sequence[float]) -> np.ndarray:
-            out = np.zeros(nxu)
-            for a, d in zip(args, row, strict=True):
-                if d != 0.0:
-                    out += d * der[a]
-            return out
-
-        with np.errstate(invalid="ignore"):
-            for sig, spec in cache.items():
-                if spec[0] == "in":
-                    val[sig] = float(sum(c * val[a] for a, c in spec[1]))
-                    if jacobian:
-                        der[sig] = sum((c * der[a] for a, c in spec[1]), np.zeros(nxu))
-                    continue
-                bi, k = spec[1], spec[2]
-                b = self._blocks[bi]
-                args = b[6] + b[7]
-                vals, jac = progs[bi]([val.get(a, nan) for a in args])
-                val[sig] = float(vals[k])
-                if jacobian:
-                    der[sig] = chain(args, jac[k])
-        dx = np.zeros(x.size)
-        dF = np.zeros((x.size, nxu))
-        for bi, b in enumerate(self._blocks):
-            if not b[4]:
-                continue
-            args = b[6] + b[7]
-            vals, jac = progs[bi]([val[a] for a in args])
-            ny = len(b[5])
-            dx[b[1]] = vals[ny:]
-            if jacobian:
-                for r in range(len(b[4])):
-                    dF[b[1].start + r] = chain(args, jac[ny + r])
-        if jacobian:
-            return dx, val, dF, der
-        return dx, val
-
-    def linearize(self, x0: Sequence[float], u0: Sequence[float] | None = None,
-                  outputs: Sequence[str] = ()) -> LinearModel:
-        """Exact (chain-rule) linearisation at (x0, u0); ``outputs`` are subsystem outputs."""
-        dx, val, dF, der = self.evaluate(x0, u0, jacobian=True)
-        nx = len(self.x)
-        C = np.array([der[self.signal(o)][:nx] for o in outputs]).reshape(len(outputs), nx)
-        D = np.array([der[self.signal(o)][nx:] for o in outputs]).reshape(len(outputs),
-                                                                          len(self.u))
-        return LinearModel(dF[:, :nx], dF[:, nx:], C, D, [str(s) for s in self.x],
-                           [str(s) for s in self.u], list(outputs))
-
-
-def _num(c: float) -> sp.Expr:
-    return sp.Integer(int(c)) if float(c).is_integer() else sp.Float(c)
-
-
-_PROGRAMS: dict[tuple[int, int], tuple[Any, Any]] = {}
-
-
-def compile_block(args: Sequence[sp.Symbol], exprs: Sequence[sp.Expr]):
-    r"""Values and exact Jacobian of ``exprs`` w.r.t. ``args`` as one numerical function.
-
-    The expressions are reduced to common subexpressions (``sympy.cse``) and
-    differentiated node by node in forward mode: for a node
-    :math:`c_k = e_k(a, c_{<k})`, :math:`\nabla c_k = \sum_b \partial e_k/\partial b\,
-    \nabla b`, with every partial derivative taken symbolically.  The result is
-    the symbolic Jacobian of the expressions written over their shared
-    subexpressions, which keeps it small where the expanded tree (a network
-    solution repeated in every output) is not.  Returns ``fn(values) -> (f, J)``.
-    """
-    key = (id(exprs[0]) if exprs else 0, hash(tuple(exprs)))
-    hit = _PROGRAMS.get(key)
-    if hit is not None and hit[0] == (tuple(args), tuple(exprs)):
-        return hit[1]
-    args = list(args)
-    reps, red = sp.cse(list(exprs), symbols=sp.numbered_symbols("_c"), list=True)
-    pos = {a: k for k, a in enumerate(args)}
-    grad: dict[sp.Symbol, dict[sp.Symbol, sp.Expr]] = {a: {a: sp.S.One} for a in args}
-    prog: list[tuple[sp.Symbol, sp.Expr]] = []
-    gsym = sp.numbered_symbols("_g")
-
-    def gradient(e: sp.Expr) -> dict[sp.Symbol, sp.Expr]:
-        gs: dict[sp.Symbol, sp.Expr] = {}
-        if e.is_Relational or isinstance(e, (BooleanFunction, BooleanAtom)):
-            return gs                                      # conditions carry no derivative
-        for b in sorted(e.free_symbols & set(grad), key=str):
-            db = sp.diff(e, b)
-            if db == 0:
-                continue
-            for a, gb in grad[b].items():
-                gs[a] = gs.get(a, sp.S.Zero) + db * gb
-        return gs
-
-    for sym, e in reps:
-        prog.append((sym, e))
-        grad[sym] = {}
-        for a, ge in gradient(e).items():
-            g = next(gsym)
-            prog.append((g, ge))
-            grad[sym][a] = g
-    jac = []
-    for r in red:
-        row = [sp.S.Zero] * len(args)
-        for a, ge in gradient(r).items():
-            row[pos[a]] = ge
-        jac.append(row)
-    fn = sp.lambdify([args], [list(red), jac], modules="math", cse=lambda e: (prog, e))
-    _PROGRAMS[key] = ((tuple(args), tuple(exprs)), fn)
-    return fn
 
 
 # --------------------------------------------------------------------------- the closed loop
@@ -490,7 +179,7 @@ def smallsignal_eta_path() -> Check:
              te.p["Y_sh"].d: 0, te.p["Y_sh"].q: 0}
     xs = list(te.x) + list(tc.x)
     F = [e.xreplace(rep_e) for e in te.f] + [e.xreplace(rep_c) for e in tc.f]
-    F = [_drop_eps(e) for e in F]
+    F = [drop_eps2(e) for e in F]
     inputs = [vkd, vkq, vhd, vhq]
     # operating point: filter at rest (z = v_k0), wash-out state at the law value (zero)
     x0s, u0s = sp.symbols("w_d0 w_q0 i_eta_d0 i_eta_q0", real=True), \
@@ -537,10 +226,6 @@ def smallsignal_eta_path() -> Check:
         f"{'equals' if proven else 'DIFFERS from'} the closed form (v_h column zero); "
         f"numeric at {N_POINTS // 4} random (s, parameters, operating point).",
         True, 1e-9, proven)
-
-
-def _drop_eps(e: sp.Expr) -> sp.Expr:
-    return e.xreplace({sp.Float(ops.EPS2): 0})
 
 
 # --------------------------------------------------------------------------- loop TF
@@ -633,82 +318,6 @@ def smallsignal_loop_tf(cl: Any = None) -> Check:
         f"(tolerance {tol_red:g}). max|L| per frequency: {mags}.",
         True, max(tol_num, tol_red), None,
         extra={"omega": FREQUENCIES, "L_sym": loop_sym, "L_num": loop_num, "L_reduced": red})
-
-
-# --------------------------------------------------------------------------- estimators
-def _siso_tf(f: list[sp.Expr], g: sp.Expr, xs: list[sp.Symbol], u: sp.Symbol,
-             op: dict, s: sp.Symbol) -> sp.Expr:
-    F = sp.Matrix(f)
-    A = F.jacobian(xs).xreplace(op).applyfunc(sp.simplify)
-    B = F.jacobian([u]).xreplace(op).applyfunc(sp.simplify)
-    C = sp.Matrix([g]).jacobian(xs).xreplace(op).applyfunc(sp.simplify)
-    D = sp.Matrix([g]).jacobian([u]).xreplace(op).applyfunc(sp.simplify)
-    return sp.cancel((C * (s * sp.eye(len(xs)) - A).LUsolve(B) + D)[0, 0])
-
-
-def _tf_check(name: str, statement: str, G: sp.Expr, target: sp.Expr, s: sp.Symbol,
-              ranges: dict[str, tuple[float, float]], detail: str) -> Check:
-    proven = is_zero(sp.cancel(G - target))
-    syms = sorted((G.free_symbols | target.free_symbols) - {s}, key=str)
-    fG, fT = (sp.lambdify([s] + syms, e, modules="numpy") for e in (G, target))
-    rng = np.random.default_rng(SEED)
-    n = N_POINTS
-    vals = [rng.uniform(*ranges.get(str(v), (0.5, 2.0)), n) for v in syms]
-    sv = 1j * 10 ** rng.uniform(-2, 3, n)
-    a, b = np.asarray(fG(sv, *vals)), np.asarray(fT(sv, *vals))
-    res = float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
-    return Check(name, statement, bool(proven and res <= 1e-9), res,
-                 detail + f" sympy: {'equal' if proven else 'NOT equal'}; numeric at {n} "
-                 "random (j omega, parameters).", True, 1e-9, proven)
-
-
-def srf_pll_transfer() -> Check:
-    r"""SRF-PLL: :math:`\hat\omega/\omega_v = \omega_o(K_Ps + K_I)/(s^2 + \omega_oK_Ps +
-    \omega_oK_I)`, from the block's traced equations."""
-    spec = srf_pll.spec()
-    tr = spec.trace()
-    x = dict(zip(spec.states, tr.x, strict=True))
-    u = dict(zip(spec.inputs, tr.u, strict=True))
-    V, th_v = sp.Symbol("V", positive=True), sp.Symbol("theta_v", real=True)
-    rep = {u["v_d"]: V * sp.cos(th_v), u["v_q"]: V * sp.sin(th_v)}
-    f = [_drop_eps(e.xreplace(rep)) for e in tr.f]
-    g = _drop_eps(tr.g[spec.outputs.index("omega")].xreplace(rep))
-    th0 = sp.Symbol("theta_0", real=True)
-    s = sp.Symbol("s")
-    op = {th_v: th0, x["theta"]: th0, x["xi_w"]: 0}
-    G_theta = _siso_tf(f, g, [x["theta"], x["xi_w"]], th_v, op, s)
-    G = sp.cancel(G_theta / s)            # input omega_v - omega_o = s theta_v
-    wo, Kp, Ki = tr.p["omega_o"], tr.p["Kp_w"], tr.p["Ki_w"]
-    target = wo * (Kp * s + Ki) / (s**2 + wo * Kp * s + wo * Ki)
-    return _tf_check("srf_pll_transfer",
-                     r"\frac{\hat\omega}{\omega_v} = \frac{\omega_o(K_Ps + K_I)}{s^2 + "
-                     r"\omega_oK_Ps + \omega_oK_I}", G, target, s,
-                     {"omega_o": (300.0, 400.0), "Kp_w": (0.01, 1.0), "Ki_w": (0.01, 1.0)},
-                     "blocks.estimators.srf_pll traced with symbolic parameters, input "
-                     "v = V exp(j theta_v), linearised at lock.")
-
-
-def rho_pll_transfer() -> Check:
-    r"""rho loop: :math:`\hat\rho/\rho = (K_Ps + K_I)/(s^2 + K_Ps + K_I)`, traced block."""
-    spec = rho_pll.spec()
-    tr = spec.trace()
-    x = dict(zip(spec.states, tr.x, strict=True))
-    u = dict(zip(spec.inputs, tr.u, strict=True))
-    lv, th = sp.Symbol("ell_v", real=True), sp.Symbol("theta_v", real=True)
-    rep = {u["v_d"]: sp.exp(lv) * sp.cos(th), u["v_q"]: sp.exp(lv) * sp.sin(th)}
-    f = [sp.simplify(_drop_eps(e.xreplace(rep))) for e in tr.f]
-    g = sp.simplify(_drop_eps(tr.g[0].xreplace(rep)))
-    l0 = sp.Symbol("ell_0", real=True)
-    s = sp.Symbol("s")
-    G_l = _siso_tf(f, g, [x["ell"], x["xi_r"]], lv, {lv: l0, x["ell"]: l0, x["xi_r"]: 0}, s)
-    G = sp.cancel(G_l / s)                # rho = s ln|v|
-    Kp, Ki = tr.p["Kp_r"], tr.p["Ki_r"]
-    target = (Kp * s + Ki) / (s**2 + Kp * s + Ki)
-    return _tf_check("rho_pll_transfer",
-                     r"\frac{\hat\rho}{\rho} = \frac{K_Ps + K_I}{s^2 + K_Ps + K_I}", G, target, s,
-                     {"Kp_r": (10.0, 500.0), "Ki_r": (10.0, 1000.0)},
-                     "blocks.estimators.rho_pll traced with symbolic parameters, input "
-                     "ln|v|, linearised at rest.")
 
 
 #: The small-signal check functions (those taking the closed loop accept it as argument).
