@@ -684,13 +684,14 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                           "and npcc140, a PSS/E RAW .raw / MATPOWER .m file with --dyr, or a "
                           "PST .m file with its own dynamic data); an imported case needs "
                           "--original (its all-machine system, every generator a machine of "
-                          "its dynamic records; no IBR replacement yet)")
+                          "its dynamic records) or --ibr G<bus> (that generator replaced by "
+                          "the IBR)")
     sim.add_argument("--dyr", metavar="FILE", default=None,
                      help="imported case: PSS/E dynamic data of its machines (ieee39: its "
                           "shipped ieee39.dyr unless given)")
     sim.add_argument("--original", action="store_true",
-                     help="the all-machine original system (no IBR); required for an "
-                          "imported case")
+                     help="the all-machine original system (no IBR); an imported case needs "
+                          "it or --ibr")
     sim.add_argument("--machine", default=None, choices=["classical", "two-axis"],
                      help="wscc9: synchronous-machine model (default: two-axis)")
     sim.add_argument("--no-exciters", action="store_true",
