@@ -375,7 +375,6 @@ def mimo_margins(G: Any, *, delay: float = 0.0, omega: Any = None, zero_tol: flo
     return summarise_margins(pc, gc, (sm, w_sm), tau, "characteristic loci", verdict)
 
 
-
 def _locus_value(point, za, zb, a, b, tau, w) -> complex:
     """Eigenvalue of G(jw) e^{-jw tau} nearest the locus interpolated between
     the grid points a and b."""

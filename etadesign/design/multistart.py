@@ -42,7 +42,6 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
-
 def check_bounds(names: Sequence[str], bounds: Mapping[str, tuple[float, float]]
                   ) -> dict[str, tuple[float, float]]:
     """The search box of ``names``, each ``0 < low < high`` finite (RequirementError

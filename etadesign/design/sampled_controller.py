@@ -78,7 +78,6 @@ def check_method(owner: str, method: Any) -> str:
     return method
 
 
-
 # --------------------------------------------------------------------------- c2d
 @dataclass(frozen=True)
 class DiscreteController:

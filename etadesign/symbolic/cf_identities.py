@@ -6,9 +6,6 @@ arc length (statements 1, 2 and 8 of :mod:`etadesign.symbolic.identities`).
 2. Park derivative: :math:`\bar\eta\bar v = (\tfrac{d}{dt} + \jmath\omega_{dq})\bar v`,
    and the dq-component forms of :math:`\rho` and :math:`\omega - \omega_{dq}`;
 8. the index mu as the arc length of :math:`\ln\bar v_r`.
-
-Every public function returns one :class:`~etadesign.symbolic.checks.Check`; the
-symbols and the two forms of the CF are those of :mod:`etadesign.symbolic.cf_forms`.
 """
 
 from __future__ import annotations
@@ -17,19 +14,8 @@ import numpy as np
 import sympy as sp
 from scipy import integrate
 
-from etadesign.symbolic.cf_forms import (
-    OMEGA_O,
-    cf_from_definition,
-    j,
-    park_cf,
-    real_function,
-    t,
-)
-from etadesign.symbolic.checks import (
-    Check,
-    identity_check,
-    to_jets,
-)
+from etadesign.symbolic.cf_forms import OMEGA_O, cf_from_definition, j, park_cf, real_function, t
+from etadesign.symbolic.checks import Check, identity_check, to_jets
 
 __all__ = ["complex_frequency", "park_derivative", "park_components", "mu_arc_length",
            "mu_arc_length_trajectory"]

@@ -7,9 +7,6 @@ r"""Identities of the branch currents and of the eta-control law (statements 4 a
 5. eta-control: reduced known-admittance law, estimated = known, the regularised estimate
    and its limits, zero law at steady state, tracking implies
    :math:`\bar\eta_h = \bar\eta^{ref}`.
-
-Every public function returns one :class:`~etadesign.symbolic.checks.Check`; the
-symbols and the two forms of the CF are those of :mod:`etadesign.symbolic.cf_forms`.
 """
 
 from __future__ import annotations
@@ -19,17 +16,8 @@ import sympy as sp
 from blocks import ops
 from blocks.core import Cx
 from blocks.eta import estimated_admittance
-from etadesign.symbolic.cf_forms import (
-    bus_voltage_cf,
-    complex_symbol,
-    j,
-    real_function,
-    t,
-)
-from etadesign.symbolic.checks import (
-    Check,
-    identity_check,
-)
+from etadesign.symbolic.cf_forms import bus_voltage_cf, complex_symbol, j, real_function, t
+from etadesign.symbolic.checks import Check, identity_check
 
 __all__ = ["branch_current", "branch_current_multi", "law_known", "law_estimated",
            "eta_known_reduces", "eta_estimated_equals_known", "eta_estimate_regularised",

@@ -4,9 +4,6 @@ equations (statement 6 of :mod:`etadesign.symbolic.identities`).
 6. :math:`|\bar\imath_{lim}| = \min(|\bar\imath^{ref}|, i_{max})` with the angle kept;
    ``backcalc="eta"`` keeps :math:`\bar\imath_{wu}` parallel to :math:`\bar\imath_\eta` and
    shrinks it; ``backcalc="reference"`` turns it (an expected non-identity).
-
-Every public function returns one :class:`~etadesign.symbolic.checks.Check`; the
-symbols and the two forms of the CF are those of :mod:`etadesign.symbolic.cf_forms`.
 """
 
 from __future__ import annotations
@@ -16,14 +13,7 @@ import sympy as sp
 
 from blocks.core import Cx
 from blocks.limiter import circle_limiter
-from etadesign.symbolic.checks import (
-    N_POINTS,
-    SEED,
-    TOL_IDENTITY,
-    Check,
-    drop_eps2,
-    is_zero,
-)
+from etadesign.symbolic.checks import N_POINTS, SEED, TOL_IDENTITY, Check, drop_eps2, is_zero
 
 __all__ = ["limiter_magnitude_angle", "backcalc_eta_keeps_angle", "backcalc_reference_turns"]
 

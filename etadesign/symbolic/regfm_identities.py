@@ -4,9 +4,6 @@ r"""Identities of the REGFM_A1 P-f loop, on the block's traced equation (stateme
 7. the P-f loop is a swing equation :math:`M\dot{\Delta\omega} = P^{ref} - P_f -
    D\Delta\omega`, :math:`M = T_\omega/m_p`, :math:`D = 1/m_p`, and tends to the droop
    :math:`\Delta\omega = m_p(P^{ref} - P_f)` as :math:`T_\omega \to 0^+`.
-
-Every public function returns one :class:`~etadesign.symbolic.checks.Check`; the
-symbols and the two forms of the CF are those of :mod:`etadesign.symbolic.cf_forms`.
 """
 
 from __future__ import annotations
@@ -15,13 +12,7 @@ import numpy as np
 import sympy as sp
 
 from blocks.regfm import regfm_a1
-from etadesign.symbolic.checks import (
-    N_POINTS,
-    SEED,
-    TOL_IDENTITY,
-    Check,
-    identity_check,
-)
+from etadesign.symbolic.checks import N_POINTS, SEED, TOL_IDENTITY, Check, identity_check
 
 __all__ = ["regfm_swing", "regfm_droop_limit"]
 
