@@ -9,7 +9,8 @@ above (at module level or inside a function, and in ``if TYPE_CHECKING:`` blocks
  2  plants                ``etadesign.plants``
  3  assemblies            ``etadesign.ibr`` (the closed loop)
  4  engine                ``etadesign.fast``
- 5  simulation            ``etadesign.simulate``, ``etadesign.scenario``, ``etadesign.export``
+ 5  simulation            ``etadesign.simulate``, ``etadesign.simulation``,
+                          ``etadesign.scenario``, ``etadesign.export``
  6  analysis              ``etadesign.analysis``, ``etadesign.symbolic``
  7  studies               ``etadesign.studies``, ``etadesign.design``, ``etadesign.sweep``
  8  report                ``etadesign.report``
@@ -53,7 +54,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("plants", ("etadesign.plants",)),
     ("assemblies", ("etadesign.ibr",)),
     ("engine", ("etadesign.fast",)),
-    ("simulation", ("etadesign.simulate", "etadesign.scenario", "etadesign.export")),
+    ("simulation", ("etadesign.simulate", "etadesign.simulation", "etadesign.scenario",
+                    "etadesign.export")),
     ("analysis", ("etadesign.analysis", "etadesign.symbolic")),
     ("studies", ("etadesign.studies", "etadesign.design", "etadesign.sweep")),
     ("report", ("etadesign.report",)),
