@@ -73,7 +73,8 @@ from etadesign.fast.ou import ou_coefficients
 __all__ = ["integrate", "integrate_piecewise", "euler_maruyama", "NoiseSpec", "Trajectory",
            "IntegrationStats", "StiffnessWarning", "explicit_amplification", "IVP_METHODS",
            "FIXED_METHODS", "EM_SCHEMES", "Budget", "BudgetExceeded", "BudgetedRHS",
-           "check_tolerances", "fixed_grid", "hermite_interpolate", "ImplicitNewton"]
+           "check_tolerances", "fixed_grid", "hermite_interpolate", "ImplicitNewton",
+           "implicit_formula"]
 
 IVP_METHODS = ("BDF", "Radau", "LSODA", "RK45", "RK23", "DOP853")
 ODEINT = "odeint"
@@ -242,7 +243,7 @@ class IntegrationStats:
             setattr(self, name, getattr(self, name) + getattr(other, name))
         self.n_lu = None if self.n_lu is None or other.n_lu is None else self.n_lu + other.n_lu
         self.success = self.success and other.success
-        if other.message and not other.success:
+        if other.message:
             self.message = other.message
         if not math.isnan(other.t_reached):
             self.t_reached = other.t_reached
@@ -564,6 +565,36 @@ class ImplicitNewton:
                            "(reduce dt)")
 
 
+def implicit_formula(method: str, h: float, x: np.ndarray, x_prev: np.ndarray | None,
+                     f: np.ndarray) -> tuple[float, np.ndarray]:
+    r"""The implicit equation :math:`z = c + \gamma f(z, u_{n+1})` of one fixed step.
+
+    ``"trapezoid"``: :math:`x_{n+1} = x_n + \tfrac h2 (f_n + f_{n+1})`, so
+    :math:`\gamma = h/2`, :math:`c = x_n + \tfrac h2 f_n`.  ``"bdf2"``:
+    :math:`x_{n+1} = \tfrac13 (4 x_n - x_{n-1}) + \tfrac{2h}3 f_{n+1}`; its first step
+    (``x_prev`` None) is backward Euler, :math:`\gamma = h`, :math:`c = x_n`.
+
+    Parameters
+    ----------
+    method : {"trapezoid", "bdf2"}
+    h : float
+        Step (s).
+    x, x_prev : ndarray
+        :math:`x_n` and :math:`x_{n-1}` (None at the first step of a segment).
+    f : ndarray
+        :math:`f_n` (the derivative the previous implicit step satisfied).
+
+    Returns
+    -------
+    gamma, c
+    """
+    if method == "trapezoid":
+        return 0.5 * h, x + 0.5 * h * f
+    if x_prev is None:
+        return h, x
+    return 2.0 * h / 3.0, (4.0 * x - x_prev) / 3.0
+
+
 def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t1: float,
                 dt: float, method: str, t_eval: Sequence[float] | None, rtol: float,
                 atol: float, newton_tol: float, max_newton: int) -> Trajectory:
@@ -584,15 +615,7 @@ def _fixed_step(fused: FusedSystem, x0: np.ndarray, ufun: Callable, t0: float, t
     x_prev = None
     for k in range(n):
         u_new = ufun(T[k + 1])
-        if method == "trapezoid":
-            gamma = 0.5 * h
-            c = x + gamma * f
-        elif x_prev is None:               # BDF2 starts with a backward-Euler step
-            gamma = h
-            c = x
-        else:
-            gamma = 2.0 * h / 3.0
-            c = (4.0 * x - x_prev) / 3.0
+        gamma, c = implicit_formula(method, h, x, x_prev, f)
         z = x if x_prev is None else 2.0 * x - x_prev
         try:
             z = newton.solve(z, c, gamma, u_new, T[k + 1])

@@ -103,8 +103,13 @@ from typing import Any
 
 import numpy as np
 
-from etadesign.fast.integrate import NoiseSpec, Trajectory, euler_maruyama
+from etadesign.fast.integrate import NoiseSpec, Trajectory
 from etadesign.fast.ou import check_rate
+from etadesign.scenario import Scenario
+from etadesign.simulation.checks import rightmost_mode
+from etadesign.simulation.driver import run_segments
+from etadesign.simulation.result import SimulationError, SimulationResult
+from etadesign.simulation.segments import EulerMaruyamaSegments
 
 __all__ = ["LoadNoise", "load_noise_spec", "simulate_load_noise", "StochasticRun",
            "EM_SETTINGS", "SIGMA_REL", "DT", "NOISE_SPEEDS", "NOISE_CONTROLS",
@@ -241,7 +246,7 @@ def load_noise_spec(cl: Any, speed: float, sigma_rel: float = SIGMA_REL) -> Nois
 
 @dataclass(frozen=True)
 class StochasticRun:
-    """A stochastic run: its noise, where it acted and the trajectory.
+    """A stochastic run: its noise, where it acted and the run's result.
 
     Attributes
     ----------
@@ -250,27 +255,43 @@ class StochasticRun:
         The excitation (deviations of ``dG_load``, ``dB_load`` in pu).
     load_bus : int
         Bus of the noisy load.
-    trajectory : Trajectory
-        States, inputs and the closed loop's outputs at every stored step.
+    result : etadesign.simulate.SimulationResult
+        The run (engine ``"stochastic"``): states, the sampled inputs and the closed loop's
+        outputs at every stored step, the solver's statistics, the status; ``excitation``
+        and ``seed`` are the noise's.
     """
 
     noise: LoadNoise
     spec: NoiseSpec
     load_bus: int
-    trajectory: Trajectory
+    result: SimulationResult
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The stored steps as a :class:`~etadesign.fast.integrate.Trajectory` (views of the
+        result's arrays)."""
+        r = self.result
+        return Trajectory(r.time, r.states, r.outputs, r.inputs, r.stats,
+                          list(r.state_labels), list(r.input_labels), list(r.output_labels))
 
     @property
     def t(self) -> np.ndarray:
         """Time of the stored steps (s)."""
-        return self.trajectory.t
+        return self.result.time
 
     def output(self, name: str) -> np.ndarray:
         """An output of the closed loop by name."""
-        return self.trajectory.output(name)
+        return self.result.output(name)
 
 
 def simulate_load_noise(cl: Any, noise: LoadNoise) -> StochasticRun:
     """Integrate the closed loop under the load noise from its equilibrium.
+
+    One run of the simulation driver (:func:`etadesign.simulation.driver.run_segments`) with
+    the semi-implicit Euler-Maruyama integrator
+    (:class:`etadesign.simulation.segments.EulerMaruyamaSegments`, :data:`EM_SETTINGS` or
+    ``noise.settings``): the checks of every run (the divergence bound, the network's
+    solvability, the operating bounds at the end, the rightmost eigenvalue at the start).
 
     Parameters
     ----------
@@ -284,21 +305,33 @@ def simulate_load_noise(cl: Any, noise: LoadNoise) -> StochasticRun:
 
     Raises
     ------
-    RuntimeError
-        If the integration fails (state not finite, network without solution).
+    etadesign.simulate.SimulationError
+        If the integration fails (state not finite, network without solution); a
+        ``RuntimeError``.
     """
+    import time
+
     if not isinstance(noise, LoadNoise):
         raise TypeError(f"simulate_load_noise: parameter 'noise' = {noise!r} has type "
                         f"{type(noise).__name__}; expected a LoadNoise")
     spec = load_noise_spec(cl, noise.speed, noise.sigma_rel)
-    fs = cl.fused()
-    tr = euler_maruyama(fs, cl.x0, spec, noise.dt, noise.n_steps, seed=noise.seed,
-                        save_every=noise.save_every, **dict(noise.settings))
-    if not tr.stats.success:
-        raise RuntimeError(f"simulate_load_noise: speed {noise.speed:g} 1/s, seed "
-                           f"{noise.seed}: {tr.stats.message}")
+    started = time.perf_counter()
+    integrator = EulerMaruyamaSegments(cl, spec, noise.dt, noise.seed,
+                                       save_every=noise.save_every, settings=noise.settings)
+    scenario = Scenario(t_final=noise.n_steps * noise.dt,
+                        name=f"load noise {noise.speed:g} 1/s, seed {noise.seed}")
+    try:
+        res = run_segments(cl, scenario, integrator, grid=None, derived=False,
+                           rightmost=lambda x, u: rightmost_mode(integrator.jac_x(x, u)),
+                           owner="simulate_load_noise",
+                           record={"excitation": spec, "seed": noise.seed, "step": noise.dt},
+                           started=started)
+    except SimulationError as err:
+        raise SimulationError(f"simulate_load_noise: speed {noise.speed:g} 1/s, seed "
+                              f"{noise.seed}: {err}", t=err.t, cause=err.cause,
+                              engine=err.engine) from err
     return StochasticRun(noise=noise, spec=spec, load_bus=int(cl.plant.load_input_bus),
-                         trajectory=tr)
+                         result=res)
 
 
 # --------------------------------------------------------------------------- the study
