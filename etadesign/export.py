@@ -1,12 +1,21 @@
-"""Export of simulated responses."""
+"""Export of simulated responses: the result table of a network run, its CSV and its figure.
+
+Imports only what writing a table needs (numpy, csv): python-control appears in type hints
+only, and matplotlib is imported by :func:`result_figure` when a figure is drawn, on its
+object API and an Agg canvas, so that importing this module neither costs the plotting
+stack nor touches matplotlib's global backend.
+"""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["result_columns", "write_result_csv", "write_columns_csv", "column_unit",
            "column_units", "result_figure", "save_result_figure"]

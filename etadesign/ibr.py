@@ -50,6 +50,8 @@ __all__ = ["CONTROLS", "ESTIMATORS", "IBRConfig", "build_closed_loop", "ClosedLo
 
 CONTROLS = ("standard", "eta", "regfm_a1", "none")
 ESTIMATORS = ("filter", "pll", "kalman")
+#: Engines :func:`initialise` evaluates the equilibrium with.
+INIT_ENGINES = ("python-control", "fast")
 
 #: Time constant of the CF meters that give the "measured" mu variant (s).
 METER_T = 0.01
@@ -128,10 +130,12 @@ class ClosedLoop:
         The interconnection, with external inputs ``dG_load``, ``dB_load``.
     x0 : ndarray
         Equilibrium state (``max |dx/dt| < 1e-9`` is checked on construction), solved
-        by :func:`initialise` on the python-control system (its public ``output`` and
-        ``dynamics``), so that it does not depend on which engine runs the loop.
+        by :func:`initialise` with the engine the loop was built for: the python-control
+        system (its public ``output`` and ``dynamics``) or the compiled model
+        (:meth:`fused`).  The two points agree to the rounding of the evaluations (the same
+        rule from the same seed).
     residual : float
-        max |dx/dt| at ``x0``.
+        max |dx/dt| at ``x0``, on that engine's evaluation.
     u0 : ndarray
         Nominal external input (zeros).
     config : IBRConfig
@@ -316,7 +320,7 @@ def _estimator(kind: str, name: str, params: Mapping[str, Any]):
 
 
 def build_closed_loop(plant, config: IBRConfig | None = None, *,
-                      meters: bool = True) -> ClosedLoop:
+                      meters: bool = True, engine: str = "python-control") -> ClosedLoop:
     """Close an IBR assembly around a plant and initialise it.
 
     Parameters
@@ -330,6 +334,13 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
         Add CF meters (``cf_filter`` with T_m = 10 ms) on every bus voltage;
         their outputs ``rho_meas_<bus>``, ``omega_meas_<bus>`` give the
         measured mu variant.  They observe only and never feed back.
+    engine : {"python-control", "fast"}
+        The engine the loop will run on, which :func:`initialise` evaluates the
+        equilibrium with: python-control's public ``output`` and ``dynamics``, or the
+        compiled model (:meth:`ClosedLoop.fused`, loaded from the model cache when it is
+        there, compiled and stored otherwise), so that a loop run on the compiled engine
+        never generates the python-control functions of its blocks or its plant.  The
+        two equilibria agree to the network solve's rounding.
 
     Returns
     -------
@@ -338,6 +349,9 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
     if config is not None and not isinstance(config, IBRConfig):
         raise TypeError(f"build_closed_loop: parameter 'config' = {config!r} has type "
                         f"{type(config).__name__}; expected an IBRConfig (or None)")
+    if engine not in INIT_ENGINES:
+        raise ValueError(f"build_closed_loop: parameter 'engine' = {engine!r} is not one of "
+                         f"{list(INIT_ENGINES)}")
     cfg = config or IBRConfig()
     op = plant.operating_point
     want = {"regfm_a1": "voltage", "none": None}.get(cfg.control, "current")
@@ -509,7 +523,7 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
                 "gfm_delta": gfm.values["delta0"]}
     else:
         seed = {"inner_i_d": op.i.real, "inner_i_q": op.i.imag}
-    initialise(cl, seed)
+    initialise(cl, seed, engine=engine)
     return cl
 
 
@@ -531,7 +545,7 @@ def _zero_source():
 
 
 def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: float = 1e-9,
-               sweeps: int = 20) -> None:
+               sweeps: int = 20, *, engine: str = "python-control") -> None:
     """Set ``cl.x0`` to the equilibrium by propagating each block's steady-state rule.
 
     ``seed`` holds states known from the plant's power flow (the converter
@@ -543,11 +557,41 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
     stop changing.  The result is checked:
     ``max |dx/dt| < tol``, otherwise a ``RuntimeError`` names the worst state.
 
-    The subsystems' inputs come from :func:`subsystem_inputs` and the residual from
-    ``sys.dynamics`` (python-control's public evaluations), whatever engine runs the
-    loop later: the equilibrium is one point, bit for bit.
+    ``engine`` says what evaluates the subsystems' inputs and the residual:
+
+    * ``"python-control"``: :func:`subsystem_inputs` and ``sys.dynamics``
+      (python-control's public evaluations);
+    * ``"fast"``: the compiled model :meth:`ClosedLoop.fused` (loaded from the model
+      cache when it is there), its :meth:`~etadesign.fast.FusedSystem.signals` and
+      :meth:`~etadesign.fast.FusedSystem.rhs`, with the network's algebraic solve
+      restarted from the operating point's solution before and after, so that the
+      point does not depend on earlier evaluations and no run on the compiled engine
+      starts from the initialisation's warm start.
+
+    The rule is the same, and so is the point, to the rounding of the network solve
+    (within 1e-12 on the 9-bus loops, ``tests/test_warm_start.py``).
     """
+    if engine not in INIT_ENGINES:
+        raise ValueError(f"initialise: parameter 'engine' = {engine!r} is not one of "
+                         f"{list(INIT_ENGINES)}")
     sys = cl.sys
+    u0 = np.asarray(cl.u0, dtype=float)
+    if engine == "fast":
+        model = cl.fused()
+        model.refresh_parameters(reseed=True)
+
+        def inputs(x: np.ndarray) -> np.ndarray:
+            return model.signals(x, u0)
+
+        def rhs(x: np.ndarray) -> np.ndarray:
+            return model.rhs(x, u0)
+    else:
+        def inputs(x: np.ndarray) -> np.ndarray:
+            return subsystem_inputs(sys, x, u0)
+
+        def rhs(x: np.ndarray) -> np.ndarray:
+            return cl.rhs(x, u0)
+
     x = np.zeros(sys.nstates)
     fixed = np.zeros(sys.nstates, dtype=bool)
     for name, val in (seed or {}).items():
@@ -562,7 +606,7 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
         for s, off, iu in blocks:
             if not s.nstates:
                 continue
-            ulist = subsystem_inputs(sys, x, cl.u0)
+            ulist = inputs(x)
             xs = s.initial_state(ulist[iu:iu + s.ninputs])
             if xs is None:
                 raise RuntimeError(f"initialise: block {s.name!r} has no steady-state rule")
@@ -570,7 +614,9 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
             x[off:off + s.nstates] = np.where(keep, x[off:off + s.nstates], xs)
         if np.max(np.abs(x - x_old)) < 1e-15:
             break
-    res = np.abs(cl.rhs(x, cl.u0))
+    res = np.abs(rhs(x))
+    if engine == "fast":
+        model.refresh_parameters(reseed=True)
     worst = int(np.argmax(res)) if res.size else 0
     cl.x0, cl.residual = x, float(res.max() if res.size else 0.0)
     if cl.residual > tol:
