@@ -527,7 +527,9 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                 machine=machine, exciters=False if args.no_exciters else None,
                                 governors=not args.no_governors,
                                 agc=False if args.no_agc else None, frame=args.frame)
-        cl = build_closed_loop(plant, IBRConfig(control=control, **parts))
+        # initialised on the engine it runs on: with the compiled engine the equilibrium
+        # comes from the cached compiled model, and nothing is generated for python-control
+        cl = build_closed_loop(plant, IBRConfig(control=control, **parts), engine=args.engine)
         blocks = {s.name: s for s in cl.sys.syslist if hasattr(s, "set_parameters")}
         for ev in events:        # set-point events: block and values checked before the run
             if isinstance(ev, SetpointChange):
