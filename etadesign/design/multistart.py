@@ -78,7 +78,7 @@ def optimise(model: DesignModel, req: Requirements, names: Sequence[str],
     start : mapping
         First start (clipped into the box); the others are scrambled Sobol points.
     objective : str, mapping or callable
-        See the module docstring (a callable ``values -> float`` for a matrix model).
+        See :mod:`etadesign.design.objective` (a callable ``values -> float`` for a matrix model).
     fixed : mapping, optional
         Values of other parameters held during the search.
     fd_step : float
