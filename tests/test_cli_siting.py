@@ -106,10 +106,11 @@ def test_simulate_one_ibr_end_to_end(tmp_path, capsys):
     name its buses, and run.json carries the siting."""
     out = tmp_path / "run"
     assert main(["simulate", "--case", "ieee39", "--ibr", "G30", "--control", "eta",
-                 "--event", "load:bus=16,scale=1.1,t=1", "--tf", "3", "--out",
-                 str(out)]) == 0
+                 "--param", "G30.limiter.i_max=3.2", "--event", "load:bus=16,scale=1.1,t=1",
+                 "--tf", "3", "--out", str(out)]) == 0
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "normal" and meta["original"] is False
+    assert meta["params"] == {"limiter": {"i_max": 3.2}} and meta["case"] == "ieee39"
     assert meta["ibr"]["name"] == "G30" and meta["ibr"]["terminal_bus"] == 130
     assert meta["equilibrium_residual"] < 1e-9
     header = (out / "result.csv").read_text().splitlines()[0].split(",")
