@@ -71,7 +71,8 @@ def test_powerflow_share_and_lossless_grid_rule(capsys):
 @pytest.mark.parametrize(("argv", "words"), [
     (["powerflow", "--case", "ieee39", "--ibr", "G30,G99"], ["--ibr", "'G99'", "'G39'"]),
     (["powerflow", "--case", "ieee39", "--ibr", "G30,G30"], ["--ibr", "more than once"]),
-    (["powerflow", "--case", "ieee39", "--ibr", "G31"], ["--ibr", "slack bus 31"]),
+    (["powerflow", "--case", "ieee39", "--ibr", ",".join(f"G{b}" for b in range(30, 40))],
+     ["--ibr", "names all 10 generators"]),
     (["powerflow", "--case", "ieee39", "--ibr-share", "0"], ["--ibr-share", "(0, 1]"]),
     (["powerflow", "--case", "ieee39", "--ibr-share", "0.95"], ["--ibr-share", "0.892"]),
     (["powerflow", "--case", "ieee39", "--ibr", "G30", "--ibr-share", "0.3"],

@@ -42,15 +42,19 @@ to the unit's original bus::
 
 * **Remote bus.** Bus k is the IBR's η remote bus (the far end of its one branch, the
   transformer); h has that branch only, so the single-branch η law applies.
-* ``transformer=None`` keeps today's placement instead: the IBR takes the unit's own bus, the
-  case is unchanged, and its remote buses are all of that bus's neighbours (the multi-branch η
-  law where the bus has several branches). A unit sharing its bus with others needs a
-  transformer.
+* ``transformer=None`` is the placement of ``imported_plant(..., ibr=...)`` instead: the IBR
+  takes the unit's own bus, the case is unchanged (an IBR at the slack bus stays the balance),
+  and its remote buses are all of that bus's neighbours (the multi-branch η law where the bus
+  has several branches). A unit sharing its bus with others needs a transformer.
 
-Which units may be chosen: any in-service unit except those of the slack bus (its output is
-the power flow's balance, not a set point, and it stays a synchronous machine: the angle
-reference), so at least one machine always stays. Bad input raises :class:`ValueError` naming
-the parameter, its value and the accepted values, before any power flow.
+Which units may be chosen: any set of the case's units that leaves at least one of them a
+synchronous machine. A unit of the slack bus keeps its output at the original power flow as
+its P set point; when no unit stays at the slack bus, the slack (the balance and the angle
+reference, at its original angle) moves to the bus of the largest remaining machine (by output,
+ties in case order), so a lossless transformer with the grid rule still reproduces the original
+solution. The share rules choose among the units off the slack bus (the balance stays where the
+case puts it). Bad input raises :class:`ValueError` naming the parameter, its value and the
+accepted values, before any power flow (a CaseFile's units are checked the same way).
 
 The grid-mode terminal magnitudes are found by a chord-Newton iteration on
 :math:`F_i(|v_h|) = |v_k| - V_{set}` (or :math:`Q_{k,i} - Q_{0,i}`), each evaluation a
@@ -225,6 +229,9 @@ class SitedCase:
         One sentence per IBR: where it is and what it holds.
     setpoint_iterations : int
         Power flows of the grid-mode set-point iteration (0 when none was needed).
+    slack_bus : int or None
+        The sited case's slack bus (another bus than the original's when every unit there
+        became an IBR).
     """
 
     case: Case
@@ -239,6 +246,7 @@ class SitedCase:
     case_file: CaseFile | None = None
     notes: tuple[str, ...] = ()
     setpoint_iterations: int = 0
+    slack_bus: int | None = None
     _by_name: dict[str, SitedIBR] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -264,7 +272,7 @@ class SitedCase:
                 "x_pu_on_rating": tr.x_pu, "x_over_r": None if math.isinf(tr.x_over_r)
                 else tr.x_over_r, "rating_mva": tr.rating_mva},
             "setpoint_iterations": self.setpoint_iterations,
-            "ibrs": [s.name for s in self.ibrs],
+            "slack_bus": self.slack_bus, "ibrs": [s.name for s in self.ibrs],
         }
 
 
@@ -349,13 +357,10 @@ def _check_names(case: Case, ibr: object) -> tuple[str, ...]:
     if twice:
         raise ValueError(f"{owner}: field 'ibr' names {twice} more than once; accepted: each "
                          "generator once")
-    slack = case.slack_bus.number
-    at_slack = [n for n in names if case.generator(n).bus == slack]
-    if at_slack:
-        allowed = [g.name for g in _candidates(case)]
-        raise ValueError(f"{owner}: field 'ibr' names {at_slack} at the slack bus {slack} (its "
-                         "output is the power flow's balance and it stays a machine: the angle "
-                         f"reference); accepted: any of {allowed}")
+    if len(names) == len(valid):
+        raise ValueError(f"{owner}: field 'ibr' names all {len(valid)} generators of case "
+                         f"{case.name!r}; accepted: a set that leaves at least one of them a "
+                         "synchronous machine (the frequency and the angle reference)")
     return names
 
 
@@ -435,7 +440,7 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
     ------
     ValueError
         Both or neither of ``ibr`` and ``share``; an unknown generator (the valid names
-        listed), a name given twice, a unit of the slack bus; ``share`` outside (0, 1] or
+        listed), a name given twice, every generator of the case; ``share`` outside (0, 1] or
         above what the units outside the slack bus give; an unknown ``rule`` or
         ``regulate``; a ``transformer`` mapping naming a unit not chosen; without a
         transformer, a unit that shares its bus.
@@ -497,8 +502,9 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
                                  f"units the share rule chose {list(names)}")
     chosen = [g for g in base.generators if g.name in set(names)]
     achieved = float(sum(gen_p[g.name] for g in chosen) / total) if total else math.nan
-    common = {"original": base, "rule": rule if share is not None else None, "share": share,
-              "share_achieved": achieved, "total_generation": total}
+    common: dict[str, Any] = {"original": base, "rule": rule if share is not None else None,
+                              "share": share, "share_achieved": achieved,
+                              "total_generation": total}
 
     if transformer is None:
         return _site_in_place(base, case_file, chosen, pf0, common)
@@ -506,12 +512,22 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
     # ---- terminal buses, transformers, moved set points
     numbers = _terminal_numbers(base, chosen)
     chosen_names = {g.name for g in chosen}
-    kept_at = {g.bus for g in base.generators if g.name not in chosen_names}
+    kept = [g for g in base.generators if g.name not in chosen_names]
+    kept_at = {g.bus for g in kept}
     first_at: dict[int, str] = {}
     for g in chosen:
         first_at.setdefault(g.bus, g.name)
-    buses = [replace(b, kind="pq") if b.number not in kept_at and
-             any(g.bus == b.number for g in chosen) else b for b in base.buses]
+    slack = base.slack_bus.number
+    new_slack = None
+    if slack not in kept_at:            # the balance moves to the largest remaining machine
+        new_slack = max(kept, key=lambda g: (gen_p[g.name], -kept.index(g))).bus
+    buses = []
+    for b in base.buses:
+        if b.number == new_slack:
+            b = replace(b, kind="slack", angle_set_deg=pf0.va_deg_by_bus[b.number])
+        elif b.number not in kept_at and any(g.bus == b.number for g in chosen):
+            b = replace(b, kind="pq")
+        buses.append(b)
     branches = list(base.branches)
     gens = list(base.generators)
     sited: list[SitedIBR] = []
@@ -536,10 +552,11 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
         v_h = abs(vh0) if grid else g.v_set
         buses.append(Bus(h, "pv", v_set=v_h, angle_set_deg=math.degrees(np.angle(vh0)),
                          base_kv=base.bus(k).base_kv, name=f"{g.name} terminal"))
-        gens[gens.index(g)] = replace(g, bus=h, v_set=v_h)
+        p_set = float(gen_p[g.name]) if k == slack else float(g.p)
+        gens[gens.index(g)] = replace(g, bus=h, v_set=v_h, p=p_set)
         sited.append(SitedIBR(
             name=g.name, unit_bus=k, terminal_bus=h, remote_buses=(k,), transformer=br,
-            rating_mva=float(rating), p=float(g.p), v_set=float(g.v_set),
+            rating_mva=float(rating), p=p_set, v_set=float(g.v_set),
             regulated_bus=(k if grid else h) if target == "v" else k, target=target,
             q_target=float(pf0.gen_q[g.name]), q_min=float(g.q_min), q_max=float(g.q_max)))
     draft = replace(base, name=base.name, buses=buses, branches=branches, generators=gens)
@@ -548,12 +565,17 @@ def site_ibrs(case: Case | CaseFile, ibr: Iterable[str] | str | None = None, *,
     if regulate == "grid":
         draft, iterations = _solve_grid_setpoints(draft, sited, pf_tol)
     notes = tuple(_note(s, regulate) for s in sited)
+    if new_slack is not None:
+        notes += (f"the slack moves from bus {slack} to bus {new_slack} (the largest remaining "
+                  "machine), at its original angle "
+                  f"{pf0.va_deg_by_bus[new_slack]:.6g} deg.",)
     cf = None
     if case_file is not None:
         cf = replace(case_file, case=draft, notes=tuple(case_file.notes) + notes)
     return SitedCase(case=draft, ibrs=tuple(sited), regulate=regulate,
                      transformer=default_tr, case_file=cf, notes=notes,
-                     setpoint_iterations=iterations, **common)
+                     setpoint_iterations=iterations, slack_bus=draft.slack_bus.number,
+                     **common)
 
 
 def _site_in_place(base: Case, case_file: CaseFile | None, chosen: list[Generator],
@@ -565,7 +587,9 @@ def _site_in_place(base: Case, case_file: CaseFile | None, chosen: list[Generato
                          "own) for such a unit")
     sited = tuple(SitedIBR(
         name=g.name, unit_bus=g.bus, terminal_bus=g.bus, remote_buses=_neighbours(base, g.bus),
-        transformer=None, rating_mva=math.nan, p=float(g.p), v_set=float(g.v_set),
+        transformer=None, rating_mva=math.nan,
+        p=float(pf0.gen_p[g.name]) if g.bus == base.slack_bus.number else float(g.p),
+        v_set=float(g.v_set),
         regulated_bus=g.bus, target="v", q_target=float(pf0.gen_q[g.name]),
         q_min=float(g.q_min), q_max=float(g.q_max)) for g in chosen)
     notes = tuple(f"{s.name}: the IBR at the unit's own bus {s.unit_bus} (no transformer), "
@@ -573,7 +597,7 @@ def _site_in_place(base: Case, case_file: CaseFile | None, chosen: list[Generato
     cf = None if case_file is None else replace(case_file,
                                                 notes=tuple(case_file.notes) + notes)
     return SitedCase(case=base, ibrs=sited, regulate="terminal", transformer=None,
-                     case_file=cf, notes=notes, **common)
+                     case_file=cf, notes=notes, slack_bus=base.slack_bus.number, **common)
 
 
 def _note(s: SitedIBR, regulate: str) -> str:

@@ -132,6 +132,24 @@ def test_lossless_grid_rule_reproduces_the_original_and_the_one_branch_closed_fo
         assert ibr.remote_buses == (g.bus,) and ibr.regulated_bus == g.bus
 
 
+def test_slack_unit_replaced_moves_the_slack(ieee39, pf39):
+    """G31 (the slack) and G30 replaced: G31 keeps its original output as its set point, the
+    slack moves to bus 39 (G39, the largest machine left) at its original angle, and with the
+    lossless grid rule every original bus keeps its voltage, angle included."""
+    s = site_ibrs(ieee39.case_file, ibr="G30,G31", transformer=LOSSLESS, regulate="grid")
+    assert s.slack_bus == 39 and s.case.bus(31).kind == "pq"
+    assert s.case.bus(39).angle_set_deg == pytest.approx(pf39.va_deg_by_bus[39], abs=1e-12)
+    assert s.ibr("G31").p == pytest.approx(pf39.gen_p["G31"], abs=1e-12)     # 6.779 pu
+    pf = solve_power_flow(s.case, tol=1e-12)
+    assert _max_dv(pf, pf39, ieee39.case.bus_numbers) < 1e-10
+    assert pf.gen_p["G39"] == pytest.approx(10.0, abs=1e-9)
+    assert any("slack moves from bus 31 to bus 39" in n for n in s.notes)
+    term = site_ibrs(ieee39.case_file, ibr=["G31"])
+    pf = solve_power_flow(term.case, tol=1e-10)
+    assert pf.gen_p["G31"] == pytest.approx(pf39.gen_p["G31"], abs=1e-9)
+    assert pf.vm_by_bus[131] == pytest.approx(ieee39.case.bus(31).v_set, abs=1e-12)
+
+
 def test_default_transformer_grid_rule(ieee39, pf39):
     """X_t = 0.1 pu, X/R = 40 on the rating: the grid bus at the unit's set point, P at the
     terminal, the solved transformer obeys its branch equation; the slack covers R|i|^2."""
@@ -265,7 +283,8 @@ def no_power_flow(monkeypatch):
 @pytest.mark.parametrize(("kw", "match"), [
     ({"ibr": ["G30", "G3"]}, r"names \['G3'\], not generators of case .*accepted: \['G30'"),
     ({"ibr": "G30,G30"}, r"names \['G30'\] more than once"),
-    ({"ibr": ["G31"]}, r"slack bus 31 .*accepted: any of \['G30', 'G32'"),
+    ({"ibr": [f"G{b}" for b in range(30, 40)]}, r"names all 10 generators of case 'case39'; "
+                                                 "accepted: a set that leaves at least one"),
     ({"ibr": []}, r"names no generator"),
     ({"ibr": 30}, r"field 'ibr' = 30"),
     ({"share": 0.0}, r"'share' = 0\.0; accepted: a share 0 < share <= 1"),
