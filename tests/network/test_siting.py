@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from etadesign.cases import load_case
 from etadesign.network import siting as siting_module
@@ -335,3 +337,23 @@ def test_per_ibr_parameters():
         ibr_parameters(["G30", "G32"], {"G33.eta.K_eta": 1.0})
     with pytest.raises(ValueError, match=r"accepted: 'G30.<block>.<param>'"):
         ibr_parameters(["G30"], {"G30.K_eta": 1.0})
+
+
+# --------------------------------------------------------------------------- any set
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sets(st.sampled_from([f"G{b}" for b in range(30, 40)]), min_size=1, max_size=9))
+def test_any_set_of_units(ieee39, pf39, names):
+    """Any set leaving a machine: the lossless grid rule reproduces every original bus, and
+    the default transformer with the terminal rule puts each IBR at its unit's P and |V|."""
+    names = sorted(names)
+    exact = site_ibrs(ieee39.case_file, ibr=names, transformer=LOSSLESS, regulate="grid")
+    pf = solve_power_flow(exact.case, tol=1e-12)
+    assert _max_dv(pf, pf39, ieee39.case.bus_numbers) < 1e-9
+    s = site_ibrs(ieee39.case_file, ibr=names)
+    pf = solve_power_flow(s.case, tol=1e-10)
+    for row in ibr_summary(s, pf):
+        assert row["p_pu"] == pytest.approx(pf39.gen_p[row["name"]], abs=1e-9)
+        assert row["vm_pu"] == pytest.approx(ieee39.case.generator(row["name"]).v_set,
+                                             abs=1e-12)
+    assert len(s.case.buses) == 39 + len(names)
