@@ -54,12 +54,16 @@ reference, at its original angle) moves to the bus of the largest remaining mach
 ties in case order), so a lossless transformer with the grid rule still reproduces the original
 solution. The share rules choose among the units off the slack bus (the balance stays where the
 case puts it). Bad input raises :class:`ValueError` naming the parameter, its value and the
-accepted values, before any power flow (a CaseFile's units are checked the same way).
+accepted values, before any power flow; only the upper bound of ``share`` (the share of the
+units off the slack bus, whose output is the balance) comes after the original power flow, the
+one cheap solve made first.
 
 The grid-mode terminal magnitudes are found by a chord-Newton iteration on
 :math:`F_i(|v_h|) = |v_k| - V_{set}` (or :math:`Q_{k,i} - Q_{0,i}`), each evaluation a
 Newton–Raphson power flow of the sited case, started from the closed form above (exact for
-:math:`R_t = 0`), the chord Jacobian by forward differences once.
+:math:`R_t = 0`), the chord Jacobian by forward differences once: about n + 3 power flows for
+n IBRs (ieee39 with 3: 6; npcc140 with 6: 9; activsg2000 with 34: 37, 14 s on a loaded 2-core
+machine), against one for the terminal rule.
 
 Per-IBR control parameters: :func:`ibr_parameters` splits a ``params`` mapping whose keys are
 ``"<IBR>.<block>.<param>"`` (one IBR) or ``"<block>.<param>"`` (every IBR).
