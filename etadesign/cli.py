@@ -612,9 +612,10 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 # --------------------------------------------------------------------------- parser
 #: Every command of ``etadesign``.
 _KNOWN_COMMANDS = ("report", "simulate", "powerflow", "sweep", "tune", "discretise", "verify")
-#: Commands whose parsers import their packages (python-control, the analysis layer); they
-#: are left out of the parser of another command, which then starts faster.
-_HEAVY_COMMANDS = ("discretise", "tune")
+#: Commands whose parsers import their packages (python-control, the analysis layer, the
+#: sweep runner); they are left out of the parser of another command, which then starts
+#: faster.
+_HEAVY_COMMANDS = ("discretise", "tune", "sweep")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -740,9 +741,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                      help="output folder (result.csv, run.json)")
     sim.set_defaults(func=_simulate, command_parser=sim)
 
-    from etadesign.sweep.cli import add_sweep_parser
+    if command is None or command == "sweep":
+        from etadesign.sweep.cli import add_sweep_parser
 
-    add_sweep_parser(sub, **fmt)
+        add_sweep_parser(sub, **fmt)
 
     ver = sub.add_parser("verify", help="symbolic verification of the derivations "
                          "(etadesign verify [--json FILE])", **fmt)
