@@ -11,11 +11,12 @@ Each side runs in its own process:
 * **the toolkit** (this interpreter, the project's environment): ``--worker toolkit`` builds
   the all-machine plant of the RAW/DYR pair (:func:`etadesign.plants.imported_plant`; GENCLS
   units take x'_d from the RAW generator record's source reactance ZX, as ANDES does), the
-  closed loop, compiles it (:meth:`ClosedLoop.fused`) and runs the events on the compiled
-  engine (LSODA, rtol 1e-6, atol 1e-8).  It runs twice on one fresh model cache: *cold*
+  closed loop for the compiled engine (``build_closed_loop(..., engine="fast")``: the model
+  compiled, or loaded from the cache, and its equilibrium solved on it) and runs
+  the events on it (LSODA, rtol 1e-6, atol 1e-8).  It runs twice on one fresh model cache: *cold*
   (everything compiled) and *warm* (the compiled model and the numba kernels loaded);
-  reported: plant, closed loop, compile, run and process wall times and the peak resident
-  memory (``ru_maxrss``).
+  reported: plant, closed loop with compile (or load), run and process wall times and the
+  peak resident memory (``ru_maxrss``).
 * **ANDES** (``--andes-python``, a separate environment with ``andes==2.0.0``, GPL-3.0, never
   imported by the toolkit): ``benchmarks/andes_driver.py`` with ANDES's defaults for the wall
   time (trapezoidal rule, fixed step 1/30 s, Newton tolerance 1e-4) and, for the trajectories,
@@ -135,8 +136,10 @@ def toolkit_closed_loop(raw: str | None, dyr: str | None, builtin: str | None = 
     plant = imported_plant(lc.case_file, lc.dynamic, gencls_x_d_prime=xdp or None)
     t_plant = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cl = build_closed_loop(plant, IBRConfig(control="none"))
-    return {"plant": t_plant, "closed_loop": time.perf_counter() - t0}, cl, lc
+    # built for the compiled engine: its equilibrium comes from the compiled model (compiled
+    # here, or loaded from the model cache), no python-control function is generated
+    cl = build_closed_loop(plant, IBRConfig(control="none"), engine="fast")
+    return {"plant": t_plant, "closed_loop_and_compile": time.perf_counter() - t0}, cl, lc
 
 
 def toolkit_trajectories(cl: object, lc: object, events: list[str], tf: float) -> dict:
@@ -179,24 +182,27 @@ def toolkit_worker(raw: str | None, dyr: str | None, events: list[str], tf: floa
     timing = {"import": time.perf_counter() - t_start}
     tb, cl, lc = toolkit_closed_loop(raw, dyr, builtin)
     timing.update(tb)
-    t0 = time.perf_counter()
-    cl.fused()
-    timing["compile"] = time.perf_counter() - t0
     res = toolkit_trajectories(cl, lc, events, tf)
     timing["run"] = res.pop("run_s")
     timing["total"] = time.perf_counter() - t_start
+    ru = resource.getrusage(resource.RUSAGE_SELF)
     res.update(timing_s=timing, nstates=int(cl.nstates), notes=list(cl.plant.notes),
-               peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+               cpu_s=ru.ru_utime + ru.ru_stime, peak_rss_mb=ru.ru_maxrss / 1024.0)
     Path(out).write_text(json.dumps(res))
 
 
-def _run(cmd: list[str], env: dict | None = None) -> tuple[float, subprocess.CompletedProcess]:
+def _run(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """Run ``cmd``; its wall time and its CPU time (user + system, from the OS)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"bench_andes: {' '.join(cmd[:3])} ... failed:\n{proc.stderr[-3000:]}")
-    return wall, proc
+    return wall, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
 def run_toolkit(raw: str | None, dyr: str | None, events: list[str], tf: float, out: Path,
@@ -208,9 +214,9 @@ def run_toolkit(raw: str | None, dyr: str | None, events: list[str], tf: float, 
     cmd += ["--case", builtin] if builtin else ["--case", raw, "--dyr", dyr]
     for e in events:
         cmd += ["--event", e]
-    wall, _ = _run(cmd, env)
+    wall, cpu = _run(cmd, env)
     res = json.loads(out.read_text())
-    res["process_wall_s"] = wall
+    res["process_wall_s"], res["process_cpu_s"] = wall, cpu
     return res
 
 
@@ -223,9 +229,9 @@ def run_andes(andes_python: str, raw: str, dyr: str, events: list[str], tf: floa
         cmd += ["--event", e.replace("gen=G", "gen=")]
     if not trajectories:
         cmd.append("--no-trajectories")
-    wall, _ = _run(cmd, env)
+    wall, cpu = _run(cmd, env)
     res = json.loads(out.read_text())
-    res["process_wall_s"] = wall
+    res["process_wall_s"], res["process_cpu_s"] = wall, cpu
     return res
 
 
@@ -392,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
                          cache, builtin)
         row = {"case": label, "side": f"toolkit ({which} cache)", "events": events,
                "tf_s": args.tf, "process_wall_s": round(tk["process_wall_s"], 3),
+               "process_cpu_s": round(tk["process_cpu_s"], 3),
                **{f"{k}_s": round(v, 3) for k, v in tk["timing_s"].items()},
                "peak_rss_mb": round(tk["peak_rss_mb"], 1), "nstates": tk["nstates"],
                "status": tk["status"]}
@@ -406,11 +413,13 @@ def main(argv: list[str] | None = None) -> int:
         row = {"case": label, "side": "ANDES 2.0.0 (defaults: trapezoid, 1/30 s)",
                "events": events, "tf_s": args.tf,
                "process_wall_s": round(an_t["process_wall_s"], 3),
+               "process_cpu_s": round(an_t["process_cpu_s"], 3),
                **{f"{k}_s": round(v, 3) for k, v in an_t["timing_s"].items()}}
         rows.append(row)
         print(json.dumps(row), flush=True)
         ratio = tk["process_wall_s"] / an_t["process_wall_s"]
         rows.append({"case": label, "ratio_toolkit_warm_to_andes": round(ratio, 3),
+                     "ratio_cpu": round(tk["process_cpu_s"] / an_t["process_cpu_s"], 3),
                      "ratio_run_only": round(tk["timing_s"]["run"] / an_t["timing_s"]["tds"], 3),
                      "target": TARGET_RATIO.get(case), "meets_target":
                      None if case not in TARGET_RATIO else ratio <= TARGET_RATIO[case]})
