@@ -40,9 +40,11 @@ from scipy.optimize import brentq
 from etadesign.analysis.delay import delay_eigenvalues
 from etadesign.analysis.linear import delayed_model
 from etadesign.simulate import rightmost_mode, rightmost_of
+from etadesign.simulation.delays import linear_dde
 
 __all__ = ["GAIN_LIMIT_METHODS", "GainFamily", "gain_family", "rightmost_root",
-           "stable_gain_limit", "DelayGainMap", "delay_gain_map", "simulate_dde", "growth_rate"]
+           "stable_gain_limit", "DelayGainMap", "delay_gain_map", "simulate_dde", "growth_rate",
+           "window_maxima", "envelope_rate"]
 
 #: Root finders of :func:`stable_gain_limit` on the bracketed boundary.
 GAIN_LIMIT_METHODS = ("bisection", "brent")
@@ -218,63 +220,75 @@ def delay_gain_map(fam: GainFamily, taus: Sequence[float], *, k_max: float = 5.0
 
 def simulate_dde(A0: np.ndarray, A1: np.ndarray, tau: float, x0: np.ndarray, t_final: float,
                  dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Integrate dx/dt = A0 x + A1 x(t - tau) with an exact history buffer.
+    """Integrate dx/dt = A0 x + A1 x(t - tau), x(t) = x0 for t <= 0.
 
-    Classical RK4 on a grid with ``tau`` an integer number of steps, so every
-    delayed value the stages need lies on the grid or half-way between two
-    grid points (taken as the mean of the two: the stage error stays
-    O(dt^2) there; the step is chosen so that |lambda| dt < 0.2 for the
-    largest eigenvalue of A0).  History: x(t) = x0 for t <= 0.
+    The method of steps of the delayed runs (:func:`etadesign.simulation.delays.linear_dde`:
+    the trapezoidal rule with the history buffer) on a grid with ``tau`` an integer number
+    of steps, so every delayed value lies on the grid; the step is chosen so that
+    |lambda| dt < 0.2 for the largest eigenvalue of A0 (at most tau / 4 and 1 ms).
+    Returns the step times and the states (one row a step).
     """
     rho = max(np.max(np.abs(np.linalg.eigvals(A0))), 1.0)
     dt = dt or min(0.2 / rho, tau / 4 if tau > 0 else np.inf, 1e-3)
-    m = max(int(round(tau / dt)), 1) if tau > 0 else 0
     if tau > 0:
-        dt = tau / m
-    n = int(np.ceil(t_final / dt))
-    X = np.empty((n + 1, x0.size))
-    X[0] = x0
+        dt = tau / max(int(round(tau / dt)), 1)
+    return linear_dde(A0, A1, tau, np.asarray(x0, dtype=float), t_final, dt)
 
-    def hist(k: float) -> np.ndarray:
-        """x at step index k (may be negative or half-integer)."""
-        if k <= 0:
-            return x0
-        lo = int(np.floor(k))
-        return X[lo] if k == lo else 0.5 * (X[lo] + X[lo + 1])
 
-    for k in range(n):
-        xd0, xdh, xd1 = hist(k - m), hist(k + 0.5 - m), hist(k + 1 - m)
-        x = X[k]
-        k1 = A0 @ x + A1 @ xd0
-        k2 = A0 @ (x + 0.5 * dt * k1) + A1 @ xdh
-        k3 = A0 @ (x + 0.5 * dt * k2) + A1 @ xdh
-        k4 = A0 @ (x + dt * k3) + A1 @ xd1
-        X[k + 1] = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return np.arange(n + 1) * dt, X
+def window_maxima(t: np.ndarray, m: np.ndarray, *, window: float, t_from: float,
+                  t_to: float, at: str = "centre") -> tuple[np.ndarray, np.ndarray]:
+    """The largest value of ``m`` in each window ``[a, a + window)`` of ``[t_from, t_to]``.
+
+    Windows start at ``t_from`` every ``window`` s while they end before ``t_to + window/2``;
+    a window with fewer than two samples is left out.  Returns the times (s) — the window
+    centres (``at="centre"``) or where each maximum is (``at="peak"``) — and the maxima.
+    """
+    if at not in ("centre", "peak"):
+        raise ValueError(f"window_maxima: parameter 'at' = {at!r} is not one of "
+                         "['centre', 'peak']")
+    if not (window > 0):
+        raise ValueError(f"window_maxima: parameter 'window' = {window!r} is outside "
+                         "(0, inf) s")
+    edges = np.arange(t_from, t_to - 0.5 * window + 1e-12, window)
+    tc, env = [], []
+    for a in edges:
+        w = (t >= a) & (t < a + window)
+        if np.count_nonzero(w) >= 2:
+            i = int(np.argmax(m[w]))
+            tc.append(a + 0.5 * window if at == "centre" else float(t[w][i]))
+            env.append(float(m[w][i]))
+    return np.array(tc), np.array(env)
+
+
+def envelope_rate(tc: np.ndarray, env: np.ndarray) -> float:
+    r"""Exponential growth rate (1/s) of an envelope: the least-squares slope of
+    :math:`\ln e_j` against :math:`t_j` (the positive values; NaN with fewer than three).
+
+    The one growth-rate estimator of the package: of a linear DDE's state norm
+    (:func:`growth_rate`) and of a run's oscillation
+    (:func:`etadesign.studies.delay.envelope_growth_rate`), both from
+    :func:`window_maxima`."""
+    tc, env = np.asarray(tc, float), np.asarray(env, float)
+    ok = env > 0
+    if np.count_nonzero(ok) < 3:
+        return float("nan")
+    return float(np.polyfit(tc[ok], np.log(env[ok]), 1)[0])
 
 
 def growth_rate(t: np.ndarray, X: np.ndarray, *, from_fraction: float = 0.5,
                 exclude: np.ndarray | None = None) -> float:
     """Exponential growth rate of ||x(t)|| (1/s) fitted over the last part of a run.
 
-    ``exclude`` is a direction (the structural zero mode) projected out first.
+    The largest norm in each of 8 windows over ``[from_fraction t_end, t_end]``, at its
+    time (to see through the oscillation, :func:`window_maxima`), and :func:`envelope_rate`.
+    ``exclude``
+    is a direction (the structural zero mode) projected out first.
     """
     Y = X
     if exclude is not None:
         e = exclude / np.linalg.norm(exclude)
         Y = X - np.outer(X @ e, e)
     nrm = np.linalg.norm(Y, axis=1)
-    sel = t >= from_fraction * t[-1]
-    # envelope: running maximum over windows, to see through oscillation
-    logn = np.log(np.maximum(nrm[sel], 1e-300))
-    ts = t[sel]
-    nwin = 8
-    edges = np.linspace(ts[0], ts[-1], nwin + 1)
-    tm, lm = [], []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        w = (ts >= a) & (ts <= b)
-        if np.any(w):
-            i = np.argmax(logn[w])
-            tm.append(ts[w][i])
-            lm.append(logn[w][i])
-    return float(np.polyfit(tm, lm, 1)[0])
+    t0, t1 = from_fraction * t[-1], t[-1]
+    tc, env = window_maxima(t, nrm, window=(t1 - t0) / 8, t_from=t0, t_to=t1, at="peak")
+    return envelope_rate(tc, env)

@@ -32,7 +32,7 @@ fixed-step method on the closed loop itself.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,7 +49,8 @@ from etadesign.scenario import RunParameters
 from etadesign.simulation.checks import Monitor
 from etadesign.simulation.segments import CompiledSegments, Segment, network_registers
 
-__all__ = ["History", "MethodOfSteps", "DELAY_METHODS", "INTERPOLATIONS", "TIME_TOL"]
+__all__ = ["History", "MethodOfSteps", "delayed_steps", "source_slope", "linear_dde",
+           "DELAY_METHODS", "INTERPOLATIONS", "TIME_TOL"]
 
 DELAY_METHODS = ("trapezoid", "bdf2")
 INTERPOLATIONS = ("hermite", "linear")
@@ -81,6 +82,8 @@ class History:
         self.Z = np.empty((capacity, z0.size))
         self.D = np.empty((capacity, z0.size))
         self.n = 0
+        self.groups = [(tau, np.flatnonzero(self.taus == tau))
+                       for tau in dict.fromkeys(self.taus.tolist())]
 
     def append(self, t: float, z: np.ndarray, dz: np.ndarray) -> None:
         """Store z and dz/dt at t (after the samples stored so far)."""
@@ -97,11 +100,12 @@ class History:
 
         At a time where z jumps (an event, two samples), ``left`` selects the
         value before the jump, otherwise the value after it.  Times within
-        :data:`TIME_TOL` of a sample are read at that sample.
+        :data:`TIME_TOL` of a sample are read at that sample.  One search per distinct
+        delay (the components that share it are read together).
         """
         w = np.empty(self.z0.size)
         T = self.T[:self.n]
-        for j, tau in enumerate(self.taus):
+        for tau, j in self.groups:
             s = t - tau
             if s < -TIME_TOL or self.n == 0:
                 w[j] = self.z0[j]
@@ -127,6 +131,88 @@ class History:
             else:
                 w[j] = (1 - r) * self.Z[k, j] + r * self.Z[k + 1, j]
         return w
+
+
+def source_slope(model: Any, x: np.ndarray, u: np.ndarray, f: np.ndarray,
+                 idx: np.ndarray) -> np.ndarray:
+    """dz/dt = (dg/dx) f of the outputs ``idx`` of ``model`` by a central difference along f
+    (u constant within a step)."""
+    e = 1e-6 / max(1.0, float(np.max(np.abs(f))))
+    return (model.out(x + e * f, u)[idx] - model.out(x - e * f, u)[idx]) / (2 * e)
+
+
+def delayed_steps(model: Any, hist: History, x: np.ndarray, u_loop: np.ndarray,
+                  f: np.ndarray, t0: float, t1: float, h_max: float, method: str,
+                  newton: Any, stats: IntegrationStats, z_idx: np.ndarray,
+                  check: Callable[[np.ndarray, np.ndarray], str] | None = None,
+                  slope: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None
+                  = None) -> tuple:
+    r"""The method of steps over [t0, t1]: equal fixed steps of at most ``h_max``.
+
+    ``model`` (``rhs``, ``out``, ``nx``, ``nu``): inputs ``u_loop`` then the delayed ones
+    :math:`w`, read from ``hist`` (:math:`w_{n+1}` at its left-hand value at the segment
+    end: no step straddles a jump); outputs ``z_idx`` are the delayed sources, appended to
+    ``hist`` after every step with their slopes (:func:`source_slope`).  Each step solves
+    the implicit formula of ``method`` (:func:`~etadesign.fast.integrate.implicit_formula`)
+    by ``newton.solve(z, c, gamma, u, t)`` (:class:`~etadesign.fast.integrate.ImplicitNewton`,
+    or an exact linear solve).  ``check(y, x)`` (e.g. :meth:`Monitor.step_reason`) stops the
+    steps with its reason; ``slope(x, u, f)``: dz/dt where it is known exactly.
+
+    Returns
+    -------
+    T, X, U, F : ndarray
+        Step times and the states, inputs and slopes at them (one row a step).
+    reason : str
+        Why the steps stopped early ("" when ``t1`` was reached): Newton failed, the state
+        is not finite, or ``check``'s reason.
+    t_stop : float
+        Where (NaN when ``t1`` was reached).
+    """
+    nu, nw = u_loop.size, z_idx.size
+    T, h = fixed_grid(t0, t1, h_max)
+    n = T.size - 1
+    Xs = np.empty((n + 1, model.nx))
+    Fs = np.empty((n + 1, model.nx))
+    Us = np.empty((n + 1, model.nu))
+    Xs[0], Fs[0] = x, f
+    Us[0, :nu] = u_loop
+    Us[0, nu:] = hist.delayed(t0)
+    x_prev = None
+    last = n
+    reason, t_stop = "", math.nan
+    for k in range(n):
+        u_new = np.empty(model.nu)
+        u_new[:nu] = u_loop
+        if nw:      # the left-hand value at the segment end: no step straddles a jump
+            u_new[nu:] = hist.delayed(T[k + 1], left=k == n - 1)
+        gamma, c = implicit_formula(method, h, x, x_prev, f)
+        z = x + h * f if x_prev is None else 2.0 * x - x_prev
+        try:
+            z = newton.solve(z, c, gamma, u_new, T[k + 1])
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            reason = "no solution of the implicit step (Newton failed)"
+            t_stop = float(T[k + 1])
+            stats.message = str(exc)
+            last = k
+            break
+        if not np.isfinite(z).all():
+            reason, t_stop = "state not finite", float(T[k + 1])
+            last = k
+            break
+        x_prev, x = x, z
+        f = (z - c) / gamma
+        Xs[k + 1], Fs[k + 1], Us[k + 1] = x, f, u_new
+        y = model.out(x, u_new)
+        if nw:
+            hist.append(T[k + 1], y[z_idx], source_slope(model, x, u_new, f, z_idx)
+                        if slope is None else slope(x, u_new, f))
+        why = check(y, x) if check is not None else ""
+        if why:
+            reason, t_stop = why, float(T[k + 1])
+            last = k + 1
+            break
+    stats.n_steps += last
+    return T[:last + 1], Xs[:last + 1], Us[:last + 1], Fs[:last + 1], reason, t_stop
 
 
 class MethodOfSteps(CompiledSegments):
@@ -237,14 +323,8 @@ class MethodOfSteps(CompiledSegments):
         self.f_start = self.fused.rhs(x, u_full)
         if self.nw:
             self.hist.append(t0, self.fused.out(x, u_full)[self.z_idx],
-                             self._slope(x, u_full, self.f_start))
+                             source_slope(self.fused, x, u_full, self.f_start, self.z_idx))
         return u_full
-
-    def _slope(self, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
-        """dz/dt = (dg/dx) f by a central difference along f (u constant within a step)."""
-        e = 1e-6 / max(1.0, float(np.max(np.abs(f))))
-        idx = self.z_idx
-        return (self.fused.out(x + e * f, u)[idx] - self.fused.out(x - e * f, u)[idx]) / (2 * e)
 
     # ------------------------------------------------------------------ a segment
     def segment(self, t0: float, t1: float, x: np.ndarray, u: np.ndarray,
@@ -254,7 +334,11 @@ class MethodOfSteps(CompiledSegments):
                       for te in self.event_times)
         h_seg = min(self.h_max, fine_step) if in_fine else self.h_max
         stats = IntegrationStats(method=f"delayed/{self.method}")
-        Ts, Xs, Us, Fs, reason, t_stop = self._steps(x, u, self.f_start, t0, t1, h_seg, stats)
+        newton = ImplicitNewton(self.fused, self.rtol, self.atol, self.newton_tol,
+                                self.max_newton, stats)
+        Ts, Xs, Us, Fs, reason, t_stop = delayed_steps(
+            self.fused, self.hist, x, u, self.f_start, t0, t1, h_seg, self.method, newton, stats,
+            self.z_idx, self.monitor.step_reason)
         stats.t_reached = float(Ts[-1])
         grid = self.t_grid
         if grid is None or Ts.size < 2:
@@ -274,53 +358,74 @@ class MethodOfSteps(CompiledSegments):
         return Segment(te, Xe, Ue, Ye, stats, True, stats.message, float(Ts[-1]), reason,
                        t_stop)
 
-    def _steps(self, x: np.ndarray, u_cl: np.ndarray, f: np.ndarray, t0: float, t1: float,
-               h_max: float, stats: IntegrationStats) -> tuple:
-        """Fixed steps over [t0, t1]: the step times, states, inputs and slopes, and the stop
-        reason and time ("" and NaN when the segment was completed)."""
-        fused, nu, nw = self.fused, self.nu_loop, self.nw
-        T, h = fixed_grid(t0, t1, h_max)
-        n = T.size - 1
-        Xs = np.empty((n + 1, fused.nx))
-        Fs = np.empty((n + 1, fused.nx))
-        Us = np.empty((n + 1, fused.nu))
-        newton = ImplicitNewton(fused, self.rtol, self.atol, self.newton_tol, self.max_newton,
-                                stats)
-        Xs[0], Fs[0] = x, f
-        Us[0, :nu] = u_cl
-        Us[0, nu:] = self.hist.delayed(t0)
-        x_prev = None
-        last = n
-        reason, t_stop = "", math.nan
-        for k in range(n):
-            u_new = np.empty(fused.nu)
-            u_new[:nu] = u_cl
-            if nw:      # the left-hand value at the segment end: no step straddles a jump
-                u_new[nu:] = self.hist.delayed(T[k + 1], left=k == n - 1)
-            gamma, c = implicit_formula(self.method, h, x, x_prev, f)
-            z = x + h * f if x_prev is None else 2.0 * x - x_prev
-            try:
-                z = newton.solve(z, c, gamma, u_new, T[k + 1])
-            except (RuntimeError, np.linalg.LinAlgError) as exc:
-                reason = "no solution of the implicit step (Newton failed)"
-                t_stop = float(T[k + 1])
-                stats.message = str(exc)
-                last = k
-                break
-            if not np.all(np.isfinite(z)):
-                reason, t_stop = "state not finite", float(T[k + 1])
-                last = k
-                break
-            x_prev, x = x, z
-            f = (z - c) / gamma
-            Xs[k + 1], Fs[k + 1], Us[k + 1] = x, f, u_new
-            y = fused.out(x, u_new)
-            if nw:
-                self.hist.append(T[k + 1], y[self.z_idx], self._slope(x, u_new, f))
-            why = self.monitor.step_reason(y, x)
-            if why:
-                reason, t_stop = why, float(T[k + 1])
-                last = k + 1
-                break
-        stats.n_steps += last
-        return T[:last + 1], Xs[:last + 1], Us[:last + 1], Fs[:last + 1], reason, t_stop
+
+class _LinearDelayed:
+    """dx/dt = A0 x + A1 w with w = x(t - tau): inputs w, outputs z = x (``A1`` None: no
+    delayed input)."""
+
+    def __init__(self, A0: np.ndarray, A1: np.ndarray | None) -> None:
+        self.A0, self.A1 = A0, A1
+        self.nx = A0.shape[0]
+        self.nu = 0 if A1 is None else self.nx
+
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.A0 @ x if self.A1 is None else self.A0 @ x + self.A1 @ u
+
+    def jac_x(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.A0
+
+    def out(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return x
+
+    def solve(self, z: np.ndarray, c: np.ndarray, gamma: float, u: np.ndarray,
+              t: float) -> np.ndarray:
+        """The implicit step's exact solution, z = (I - gamma A0)^-1 (c + gamma A1 u)."""
+        if gamma != getattr(self, "gamma", None):
+            self.gamma = gamma
+            self.M = np.linalg.inv(np.eye(self.nx) - gamma * self.A0)
+        return self.M @ (c if self.A1 is None else c + gamma * (self.A1 @ u))
+
+
+def linear_dde(A0: np.ndarray, A1: np.ndarray, tau: float, x0: np.ndarray, t_final: float,
+               dt: float, *, method: str = "trapezoid",
+               interpolation: str = "hermite") -> tuple[np.ndarray, np.ndarray]:
+    r"""The linear retarded system :math:`\dot x = A_0 x + A_1 x(t - \tau)`,
+    :math:`x(t) = x_0` for :math:`t \le 0`, by the method of steps (:func:`delayed_steps`,
+    the history of the delayed runs, on one segment).
+
+    Parameters
+    ----------
+    A0, A1 : ndarray, shape (n, n)
+    tau : float
+        Delay (s, >= 0; 0: :math:`\dot x = (A_0 + A_1) x`).
+    x0 : ndarray, shape (n,)
+    t_final : float
+        Horizon (s); the last step ends at or after it.
+    dt : float
+        Step (s); with ``tau / dt`` an integer the history is read at its own samples.
+    method, interpolation
+        As in :class:`MethodOfSteps`.
+
+    Returns
+    -------
+    t : ndarray, shape (m + 1,)
+    X : ndarray, shape (m + 1, n)
+        The state at the steps (one row a step; fewer when a step failed).
+    """
+    A0, A1 = np.asarray(A0, dtype=float), np.asarray(A1, dtype=float)
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    n_steps = max(1, math.ceil(t_final / dt - 1e-9))
+    delayed = tau > 0
+    model = _LinearDelayed(A0, A1 if delayed else None) if delayed else \
+        _LinearDelayed(A0 + A1, None)
+    hist = History(x0.copy(), np.full(x0.size if delayed else 0, float(tau)), n_steps + 16,
+                   interpolation == "hermite")
+    z_idx = np.arange(x0.size) if delayed else np.arange(0)
+    f0 = model.rhs(x0, x0 if delayed else np.zeros(0))
+    if delayed:
+        hist.append(0.0, x0.copy(), f0)
+    stats = IntegrationStats(method=f"dde/{method}")
+    T, X, _, _, _, _ = delayed_steps(model, hist, x0.copy(), np.zeros(0), f0, 0.0,
+                                     n_steps * dt, dt, method, model, stats, z_idx,
+                                     slope=lambda x, u, f: f)      # z = x
+    return T, X

@@ -18,7 +18,13 @@ from typing import Any, ClassVar
 import control as ct
 import numpy as np
 
-from etadesign.analysis.delay_gain import gain_family, rightmost_root, stable_gain_limit
+from etadesign.analysis.delay_gain import (
+    envelope_rate,
+    gain_family,
+    rightmost_root,
+    stable_gain_limit,
+    window_maxima,
+)
 from etadesign.ibr import IBRConfig, build_closed_loop
 from etadesign.metrics import value_at
 from etadesign.plants import thevenin_plant, wscc9_plant
@@ -66,14 +72,7 @@ def oscillation_envelope(t: np.ndarray, s: np.ndarray, *, window: float, t_from:
     keep = np.concatenate([np.diff(t) > 0, [True]])
     t, s = t[keep], s[keep]
     ds = np.gradient(s, t) if t.size > 2 else np.zeros_like(s)
-    edges = np.arange(t_from, t_to - 0.5 * window + 1e-12, window)
-    tc, env = [], []
-    for a in edges:
-        w = (t >= a) & (t < a + window)
-        if np.count_nonzero(w) >= 2:
-            tc.append(a + 0.5 * window)
-            env.append(float(np.max(np.abs(ds[w]))))
-    return np.array(tc), np.array(env)
+    return window_maxima(t, np.abs(ds), window=window, t_from=t_from, t_to=t_to)
 
 
 def envelope_growth_rate(t: np.ndarray, s: np.ndarray, *, window: float, t_from: float,
@@ -117,9 +116,7 @@ def envelope_growth_rate(t: np.ndarray, s: np.ndarray, *, window: float, t_from:
             tc, env = tc[sel], 10.0 ** le[sel]
         else:
             env = le
-    if env.size < 3:
-        return float("nan")
-    return float(np.polyfit(tc, np.log(env), 1)[0])
+    return envelope_rate(tc, env)
 
 
 # --------------------------------------------------------------------------- study
