@@ -173,3 +173,28 @@ def test_stochastic_integrator_refuses_events():
     with pytest.raises(ValueError, match="without events"):
         run_segments(cl, Scenario(events=(_Step(0.1, 1.0),), t_final=0.2), integ, grid=None,
                      derived=False)
+
+
+def _dde_exact(t: np.ndarray, b: float, tau: float) -> np.ndarray:
+    """x' = b x(t - tau), x = 1 for t <= 0, by the method of steps:
+    x(t) = sum_k b^k (t - (k - 1) tau)_+^k / k!."""
+    x = np.zeros_like(t)
+    for k in range(0, 60):
+        x += b ** k * np.clip(t - (k - 1) * tau, 0, None) ** k / math.factorial(k)
+    return x
+
+
+@pytest.mark.parametrize("tau", [0.5, 0.37])
+def test_linear_dde_is_second_order_against_the_method_of_steps(tau):
+    """simulate_dde (the delayed runs' method of steps on A0 x + A1 x(t - tau)) against the
+    closed form: below 1e-4 at 10 ms, divided by 4 +- 25 % when the step halves."""
+    from etadesign.analysis.delay_gain import simulate_dde
+
+    b = -1.2
+    errs = []
+    for dt in (0.01, 0.005):
+        t, X = simulate_dde(np.zeros((1, 1)), np.array([[b]]), tau, np.ones(1), 4.0, dt=dt)
+        assert t[-1] >= 4.0 - 1e-12
+        errs.append(float(np.max(np.abs(X[:, 0] - _dde_exact(t, b, tau)))))
+    assert errs[0] < 1e-4
+    assert 3.0 < errs[0] / errs[1] < 5.0
