@@ -4,7 +4,9 @@ Commands: ``report`` (the design report), ``simulate`` (a network case through e
 ``powerflow`` (Newton-Raphson power flow), ``sweep`` (a parameter sweep of a TOML spec,
 :mod:`etadesign.sweep.cli`), ``tune`` (the control tuned under requirements,
 :mod:`etadesign.commands.tune`), ``discretise`` (the sampled controller and its C
-update step, :mod:`etadesign.commands.discretise`) and ``verify`` (the symbolic checks).
+update step, :mod:`etadesign.commands.discretise`), ``modes`` (the electromechanical modes
+of a whole system for each control, :mod:`etadesign.commands.modes`) and ``verify`` (the
+symbolic checks).
 
 A user mistake (a malformed or out-of-range option, an event naming a bus, branch or
 generator the case does not have, an output folder that cannot be written) is reported on
@@ -611,11 +613,12 @@ def _simulate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 # --------------------------------------------------------------------------- parser
 #: Every command of ``etadesign``.
-_KNOWN_COMMANDS = ("report", "simulate", "powerflow", "sweep", "tune", "discretise", "verify")
+_KNOWN_COMMANDS = ("report", "simulate", "powerflow", "sweep", "tune", "discretise", "modes",
+                   "verify")
 #: Commands whose parsers import their packages (python-control, the analysis layer, the
 #: sweep runner); they are left out of the parser of another command, which then starts
 #: faster.
-_HEAVY_COMMANDS = ("discretise", "tune", "sweep")
+_HEAVY_COMMANDS = ("discretise", "tune", "sweep", "modes")
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -630,7 +633,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"etadesign {__version__}")
     sub = parser.add_subparsers(dest="command",
                                 metavar="{report,simulate,powerflow,sweep,tune,discretise,"
-                                        "verify}")
+                                        "modes,verify}")
     fmt = {"formatter_class": _Formatter}
 
     rep = sub.add_parser("report", help="run the design study and write the report", **fmt,
@@ -759,6 +762,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         from etadesign.commands.tune import add_tune_parser
 
         add_tune_parser(sub, _Formatter)
+    if command is None or command == "modes":
+        from etadesign.commands.modes import add_modes_parser
+
+        add_modes_parser(sub, _Formatter)
     return parser
 
 
@@ -787,8 +794,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.error("give a command: report, simulate, powerflow, sweep, tune, discretise "
-                     "or verify")
+        parser.error("give a command: report, simulate, powerflow, sweep, tune, discretise, "
+                     "modes or verify")
     if getattr(args, "event", None):
         args.event = [spec for group in args.event for spec in group]
     return args.func(args, args.command_parser)
