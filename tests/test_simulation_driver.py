@@ -147,10 +147,15 @@ def _fields(r: SimulationResult) -> set[str]:
     return set(vars(r))
 
 
-def test_every_run_has_the_declared_fields_only():
+@pytest.fixture(scope="module")
+def eta_loop() -> ClosedLoop:
+    return build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
+
+
+def test_every_run_has_the_declared_fields_only(eta_loop):
     """No attribute is added to a result after its construction: simulate, simulate_delayed
     and a hand-built result carry the same attribute names."""
-    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
+    cl = eta_loop
     ref = SimulationResult(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
                            output_labels=["y"], state_labels=["x"], input_labels=["u"],
                            sysname="s", title="t")
@@ -198,3 +203,22 @@ def test_linear_dde_is_second_order_against_the_method_of_steps(tau):
         errs.append(float(np.max(np.abs(X[:, 0] - _dde_exact(t, b, tau)))))
     assert errs[0] < 1e-4
     assert 3.0 < errs[0] / errs[1] < 5.0
+
+
+def test_fixed_step_integrator_through_the_driver_follows_lsoda(eta_loop):
+    """The compiled model's trapezoidal rule (5e-5 s) as the driver's segment integrator
+    against the LSODA run, both on the driver's output grid: every output within 2e-3 of
+    its range (the trapezoid's error over the 1 ms transients after the step, as for the
+    zero-delay run of the method of steps)."""
+    from etadesign.simulation.segments import CompiledSegments
+
+    cl = eta_loop
+    sc = load_step_scenario(t=0.05, t_final=0.15)
+    ref = simulate(cl, sc, engine="fast", derived=False)
+    r = run_segments(cl, sc, CompiledSegments(cl, "trapezoid", dt=5e-5), derived=False)
+    assert r.engine == "fast" and r.method == "trapezoid" and r.stats.n_newton > 0
+    np.testing.assert_array_equal(r.time, ref.time)
+    span = np.ptp(ref.outputs, axis=1) + 1e-9
+    err = np.max(np.abs(r.outputs - ref.outputs), axis=1) / span
+    print(f"largest relative output error {err.max():.2e}")
+    assert err.max() < 2e-3

@@ -187,6 +187,16 @@ class PythonControlSegments(_Base):
     The plant is viewed in the run's network state (``NetworkPlant.with_network``) and the
     changed blocks are copies at the run's parameters; ``cl`` is unchanged.  Its right-hand
     side is watched by the segment's :class:`~etadesign.fast.integrate.Budget`.
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    method : str
+        A ``solve_ivp`` method.
+    rtol, atol : float
+        Its tolerances.
+    budget : Budget
+        Limits of each segment.
     """
 
     engine = "python-control"
@@ -294,6 +304,24 @@ class CompiledSegments(_Base):
     (:func:`network_registers`), block parameters by ``FusedSystem.with_params`` on the
     same compiled program.  ``params``: the run's block parameters; when they move the
     equilibrium it is solved again (:meth:`prepare`, ``equilibrium_residual``).
+
+    Parameters
+    ----------
+    cl : ClosedLoop
+    method : str
+        A method of :func:`~etadesign.fast.integrate.integrate`: ``"odeint"`` (LSODA with the
+        analytic Jacobian), a ``solve_ivp`` method, or ``"trapezoid"``/``"bdf2"`` (give
+        ``dt``).
+    rtol, atol : float
+        Tolerances.
+    budget : Budget, optional
+        Limits of each segment (the adaptive methods).
+    fused : FusedSystem, optional
+        The compiled model (default the loop's, ``cl.fused()``).
+    params : mapping, optional
+        The run's block parameters ``"<block>.<param>"`` -> value.
+    **options
+        Further keywords of ``integrate`` (``dt``, ``max_step``, ``newton_tol``, ...).
     """
 
     engine = "fast"
