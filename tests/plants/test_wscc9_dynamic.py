@@ -24,6 +24,10 @@ from etadesign.plants.wscc9 import wscc9_plant
 EQ_TOL = 1e-8        # max |dx/dt| at t = 0
 DRIFT_TOL = 1e-8     # max |x(t) - x0| over a 10 s run without event
 SOLVER = dict(solve_ivp_method="LSODA", solve_ivp_kwargs={"rtol": 1e-9, "atol": 1e-11})
+#: The drift run's own solver: at rtol 1e-9 LSODA's global error on the voltage-source loop
+#: reaches the bound itself (1.5e-8 to 1.7e-8 for some 1e-15 relative perturbations of x0,
+#: measured on the nodal and on the former port form of the network alike)
+DRIFT_SOLVER = dict(solve_ivp_method="LSODA", solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
 W_S = 2 * math.pi * 60
 
 CONFIGS = {
@@ -71,7 +75,7 @@ def test_no_drift_over_10s_with_constant_inputs(configs, key):
     plant = configs[key]
     T = np.linspace(0.0, 10.0, 21)
     U = np.tile(plant.u0[:, None], (1, T.size))
-    res = ct.input_output_response(plant, T, U, plant.x0, **SOLVER)
+    res = ct.input_output_response(plant, T, U, plant.x0, **DRIFT_SOLVER)
     assert res.success
     assert np.max(np.abs(res.states - plant.x0[:, None])) < DRIFT_TOL
 
