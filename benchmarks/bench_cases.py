@@ -19,20 +19,21 @@ is printed as it ends; a case whose stage exceeds ``--stage-timeout`` seconds is
 its row says which stage it was in.  ``--profile STAGE`` runs that stage under cProfile and
 puts its 15 costliest functions (cumulative time) in the row.
 
-The plant's network trace (``etadesign.plants.network_trace``) is symbolic and dense: the
-residual z - W J and the bus voltages W J over a bus-by-port matrix W, (ports + buses) x ports
-complex products; a case above ``--trace-budget`` of them (activsg2000: 940 449) skips the
-stages after the plant, and its rows say why.
+The plant's network trace (``etadesign.plants.network_trace``) is in sparse nodal form: the
+unknowns z are the voltages of every bus (``nz`` = 2 x buses), the residual is Kirchhoff's law
+at every bus over the fixed pattern of Y (``y_nnz`` complex products, linear in buses +
+branches).  The compiled engine's algebraic solve still forms a dense dh/dz of nz^2 entries; a
+case above ``--dense-budget`` of them (activsg2000: 16 million) skips the stages after the
+plant, and its rows say why.
 
-Rows (``--json OUT.json``: a list): ``case, buses, branches, machines, states, ports,
-network_products, stage, wall_s`` (or ``skipped``) per stage, then one ``fit`` row per stage
-with the exponent b of wall ~ a n^b (least squares on log-log over the cases that finished
-it).
+Rows (``--json OUT.json``: a list): ``case, buses, branches, machines, states, nz, y_nnz,
+dense_hz, stage, wall_s`` (or ``skipped``) per stage, then one ``fit`` row per stage with the
+exponent b of wall ~ a n^b (least squares on log-log over the cases that finished it).
 
 Usage::
 
     python benchmarks/bench_cases.py [--cases wscc9,ieee39,npcc140,activsg2000]
-        [--stage-timeout 1800] [--profile plant] [--json OUT.json]
+        [--stage-timeout 1800] [--profile plant] [--dense-budget 1000000] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def _top(prof: cProfile.Profile, n: int = 15) -> list[str]:
             if ln.strip() and ("(" in ln and ")" in ln) and "{" not in ln[:5]][-n:]
 
 
-def run_one(name: str, profile: str | None, trace_budget: int) -> None:
+def run_one(name: str, profile: str | None, dense_budget: int) -> None:
     """Run the stages of one case in this process, one ROW line per stage."""
     from etadesign.cases.builtin import classical_machine_data, load_case
     from etadesign.ibr import IBRConfig, build_closed_loop
@@ -123,17 +124,14 @@ def run_one(name: str, profile: str | None, trace_budget: int) -> None:
         return imported_plant(lc.case_file, lc.dynamic)
 
     plant = stage("plant", build)
-    npt = len(plant._fast_ports())
-    info.update(states=len(plant.x0), ports=npt,
-                network_products=(npt + len(plant.bus_numbers)) * npt)
-    if info["network_products"] > trace_budget:
+    nz = plant.operating_point.v.size * (4 if plant.source == "voltage" else 2)
+    info.update(states=len(plant.x0), nz=nz, y_nnz=plant._y_pattern().nnz, dense_hz=nz * nz)
+    if info["dense_hz"] > dense_budget:
         for label in STAGES[3:]:
             _emit({**info, "stage": label, "wall_s": None,
-                   "skipped": f"the network trace would form {info['network_products']} "
-                              f"symbolic complex products (W J over {npt} ports at "
-                              f"{len(plant.bus_numbers)} buses, W a dense bus-by-port matrix "
-                              f"of {2 * npt * len(plant.bus_numbers)} parameters); budget "
-                              f"{trace_budget}"})
+                   "skipped": f"the compiled engine's algebraic solve would form a dense "
+                              f"dh/dz of {nz} x {nz} = {info['dense_hz']} entries; budget "
+                              f"{dense_budget}"})
         return
     objs["cl"] = stage("closed_loop", lambda: build_closed_loop(plant, IBRConfig(
         control="none")))
@@ -166,14 +164,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--stage-timeout", type=float, default=1800.0)
     ap.add_argument("--profile", default=None, choices=STAGES)
-    ap.add_argument("--trace-budget", type=int, default=100_000,
-                    help="skip closed loop, compile and run when the dense network trace "
-                         "would form more symbolic complex products than this")
+    ap.add_argument("--dense-budget", type=int, default=1_000_000,
+                    help="skip closed loop, compile and run when the compiled engine's dense "
+                         "dh/dz would have more entries than this")
     ap.add_argument("--json", default=None)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        run_one(args.one, args.profile, args.trace_budget)
+        run_one(args.one, args.profile, args.dense_budget)
         return []
     names = [c for c in args.cases.split(",") if c]
     bad = [c for c in names if c not in CASES]
@@ -186,7 +184,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         cmd = [sys.executable, __file__, "--one", name]
         if args.profile:
             cmd += ["--profile", args.profile]
-        cmd += ["--trace-budget", str(args.trace_budget)]
+        cmd += ["--dense-budget", str(args.dense_budget)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=env)
         done: list[str] = []

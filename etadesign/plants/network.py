@@ -25,29 +25,30 @@ angle zero at the operating point: the power-flow angles minus the angle of bus 
 Network solution
 ----------------
 The network is written once, as the residual of the plant's DAE form
-(:mod:`etadesign.plants.network_trace`): Kirchhoff's current law at every bus,
-:math:`Y_{net} V = I_{dev}(V) - Y_{sh} V`, with the shunts :math:`Y_{sh}` (constant-impedance
-loads, fault impedances) and the device injections :math:`I_{dev}` of the machines and the
-IBR, in its port form :math:`h = z_p - W_{pp} J_p(x, u, z) = 0` (the unknowns :math:`z` the
-port voltages, :math:`W = A^{-1}E_p` the columns of the augmented matrix at the ports).  The
-compiled engine compiles that residual; this plant's python-control update and output
-functions evaluate the same expressions, lambdified once, and solve :math:`z` by the same
-Newton iteration (:func:`~etadesign.plants.network_trace.newton_solve`: dense Jacobian
-:math:`\partial h/\partial z` from the symbolic derivative, step halving, to
-:math:`\max|h| < 10^{-12}` pu) from the operating point's solution.  No second numeric copy
-of the network equations exists.
+(:mod:`etadesign.plants.network_trace`): Kirchhoff's current law at every bus in sparse
+nodal form, :math:`h_b = r_b(\sum_j Y_{bj}\bar v_j - \sum_{d\,@\,b}\bar\imath_d(x, u,
+\bar v_b) - \dots) = 0`, the unknowns :math:`z` the voltages of all buses, the values of
+:math:`Y` (branches in service, bus shunts, constant-impedance loads and fault shunts, on a
+fixed pattern that covers every branch and every diagonal) parameters of the form, and the
+device currents :math:`\bar\imath_d` those of the machines and the IBR.  The compiled engine
+compiles that residual; this plant's python-control update and output functions evaluate
+the same expressions, lambdified once, and solve :math:`z` by the same Newton iteration
+(:func:`~etadesign.plants.network_trace.newton_solve`: the nonzero entries of
+:math:`\partial h/\partial z` from the symbolic derivative, a dense LU up to
+:data:`SPARSE_Z_MIN` unknowns and SuperLU above, step halving, to :math:`\max|h| <
+10^{-12}` pu) from the operating point's solution.  No second numeric copy of the network
+equations exists.
 
 * A machine's stator equations are affine in its terminal voltage (checked symbolically on
-  the block's trace); the rotor-invariant part :math:`-a` of its Norton admittance
-  (:math:`1/(\jmath x'')` with :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) is folded
-  into the matrix, the remainder (saliency included) stays in the residual, so the split is
-  exact.
-* The augmented matrix :math:`A = Y_{net} + Y_{sh} - \mathrm{diag}(a)` keeps every bus (no
-  Kron reduction).  It is factorised by ``scipy.sparse.linalg.splu`` once per network state
-  (:class:`NetworkState`; cached), and the factors give its columns at the *port* buses --
-  machines, the IBR, the load input bus and, for voltage-dependent load models, the load
-  buses -- which are parameters of the DAE form, with the in-service flags and the load
-  data.  Every bus voltage is :math:`V = W J_p`.
+  the block's trace); the residual carries its whole law :math:`\bar\imath_m(x, \bar v)`,
+  and its admittance is not folded into :math:`Y` (a trip is its in-service flag alone).
+  The rotor-invariant part :math:`a` of its Norton admittance (:math:`1/(\jmath x'')` with
+  :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) serves one check: a network state
+  whose matrix :math:`Y - \mathrm{diag}(a)` (every bus kept, no Kron reduction) is
+  singular is refused when it is made (``scipy.sparse.linalg.splu``, once per state).
+* :class:`NetworkState` assembles :math:`Y` per branch
+  (:func:`~etadesign.plants.network_trace.stamp_branches`) and maps it onto the pattern:
+  every event is a change of parameter values, never of the form.
 
 The IBR:
 
@@ -83,8 +84,8 @@ The inputs ``dG_load``, ``dB_load`` add an admittance :math:`\Delta G + \jmath\D
 
 Fused form
 ----------
-:meth:`NetworkPlant.algebraic_trace` is that DAE form (port voltages as algebraic unknowns,
-the network-state-dependent matrices as parameters), which
+:meth:`NetworkPlant.algebraic_trace` is that DAE form (bus voltages as algebraic unknowns,
+the admittance values, flags and load data of a network state as parameters), which
 :func:`etadesign.fast.compile_system` compiles with the rest of the closed loop.
 
 Events
@@ -148,12 +149,19 @@ from blocks.machines import (
     two_axis_machine,
 )
 from etadesign.network import Case, PowerFlowError, PowerFlowResult, solve_power_flow
-from etadesign.network.ybus import branch_admittances, build_ybus
-from etadesign.plants.network_trace import NEWTON_TOL, V_BREAK, newton_solve
+from etadesign.network.ybus import branch_admittances
+from etadesign.plants.network_trace import (
+    NEWTON_TOL,
+    V_BREAK,
+    Y_ROW_SCALE,
+    YPattern,
+    newton_solve,
+    stamp_branches,
+)
 
 __all__ = ["network_plant", "NetworkPlant", "NetworkOperatingPoint", "NetworkSolution",
            "NetworkState", "BlockData", "LOAD_MODELS", "V_BREAK", "MACHINE_BLOCKS",
-           "EXCITER_BLOCKS", "GOVERNOR_BLOCKS"]
+           "EXCITER_BLOCKS", "GOVERNOR_BLOCKS", "SPARSE_Z_MIN"]
 
 FRAMES = ("voltage", "fixed")
 SOURCES = ("current", "voltage")
@@ -163,6 +171,9 @@ LOAD_MODELS = ("impedance", "power", "zip")
 NETWORK_TOL = NEWTON_TOL
 #: Largest residual max|dx/dt| accepted at the operating point.
 EQUILIBRIUM_TOL = 1e-8
+#: Algebraic unknowns from which the python-control evaluation solves the network with a
+#: sparse Jacobian (SuperLU) instead of a dense LU.
+SPARSE_Z_MIN = 64
 
 #: Machine model -> (block factory, initial conditions ``(values, v, s) -> (states, inputs)``).
 MACHINE_BLOCKS: Mapping[str, tuple[Any, Any]] = {
@@ -284,11 +295,12 @@ class NetworkSolution:
     rotation : complex
         :math:`e^{\\jmath\\theta_c}` of the IBR control frame.
     converged : bool
-        Whether the port problem met the tolerance.
+        Whether the network residual met the tolerance.
     iterations : int
-        Newton iterations (0: direct solve of a real-linear problem).
+        Newton iterations (0: the start already solved it).
     residual : float
-        :math:`\\max|V_p - W_{pp}J_p(V_p)|` at the returned point, pu.
+        :math:`\\max|h|` of the nodal residual (each bus's current mismatch times its row
+        scale, about a voltage error in pu) at the returned point.
     """
 
     v: np.ndarray
@@ -362,7 +374,7 @@ class _Topology:
 
     ybus: sps.csr_matrix
     shunt: np.ndarray
-    W: np.ndarray
+    Y: sps.csr_matrix
     c_hk: tuple[complex, complex]
     branches: tuple[int, ...]
     p: np.ndarray
@@ -387,9 +399,36 @@ class _NumericForm:
 
     @property
     def h_z(self) -> Any:
+        """``(x, u, z, p) -> dh/dz``: a dense array up to :data:`SPARSE_Z_MIN` unknowns, a
+        CSC matrix above; only the nonzero entries are generated."""
         if self._h_z is None:
-            jac = sp.Matrix(self.tr.h).jacobian(self.tr.z)
-            self._h_z = sp.lambdify(self.args, list(jac), modules="math", cse=True)
+            tr = self.tr
+            col = {s: j for j, s in enumerate(tr.z)}
+            rows, cols, exprs = [], [], []
+            for i, e in enumerate(tr.h):
+                for s in sorted(e.free_symbols & col.keys(), key=col.__getitem__):
+                    d = sp.diff(e, s)
+                    if d != 0:
+                        rows.append(i)
+                        cols.append(col[s])
+                        exprs.append(d)
+            fn = sp.lambdify(self.args, exprs, modules="math", cse=True)
+            n = len(tr.z)
+            rows_a, cols_a = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+            if n < SPARSE_Z_MIN:
+                def h_z(*a: Any) -> np.ndarray:
+                    out = np.zeros((n, n))
+                    out[rows_a, cols_a] = fn(*a)
+                    return out
+            else:
+                order = np.lexsort((rows_a, cols_a))
+                indptr = np.searchsorted(cols_a[order], np.arange(n + 1)).astype(np.int64)
+                indices = rows_a[order]
+
+                def h_z(*a: Any) -> sps.csc_matrix:
+                    vals = np.asarray(fn(*a), dtype=float)[order]
+                    return sps.csc_matrix((vals, indices, indptr), shape=(n, n))
+            self._h_z = h_z
         return self._h_z
 
     @property
@@ -726,7 +765,13 @@ class NetworkPlant(ct.NonlinearIOSystem):
             s.oir = (self._oi[f"i_d_{s.name}"], self._oi[f"i_q_{s.name}"],
                      s.out["i_rd"], s.out["i_rq"])
 
-        # ---- network: the pre-event state, its matrices
+        # ---- network: the fixed pattern of Y (every branch, every diagonal), each
+        # branch's two-port, the case's bus shunts; the pre-event state, its matrices
+        self._ba = branch_admittances(case, index)
+        self._pattern = YPattern(len(self.bus_numbers), self._ba.f, self._ba.t)
+        self._bus_shunt = np.zeros(len(self.bus_numbers), dtype=complex)
+        for sh in case.shunts:
+            self._bus_shunt[index[sh.bus]] += complex(sh.g, sh.b)
         self._nominal = NetworkState(loads=tuple(sorted(s_load.items())),
                                      branches=(True,) * len(case.branches),
                                      machines=(True,) * len(self._slots), ibr=has_ibr)
@@ -741,10 +786,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
                          states=state_names, name=name)
         self.x0 = np.array(x0, dtype=float)
         self.u0 = np.array(u_ibr + [0.0, 0.0], dtype=float)
-        # the DAE form's unknowns at the operating point: the power-flow port voltages
-        vp = v0[self._fast_ports()]
-        zp = np.empty(2 * vp.size)
-        zp[0::2], zp[1::2] = vp.real, vp.imag
+        # the DAE form's unknowns at the operating point: the power-flow bus voltages
+        zp = np.empty(2 * v0.size)
+        zp[0::2], zp[1::2] = v0.real, v0.imag
         self._z_op = np.concatenate([zp] * (2 if (has_ibr and source == "voltage") else 1))
         self._z_last = self._z_op
         self._residual: float | None = None
@@ -781,9 +825,11 @@ class NetworkPlant(ct.NonlinearIOSystem):
 
     @property
     def ybus(self) -> sps.csr_matrix:
-        """Admittance matrix of the branches in service (no loads, faults or devices) of the
-        plant's own network state."""
-        return self._topology(self._state).ybus.copy()
+        """Admittance matrix of the branches in service and the case's bus shunts (no loads,
+        faults or devices) of the plant's own network state."""
+        y = self._topology(self._state).ybus.copy()
+        y.eliminate_zeros()
+        return y
 
     def shunt_admittance(self, network: NetworkState | None = None) -> dict[int, complex]:
         """Shunt admittance folded at each bus for loads and faults, by bus number."""
@@ -1045,66 +1091,70 @@ class NetworkPlant(ct.NonlinearIOSystem):
         return self._topology(self._state if state is None else state).p.copy()
 
     def _topology(self, state: NetworkState) -> _Topology:
-        """The network matrices of ``state`` (cached by state)."""
+        """The network matrices of ``state`` (cached by state) and the DAE form's ``p``.
+
+        ``p``: the values of :math:`Y` on the fixed pattern (real and imaginary part of
+        each entry, CSR order), the row scales :math:`1/\\max(1, \\sum_j|Y_{bj}|/Y_s)`
+        (:data:`~etadesign.plants.network_trace.Y_ROW_SCALE`), the
+        h-k branch coefficients, the in-service flags of the machines and the IBR, the data
+        of the voltage-dependent loads (:mod:`etadesign.plants.network_trace`).
+        """
         topo = self._topologies.get(state)
         if topo is not None:
             return topo
         case = self.case
         active = tuple(j for j, on in enumerate(state.branches) if on)
-        if len(active) == len(case.branches):
-            sub = case
-        else:
-            sub = replace(case, branches=[case.branches[j] for j in active])  # validates
-        ybus, _ = build_ybus(sub)
+        if len(active) != len(case.branches):
+            replace(case, branches=[case.branches[j] for j in active])  # validates (islands)
         nb = len(self.bus_numbers)
+        pat, ba = self._pattern, self._ba
+        on = np.asarray(state.branches, dtype=bool)
+        net = stamp_branches(pat, ba.yff, ba.yft, ba.ytf, ba.ytt, on, self._bus_shunt)
         shunt = np.zeros(nb, dtype=complex)
         for b, s0 in state.loads:
             shunt[self._index[b]] += self._load_fold(s0, b)
         for b, y in state.faults:
             shunt[self._index[b]] += y
-        for sl, on in zip(self._slots, state.machines, strict=True):
-            if on:
-                shunt[sl.row] -= sl.a_fold
-        A = (ybus + sps.diags(shunt)).tocsc()
+        vals = net.copy()
+        vals[pat.diag] += shunt
+        # the network with the machines' rotor-invariant admittances must be solvable
+        aug = vals.copy()
+        for sl, m_on in zip(self._slots, state.machines, strict=True):
+            if m_on:
+                aug[pat.diag[sl.row]] -= sl.a_fold
         try:
-            lu = splu(A)
+            lu = splu(pat.matrix(aug).tocsc())
+            probe = lu.solve(np.ones(nb, dtype=complex))
         except RuntimeError as err:
             raise ValueError(f"network matrix is singular: {err}") from err
-        rows = np.array(self._fast_ports(), dtype=int)
-        E = np.zeros((nb, rows.size), dtype=complex)
-        E[rows, np.arange(rows.size)] = 1.0
-        W = lu.solve(E)
-        if not np.all(np.isfinite(W)):
+        if not np.all(np.isfinite(probe)):
             raise ValueError("network matrix is singular (non-finite solution)")
         # branch h-k current at the h end, summed over parallel branches in service
-        c_h = c_k = 0j
-        ba = branch_admittances(sub, self._index)
         rh, rk = self._index[self.h], self._index[self.k]
-        for j in range(ba.f.size):
-            if ba.f[j] == rh and ba.t[j] == rk:
-                c_h += ba.yff[j]
-                c_k += ba.yft[j]
-            elif ba.f[j] == rk and ba.t[j] == rh:
-                c_h += ba.ytt[j]
-                c_k += ba.ytf[j]
-        vals = np.empty((nb, rows.size, 2))
-        vals[:, :, 0], vals[:, :, 1] = W.real, W.imag
-        out = [vals.ravel(), [c_h.real, c_h.imag, c_k.real, c_k.imag],
-               [1.0 if on else 0.0 for on in state.machines], [1.0 if state.ibr else 0.0]]
+        fwd = on & (ba.f == rh) & (ba.t == rk)
+        rev = on & (ba.f == rk) & (ba.t == rh)
+        c_h = complex(ba.yff[fwd].sum() + ba.ytt[rev].sum())
+        c_k = complex(ba.yft[fwd].sum() + ba.ytf[rev].sum())
+        row_sum = np.add.reduceat(np.abs(vals), pat.indptr[:-1])
+        yv = np.empty((pat.nnz, 2))
+        yv[:, 0], yv[:, 1] = vals.real, vals.imag
+        out = [yv.ravel(), 1.0 / np.maximum(1.0, row_sum / Y_ROW_SCALE),
+               [c_h.real, c_h.imag, c_k.real, c_k.imag],
+               [1.0 if m_on else 0.0 for m_on in state.machines], [1.0 if state.ibr else 0.0]]
         loads = dict(state.loads)
         fixed = self._fast_load_buses()
         extra = sorted(set(loads) - set(fixed)) if self.load_model != "impedance" else []
         if extra:
             raise ValueError(f"{self.name}: a {self.load_model!r} load was added at bus(es) "
-                             f"{extra}, which had none; the network has a port for every "
-                             "load bus of the case only")
+                             f"{extra}, which had none; the DAE form has load data for "
+                             "every load bus of the case only")
         for b in fixed:
             s0 = loads.get(b, 0j)
             y0 = self._load_fold(s0, b)
             out.append([s0.real, s0.imag, abs(self._v0[self._index[b]]), y0.real, y0.imag])
         p = np.concatenate([np.asarray(o, dtype=float) for o in out])
-        topo = _Topology(ybus=ybus, shunt=shunt, W=W, c_hk=(c_h, c_k), branches=active, p=p,
-                         p_list=p.tolist())
+        topo = _Topology(ybus=pat.matrix(net), shunt=shunt, Y=pat.matrix(vals),
+                         c_hk=(c_h, c_k), branches=active, p=p, p_list=p.tolist())
         if len(self._topologies) >= 64:
             self._topologies.pop(next(iter(self._topologies)))
         self._topologies[state] = topo
@@ -1138,16 +1188,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
 
         return network_runtime(self)
 
-    def _fast_ports(self) -> list[int]:
-        """Bus rows of the fused form's port voltages (fixed whatever the events)."""
-        rows: list[int] = []
-        for row in ([s.row for s in self._slots]
-                    + ([self._index[self.h]] if self.has_ibr else [])
-                    + [self._index[self.load_input_bus]]
-                    + [self._index[b] for b in self._fast_load_buses()]):
-            if row not in rows:
-                rows.append(row)
-        return rows
+    def _y_pattern(self) -> YPattern:
+        """The fixed structural pattern of :math:`Y` (every branch, every diagonal)."""
+        return self._pattern
 
     def _fast_load_buses(self) -> list[int]:
         if not hasattr(self, "_fast_loads_fixed"):
@@ -1155,9 +1198,9 @@ class NetworkPlant(ct.NonlinearIOSystem):
                 else [b for b, _ in self._nominal.loads]
         return self._fast_loads_fixed
 
-    def _fast_loads(self) -> list[tuple[int, int]]:
-        ports = self._fast_ports()
-        return [(self._index[b], ports.index(self._index[b])) for b in self._fast_load_buses()]
+    def _fast_loads(self) -> list[int]:
+        """Bus rows of the voltage-dependent loads (fixed whatever the events)."""
+        return [self._index[b] for b in self._fast_load_buses()]
 
     def _fast_parameters(self) -> np.ndarray:
         """The fused form's parameters ``p`` of the plant's own network state."""
@@ -1273,8 +1316,9 @@ def _norton(blk: Block, x0: np.ndarray) -> complex:
 
     The stator current of the block's trace is :math:`\bar\imath = \bar\imath_0(x) +
     G(x)\,\bar v` (checked here symbolically: affine in the terminal voltage, no other
-    input); ``a = (G_{11} + G_{22})/2 + \jmath (G_{21} - G_{12})/2`` is folded into the
-    network matrix, the remainder stays in the residual (the split is exact whatever ``a``).
+    input); ``a = (G_{11} + G_{22})/2 + \jmath (G_{21} - G_{12})/2`` is the rotor-invariant
+    Norton admittance with which a network state is checked to be solvable (the residual
+    carries the whole law, so nothing depends on the choice of ``a``).
     """
     fn = getattr(blk, "_network_norton", None)
     if fn is None:

@@ -1,4 +1,4 @@
-r"""The full-network plant's one network residual: a semi-explicit DAE over device traces.
+r"""The full-network plant's one network residual: a semi-explicit DAE in sparse nodal form.
 
 The plant is written here once, as
 
@@ -9,29 +9,75 @@ The plant is written here once, as
 over the device blocks' own traces (machines, exciters, governors, the AGC, the IBR's
 network interface of :mod:`blocks.interfaces`).  :func:`etadesign.fast.compile_system`
 compiles it with the rest of the closed loop; :class:`~etadesign.plants.network.NetworkPlant`
-lambdifies the same expressions (and the symbolic :math:`\partial h/\partial z`) for its
-python-control update and output functions and solves :math:`z` with :func:`newton_solve`.
+lambdifies the same expressions (and the nonzero entries of :math:`\partial h/\partial z`)
+for its python-control update and output functions and solves :math:`z` with
+:func:`newton_solve`.
 
-The algebraic unknowns :math:`z` are the port voltages (real and imaginary part of the
-voltage of every *port* bus: every machine's bus, the IBR bus, the load-input bus and, for
-voltage-dependent loads, every load bus); the parameters :math:`p` are everything an event
-changes (:class:`~etadesign.plants.network.NetworkState`): the columns :math:`W = A^{-1}E_p`
-of the augmented network matrix at the ports (for every bus), the branch h-k current
-coefficients, the in-service flags of the devices and the load data.  The residual is
-Kirchhoff's law in port form,
+Unknowns, parameters, residual
+------------------------------
+The algebraic unknowns :math:`z` are the real and imaginary parts of the voltage of *every*
+bus, :math:`z = (\Re\bar v_1, \Im\bar v_1, \dots, \Re\bar v_n, \Im\bar v_n)` in the case's
+bus order.  The parameters :math:`p` are everything an event changes, in this order
+(:meth:`~etadesign.plants.network.NetworkPlant.network_parameters` writes them from a
+:class:`~etadesign.plants.network.NetworkState`):
+
+=====================  ==================================================================
+``G_<i>_<j>, B_<i>_<j>``  :math:`Y_{ij} = G_{ij} + \jmath B_{ij}` on a fixed structural
+                       pattern: every bus diagonal and both off-diagonal entries of every
+                       branch of the case, in service or not (CSR order)
+``r_<b>``              row scale of bus b, :math:`1/\max(1, \sum_j|Y_{bj}|/Y_s)`
+``ch_*, ck_*``         :math:`c_h, c_k` of the branch current :math:`\bar\imath_{hk} =
+                       c_h\bar v_h + c_k\bar v_k` (the h-k branches in service)
+``on_<G>, on_ibr``     in-service flags :math:`s` of the machines and the IBR
+``s0*, v0, y0*``       the voltage-dependent loads: :math:`S_0`, :math:`|V_0|`, the folded
+                       :math:`y_0 = S_0^*/|V_0|^2` (``load_model`` other than impedance)
+=====================  ==================================================================
+
+so a fault shunt at any bus, a branch trip or a load change is a change of values, never of
+the form.  :math:`Y` is the bus admittance matrix of the branches in service, the case's
+bus shunts, the constant-impedance loads :math:`y_0` (all loads, folded at the power-flow
+voltage) and the fault admittances.  The residual is Kirchhoff's current law at every bus,
 
 .. math::
 
-    h = z_p - W_{pp}\,J_p(x, u, z), \qquad
-    J_p = \sum_{m\,@\,p} s_m\,(\bar\imath_m(x, \bar v_p) - a_m\bar v_p)
-          + s_{IBR}\,\bar\imath_{IBR}(u, \bar v_p) - (\Delta G + \jmath\Delta B)\,\bar v_p
-          + \dots
+    h_b = r_b\Big(\sum_j Y_{bj}\bar v_j - \sum_{d\,@\,b} s_d\,\bar\imath_d(x, u, \bar v_b)
+          + (\Delta G + \jmath\Delta B)\,\bar v_b\,[b = b_{in}]
+          - (y_{0} - S_0^*\,\phi(|\bar v_b|))\,\bar v_b\,[b\ \text{a load bus}]\Big) = 0
 
-(:math:`s` the in-service flags, :math:`a_m` the machine admittance folded into
-:math:`A`).  The voltage-source IBR (REGFM_A1) keeps its two-stage rule: a first set of port
-voltages :math:`z^a` solves the network with the unlimited current
+with the devices :math:`d` at bus b: each machine's stator current
+:math:`\bar\imath_m(x, \bar v)` from its own block (affine in :math:`\bar v`; its admittance
+is *not* folded into :math:`Y`: the residual carries the whole law, so a machine trip is its
+flag alone and :math:`Y` does not depend on the rotor), each IBR interface's current from
+:mod:`blocks.interfaces` (a list of interfaces, each at its bus: the plant has one), the
+``dG_load``, ``dB_load`` input at ``load_input_bus``, and :math:`\phi = f_Z/V_0^2 + f_I/(V_0
+|v|) + f_P/\max(|v|, 0.7)^2` of the ZIP and constant-power loads.  The residual is a current (pu):
+:math:`\max|h| \le 10^{-12}` bounds the voltage error by the driving-point impedances
+(below 1 pu) times :math:`10^{-12}`.  Where rounding alone would exceed that -- a bus
+whose row sum :math:`\sum_j|Y_{bj}|` passes :math:`Y_s` = :data:`Y_ROW_SCALE` = 1000 pu,
+a bolted fault or a very short line -- the row scale :math:`r_b` brings the row back to
+:math:`Y_s` (elsewhere :math:`r_b = 1`).  Every bus-voltage output is :math:`z` itself,
+the branch current h-k is :math:`c_h\bar v_h + c_k\bar v_k`, and the symbolic size of
+:math:`h` is
+:math:`O(n_{bus} + n_{branch} + n_{device})` (:math:`\partial h/\partial z` has the
+pattern of :math:`Y`).
+
+The voltage-source IBR (REGFM_A1) keeps its two-stage rule: a first set of bus voltages
+:math:`z^a` (also nodal, after :math:`z`) solves the network with the unlimited current
 :math:`(\bar e - \bar v_h)/(\jmath X_L)`; the interface limits it to :math:`I_{max}` at the
 angle of that solution; the second set :math:`z` solves the network with it injected.
+
+Branches and the dynamic-phasor network
+---------------------------------------
+:math:`Y` is assembled per branch (:func:`stamp_branches`): branch :math:`k` from bus f to
+bus t adds its two-port :math:`(y_{ff}, y_{ft}, y_{tf}, y_{tt})` of
+:func:`etadesign.network.ybus.branch_admittances` at four fixed slots of the pattern, times
+its in-service flag.  A dynamic-phasor network (:mod:`blocks.dynphasor`: the RL series
+current of a branch and the pi section's shunt voltages as states) comes out of the same
+builder by leaving a dynamic branch's series part out of the stamp (its shunt arms stay on
+the diagonals) and adding its state current :math:`\bar\imath_k` as a device at f and
+:math:`-\bar\imath_k` at t, with :math:`L\,d\bar\imath_k/dt = \bar v_f - \bar v_t - (R +
+\jmath\omega L)\bar\imath_k`; the algebraic nodal network above is its singular limit
+:math:`L \to 0` (:math:`\bar\imath_k = y_s(\bar v_f - \bar v_t)`, the stamp).
 
 Every device equation comes from the device block's trace; only the wiring (which signal
 feeds which input) and Kirchhoff's law are written here.  ``solvable`` is the solver's
@@ -46,12 +92,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sps
 import sympy as sp
+from scipy.sparse.linalg import splu
 
 from blocks.ops import EPS2
 
-__all__ = ["AlgebraicTrace", "network_trace", "network_runtime", "network_trace_inputs",
-           "newton_solve", "NEWTON_TOL", "NEWTON_MAXIT"]
+__all__ = ["AlgebraicTrace", "YPattern", "stamp_branches", "network_trace",
+           "network_runtime", "network_trace_inputs", "newton_solve", "NEWTON_TOL",
+           "NEWTON_MAXIT", "Y_ROW_SCALE"]
 
 #: Voltage (pu) below which constant-power load parts turn into constant impedance.
 V_BREAK = 0.7
@@ -59,6 +108,8 @@ V_BREAK = 0.7
 NEWTON_TOL = 1e-12
 #: Newton iterations before the restart from the operating-point solution.
 NEWTON_MAXIT = 30
+#: Row sum of |Y| (pu) above which a bus's residual is scaled down to it (module docstring).
+Y_ROW_SCALE = 1e3
 
 
 @dataclass
@@ -100,6 +151,99 @@ class AlgebraicTrace:
     aux: list[sp.Expr] = field(default_factory=list)
 
 
+class YPattern:
+    """The fixed structural pattern of a bus admittance matrix (module docstring).
+
+    Every bus diagonal and the two off-diagonal entries of every branch, whatever is in
+    service, in CSR order (``indptr``, ``indices``; parallel branches share their slots).
+
+    Attributes
+    ----------
+    n : int
+        Buses.
+    indptr, indices : numpy.ndarray of int
+        CSR structure (columns sorted within each row).
+    diag : numpy.ndarray of int
+        Slot (index into the values) of each diagonal entry (b, b).
+    ff, ft, tf, tt : numpy.ndarray of int
+        Slots of each branch's entries (f, f), (f, t), (t, f), (t, t).
+    """
+
+    def __init__(self, n: int, f: np.ndarray, t: np.ndarray) -> None:
+        f, t = np.asarray(f, dtype=np.int64), np.asarray(t, dtype=np.int64)
+        d = np.arange(n, dtype=np.int64)
+        rows, cols = np.concatenate([d, f, t]), np.concatenate([d, t, f])
+        m = sps.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+        m.sum_duplicates()
+        m.sort_indices()
+        self.n = int(n)
+        self.indptr = m.indptr.astype(np.int64)
+        self.indices = m.indices.astype(np.int64)
+        self.diag = self.slots(d, d)
+        self.ff, self.ft = self.slots(f, f), self.slots(f, t)
+        self.tf, self.tt = self.slots(t, f), self.slots(t, t)
+
+    @property
+    def nnz(self) -> int:
+        """Entries of the pattern."""
+        return int(self.indices.size)
+
+    def slots(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Slot of each entry ``(rows[k], cols[k])`` (each one of the pattern)."""
+        out = np.empty(len(rows), dtype=np.int64)
+        for k, (r, c) in enumerate(zip(rows, cols, strict=True)):
+            lo, hi = self.indptr[r], self.indptr[r + 1]
+            out[k] = lo + int(np.searchsorted(self.indices[lo:hi], c))
+        return out
+
+    def row_entries(self) -> list[list[tuple[int, int]]]:
+        """Per row: ``(column, slot)`` of each entry."""
+        return [[(int(self.indices[s]), s) for s in range(self.indptr[r], self.indptr[r + 1])]
+                for r in range(self.n)]
+
+    def matrix(self, values: np.ndarray) -> sps.csr_matrix:
+        """The complex matrix with ``values`` on the pattern (explicit zeros kept)."""
+        return sps.csr_matrix((np.asarray(values, dtype=complex), self.indices, self.indptr),
+                              shape=(self.n, self.n))
+
+
+def stamp_branches(pattern: YPattern, yff: np.ndarray, yft: np.ndarray, ytf: np.ndarray,
+                   ytt: np.ndarray, on: np.ndarray, diag: np.ndarray | None = None
+                   ) -> np.ndarray:
+    r"""Values of :math:`Y` on ``pattern``: each branch in service stamped, plus ``diag``.
+
+    .. math::
+
+        Y_{ff} \mathrel{+}= s_k y_{ff,k},\ Y_{ft} \mathrel{+}= s_k y_{ft,k},\
+        Y_{tf} \mathrel{+}= s_k y_{tf,k},\ Y_{tt} \mathrel{+}= s_k y_{tt,k},\qquad
+        Y_{bb} \mathrel{+}= d_b
+
+    Parameters
+    ----------
+    pattern : YPattern
+        The fixed pattern (its branch slots in the order of the arrays).
+    yff, yft, ytf, ytt : ndarray of complex
+        Two-port admittances per branch (:func:`etadesign.network.ybus.branch_admittances`).
+    on : ndarray of bool
+        In-service flag :math:`s_k` per branch.
+    diag : ndarray of complex, optional
+        Shunt admittance per bus (bus shunts, loads, faults).
+
+    Returns
+    -------
+    ndarray of complex
+        ``pattern.nnz`` values.
+    """
+    on = np.asarray(on, dtype=bool)
+    vals = np.zeros(pattern.nnz, dtype=complex)
+    for slots, y in ((pattern.ff, yff), (pattern.ft, yft), (pattern.tf, ytf),
+                     (pattern.tt, ytt)):
+        np.add.at(vals, slots[on], np.asarray(y, dtype=complex)[on])
+    if diag is not None:
+        np.add.at(vals, pattern.diag, np.asarray(diag, dtype=complex))
+    return vals
+
+
 class _Params:
     """Named parameter symbols in declaration order."""
 
@@ -129,21 +273,23 @@ def _device(blk, x: list, u: list) -> tuple[list, list]:
 
 
 def newton_solve(h: Callable[[np.ndarray], np.ndarray],
-                 h_z: Callable[[np.ndarray], np.ndarray], z: np.ndarray, *,
+                 h_z: Callable[[np.ndarray], np.ndarray | sps.spmatrix], z: np.ndarray, *,
                  tol: float = NEWTON_TOL, maxit: int = NEWTON_MAXIT
                  ) -> tuple[np.ndarray, int, float]:
-    r"""Newton's method on a residual :math:`h(z) = 0` with its dense Jacobian.
+    r"""Newton's method on a residual :math:`h(z) = 0` with its dense or sparse Jacobian.
 
     The iteration of the compiled engine's algebraic solve
     (:mod:`etadesign.fast.algebraic`): :math:`H_z\,\Delta z = -h` by LU with partial
-    pivoting, the step halved (up to 12 times) until :math:`\max|h|` decreases, stopped at
-    ``max|h| <= tol``, after ``maxit`` steps, or when a step no longer decreases the
-    residual (the best iterate is kept).
+    pivoting (dense: LAPACK; a ``scipy.sparse`` :math:`H_z`: SuperLU,
+    ``scipy.sparse.linalg.splu``), the step halved (up to 12 times) until :math:`\max|h|`
+    decreases, stopped at ``max|h| <= tol``, after ``maxit`` steps, or when a step no longer
+    decreases the residual or the Jacobian is singular (the best iterate is kept).
 
     Parameters
     ----------
     h, h_z : callable
-        ``z -> h(z)`` (length n) and ``z -> dh/dz`` (n x n, or row-major flat).
+        ``z -> h(z)`` (length n) and ``z -> dh/dz``: an n x n array (or row-major flat) or
+        a ``scipy.sparse`` matrix.
     z : ndarray
         Start.
 
@@ -158,9 +304,13 @@ def newton_solve(h: Callable[[np.ndarray], np.ndarray],
     err = float(np.max(np.abs(hv))) if n else 0.0
     it = 0
     while err > tol and it < maxit:
+        jac = h_z(z)
         try:
-            dz = np.linalg.solve(np.asarray(h_z(z), dtype=float).reshape(n, n), -hv)
-        except np.linalg.LinAlgError:
+            if sps.issparse(jac):
+                dz = splu(sps.csc_matrix(jac, dtype=float)).solve(-hv)
+            else:
+                dz = np.linalg.solve(np.asarray(jac, dtype=float).reshape(n, n), -hv)
+        except (np.linalg.LinAlgError, RuntimeError):
             break
         if not np.all(np.isfinite(dz)):
             break
@@ -187,31 +337,34 @@ def network_trace(plant) -> AlgebraicTrace:
     ok = sp.Symbol(f"{plant.name}_ok", real=True)
     index = plant._index
     slots = plant._slots
-
-    ports = plant._fast_ports()
-    npt = len(ports)
-    port_of = {row: k for k, row in enumerate(ports)}
     nb = len(plant.bus_numbers)
-    # W[b, k] = Wr + j Wi: column k of A^-1 at bus b
-    W = [[(P.new(f"Wr_{b}_{k}"), P.new(f"Wi_{b}_{k}")) for k in range(npt)] for b in range(nb)]
+
+    # parameters, in the order of NetworkPlant.network_parameters
+    pattern = plant._y_pattern()
+    entries = pattern.row_entries()
+    Y = [None] * pattern.nnz
+    for r, row in enumerate(entries):
+        for c, s in row:
+            Y[s] = (P.new(f"G_{r}_{c}"), P.new(f"B_{r}_{c}"))
+    scale = [P.new(f"r_{b}") for b in range(nb)]
     c_h = (P.new("ch_r"), P.new("ch_i"))
     c_k = (P.new("ck_r"), P.new("ck_i"))
     on = {s.name: P.new(f"on_{s.name}") for s in slots}
     on_ibr = P.new("on_ibr")
-    loads = plant._fast_loads()          # [(bus row, port)] of voltage-dependent loads
+    loads = plant._fast_loads()          # bus rows of the voltage-dependent loads
     load_p = [(P.new(f"s0r_{j}"), P.new(f"s0i_{j}"), P.new(f"v0_{j}"), P.new(f"y0r_{j}"),
                P.new(f"y0i_{j}")) for j in range(len(loads))]
 
     regfm = plant.has_ibr and plant.source == "voltage"
     nsets = 2 if regfm else 1
-    Z = [sp.Symbol(f"{plant.name}_z{i}", real=True) for i in range(2 * npt * nsets)]
-    zb = [(Z[2 * k], Z[2 * k + 1]) for k in range(npt)]                  # the solution
-    za = [(Z[2 * npt + 2 * k], Z[2 * npt + 2 * k + 1]) for k in range(npt)] if regfm else zb
+    Z = [sp.Symbol(f"{plant.name}_z{i}", real=True) for i in range(2 * nb * nsets)]
+    zb = [(Z[2 * b], Z[2 * b + 1]) for b in range(nb)]                    # the solution
+    za = [(Z[2 * nb + 2 * b], Z[2 * nb + 2 * b + 1]) for b in range(nb)] if regfm else zb
 
     names_u = list(plant.input_labels)
     dg, db = U[names_u.index("dG_load")], U[names_u.index("dB_load")]
-    kh = port_of[index[plant.h]] if plant.has_ibr else -1
-    kl = port_of[index[plant.load_input_bus]]
+    rh = index[plant.h]
+    rl = index[plant.load_input_bus]
     f_z, f_i, f_p = plant.zip_fractions
     v_break = V_BREAK
 
@@ -223,63 +376,59 @@ def network_trace(plant) -> AlgebraicTrace:
         o = s.out
         return g[o["i_d"]], g[o["i_q"]]
 
-    def injections(z: list, i_ibr: tuple | None) -> list[tuple]:
-        J = [[sp.Integer(0), sp.Integer(0)] for _ in range(npt)]
+    def residual(z: list, ibrs: list[tuple[int, sp.Symbol, tuple]]) -> list:
+        """KCL at every bus; ``ibrs``: (bus row, flag, current) of each IBR interface."""
+        # what leaves bus b into the network and its shunts, minus what the devices inject
+        out_r: list[list] = [[] for _ in range(nb)]
+        out_i: list[list] = [[] for _ in range(nb)]
+        for b, row in enumerate(entries):
+            for c, s in row:
+                yv = _cx_mul(Y[s], z[c])
+                out_r[b].append(yv[0])
+                out_i[b].append(yv[1])
         for s in slots:
-            k = port_of[s.row]
-            v = z[k]
-            i0 = machine_current(s, X[s.xs], v)
-            a = s.a_fold
-            av = (a.real * v[0] - a.imag * v[1], a.real * v[1] + a.imag * v[0])
-            J[k][0] += on[s.name] * (i0[0] - av[0])
-            J[k][1] += on[s.name] * (i0[1] - av[1])
-        if i_ibr is not None:
-            J[kh][0] += on_ibr * i_ibr[0]
-            J[kh][1] += on_ibr * i_ibr[1]
-        v = z[kl]
-        J[kl][0] += -(dg * v[0] - db * v[1])
-        J[kl][1] += -(db * v[0] + dg * v[1])
-        for (_row, k), (s0r, s0i, v0, y0r, y0i) in zip(loads, load_p, strict=True):
-            v = z[k]
+            i0 = machine_current(s, X[s.xs], z[s.row])
+            out_r[s.row].append(-on[s.name] * i0[0])
+            out_i[s.row].append(-on[s.name] * i0[1])
+        for row, flag, cur in ibrs:
+            out_r[row].append(-flag * cur[0])
+            out_i[row].append(-flag * cur[1])
+        v = z[rl]
+        out_r[rl].append(dg * v[0] - db * v[1])
+        out_i[rl].append(db * v[0] + dg * v[1])
+        for row, (s0r, s0i, v0, y0r, y0i) in zip(loads, load_p, strict=True):
+            v = z[row]
             r = sp.sqrt(v[0] ** 2 + v[1] ** 2 + EPS2)
             pp = sp.Piecewise((1 / r ** 2, r >= v_break), (1 / v_break ** 2, True))
             hval = (f_z / v0 ** 2 + f_i / (v0 * r) + f_p * pp)
             yr, yi = y0r - s0r * hval, y0i + s0i * hval        # y0 - conj(s0) * h
-            J[k][0] += yr * v[0] - yi * v[1]
-            J[k][1] += yr * v[1] + yi * v[0]
-        return J
-
-    def residual(z: list, J: list) -> list:
+            out_r[row].append(-(yr * v[0] - yi * v[1]))
+            out_i[row].append(-(yr * v[1] + yi * v[0]))
         out = []
-        for k, row in enumerate(ports):
-            wr = sum((_cx_mul(W[row][j], J[j])[0] for j in range(npt)), sp.Integer(0))
-            wi = sum((_cx_mul(W[row][j], J[j])[1] for j in range(npt)), sp.Integer(0))
-            out += [z[k][0] - wr, z[k][1] - wi]
+        for b in range(nb):
+            out += [scale[b] * sp.Add(*out_r[b]), scale[b] * sp.Add(*out_i[b])]
         return out
 
-    # the IBR interface is a device with its own trace (blocks.interfaces)
+    # the IBR interfaces are devices with their own traces (blocks.interfaces), each at its
+    # bus; the plant has one
     i_ibr: tuple | None = None
     rotation = (sp.Integer(1), sp.Integer(0))
     h: list = []
+    ibrs: list[tuple[int, sp.Symbol, tuple]] = []
     if plant.has_ibr:
         dev = plant._interface
         o = {n: j for j, n in enumerate(dev.spec.outputs)}
         if plant.source == "current":
-            _, gi = _device(dev, [], [U[0], U[1], *zb[kh]])
+            _, gi = _device(dev, [], [U[0], U[1], *zb[rh]])
             rotation = (gi[o["cos"]], gi[o["sin"]])
         else:           # REGFM_A1: i_u at the first solution z^a, the limited current in z
-            _, gi = _device(dev, [], [U[0], U[1], *za[kh]])
-            h = residual(za, injections(za, (gi[o["i_u_d"]], gi[o["i_u_q"]])))
+            _, gi = _device(dev, [], [U[0], U[1], *za[rh]])
+            h = residual(za, [(rh, on_ibr, (gi[o["i_u_d"]], gi[o["i_u_q"]]))])
         i_ibr = (gi[o["i_net_d"]], gi[o["i_net_q"]])
-    J = injections(zb, i_ibr)
-    h = residual(zb, J) + h
+        ibrs.append((rh, on_ibr, i_ibr))
+    h = residual(zb, ibrs) + h
 
-    # bus voltages V = W J, at every bus
-    V = []
-    for b in range(nb):
-        V.append((sum((_cx_mul(W[b][j], J[j])[0] for j in range(npt)), sp.Integer(0)),
-                  sum((_cx_mul(W[b][j], J[j])[1] for j in range(npt)), sp.Integer(0))))
-
+    V = zb                                  # every bus voltage is an unknown
     nx = plant.nstates
     f: list = [sp.Integer(0)] * nx
     oi = plant._oi
@@ -325,7 +474,6 @@ def network_trace(plant) -> AlgebraicTrace:
         p_e_total += sw * gm[kp]
         y[jw], y[jp], y[jq], y[jd] = w_m, sw * gm[kp], sw * gm[kr], xm[0]
         y[s.oir[0]], y[s.oir[1]] = sw * gm[s.oir[2]], sw * gm[s.oir[3]]
-    rh = index[plant.h]
     vh, vk = V[rh], V[index[plant.k]]
     if plant.has_ibr:
         i_dev_h = (i_dev_h[0] + on_ibr * i_ibr[0], i_dev_h[1] + on_ibr * i_ibr[1])
@@ -373,13 +521,13 @@ def network_runtime(plant) -> tuple[Callable[[], np.ndarray],
 #: ``tests/fast/test_cache.py`` records every attribute :func:`network_trace` touches and
 #: checks that it is listed here.
 TRACE_PLANT_FIELDS = ("name", "nstates", "ninputs", "input_labels", "_index", "bus_numbers",
-                      "has_ibr", "source", "frame", "h", "k", "load_input_bus",
-                      "zip_fractions", "values", "_agc", "_xa", "_oi", "_slots", "_interface")
-TRACE_SLOT_FIELDS = ("name", "bus", "row", "model", "block", "xs", "a_fold", "H", "T_M0",
-                     "E_fd0", "out", "exciter", "xe", "governor", "xg", "P_ref0", "agc_output",
-                     "oy", "om", "oir")
+                      "has_ibr", "source", "h", "k", "load_input_bus", "zip_fractions",
+                      "_agc", "_xa", "_oi", "_slots", "_interface")
+TRACE_SLOT_FIELDS = ("name", "bus", "row", "block", "xs", "H", "T_M0", "E_fd0", "out",
+                     "exciter", "xe", "governor", "xg", "P_ref0", "agc_output", "oy", "om",
+                     "oir")
 #: Plant methods :func:`network_trace` calls (their results, or run-time callables).
-TRACE_PLANT_METHODS = ("_fast_ports", "_fast_loads", "_fast_parameters", "_network_z")
+TRACE_PLANT_METHODS = ("_y_pattern", "_fast_loads", "_fast_parameters", "_network_z")
 
 
 def network_trace_inputs(plant) -> dict:
@@ -391,8 +539,9 @@ def network_trace_inputs(plant) -> dict:
     """
     d = {f: getattr(plant, f) for f in TRACE_PLANT_FIELDS if f != "_slots"}
     d["_slots"] = [{f: getattr(s, f) for f in TRACE_SLOT_FIELDS} for s in plant._slots]
-    d["ports"], d["loads"] = plant._fast_ports(), plant._fast_loads()
+    pat = plant._y_pattern()
+    d["pattern"] = (pat.n, pat.indptr, pat.indices)
+    d["loads"] = plant._fast_loads()
     d["constants"] = {"V_BREAK": V_BREAK, "EPS2": EPS2}
     d["source"] = Path(__file__).read_bytes()
     return d
-
