@@ -392,6 +392,9 @@ def test_network_key_lists_everything_its_dae_form_reads():
         plant_read - set(nt.TRACE_PLANT_FIELDS) - set(nt.TRACE_PLANT_METHODS)
     assert slot_read <= set(nt.TRACE_SLOT_FIELDS), slot_read - set(nt.TRACE_SLOT_FIELDS)
     assert "_slots" in plant_read and "block" in slot_read
+    # and nothing listed that it does not read (the 9-bus plant has every kind of device)
+    assert set(nt.TRACE_PLANT_FIELDS) <= plant_read, set(nt.TRACE_PLANT_FIELDS) - plant_read
+    assert set(nt.TRACE_SLOT_FIELDS) == slot_read, set(nt.TRACE_SLOT_FIELDS) - slot_read
 
 
 def _trace_digest(plant) -> str:
