@@ -319,3 +319,19 @@ def test_ieee39_controls(ieee39):
         assert "G30" not in {g for m in s.modes for g in m.speed_shape}
         for m in s.modes:
             assert sum(m.participation.values()) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_report_section_renders_each_system(two_machine):
+    from etadesign.report.system_modes import system_modes_markdown, system_modes_section
+
+    _, _, res = two_machine
+    data, lines, figs = system_modes_section(res)
+    assert figs == [] and data == res.to_dict()
+    f = res.system("original").modes[0].frequency_hz
+    text = "\n".join(lines)
+    assert f"{f:.4f}" in text and "all-machine system" in text and "local" in text
+    tables = [ln for ln in lines if ln.startswith("|")]
+    # every row of each table has its header's number of cells
+    assert {ln.count(" | ") for ln in tables if not ln.startswith("|---")} == {3, 4}
+    with pytest.raises(ValueError, match="n_top"):
+        system_modes_markdown(res, n_top=0)
