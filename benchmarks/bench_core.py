@@ -30,18 +30,28 @@ kernels warm (so the row shows the sympy work alone); everything warm.
 
 A third runs ``benchmarks/bench_params.py`` in a fresh process on the warm cache: one run
 of the 9-bus eta load step beside 20 runs through ``params=`` (one compiled model) and 20
-rebuilt loops (``case`` ``wscc9_eta_params``).  The last rows (``case`` ``target``) state
-each target, the measured value and whether it is met:
+rebuilt loops (``case`` ``wscc9_eta_params``).  A fourth runs the 9-bus design report end to
+end, ``etadesign report --case wscc9 --quiet --out DIR`` in a fresh process with an empty
+cache (``case`` ``wscc9_report_cli``: the delay-gain map, the linear study and every 9-bus
+study included; ``--no-report`` skips it, about 2.5 min on an idle 2-core machine).  The
+last rows (``case`` ``target``) state each target, the measured value and whether it is met:
 
 * the warm ``etadesign simulate`` of the 30 s horizon under 3 s, start to exit (wall, the
-  smallest of the repeats; the machine's load is in the row);
-* a ``params=`` run within 1.5x of a single run.
+  smallest of the repeats; its CPU time and the machine's load are in the row);
+* the warm ``etadesign simulate`` faster than ``--engine python-control`` at every horizon
+  measured (the smallest ratio of their median walls);
+* a ``params=`` run within 1.5x of a single run;
+* the 9-bus report under 3 min, start to exit (wall; CPU time and load in the row).
+
+On a shared machine the wall times include waiting for a core: compare the CPU times, and
+read a wall-time target as met only at a load average below the number of cores.
 
 Every row is printed as one JSON line as it is measured (after the tables).
 
 Usage::
 
-    python benchmarks/bench_core.py [--repeats N] [--tfs 1,5,30] [--runs 20] [--json OUT.json]
+    python benchmarks/bench_core.py [--repeats N] [--tfs 1,5,30] [--runs 20] [--no-compile]
+                                    [--no-report] [--json OUT.json]
 
 ``OUT.json`` is a list of rows ``{case, engine, cache, t_end, wall_s_median, wall_s_all,
 cpu_s_median, simulate_wall_s, max_abs_diff, load_avg, ...}`` (compile rows: ``cache`` the
@@ -71,10 +81,13 @@ import numpy as np
 CASE = "wscc9_eta_load_step_cli"
 COMPILE_CASE = "wscc9_eta_compile"
 PARAMS_CASE = "wscc9_eta_params"
+REPORT_CASE = "wscc9_report_cli"
 TFS = (1.0, 5.0, 30.0)
-#: Targets: the warm 30 s run, start to exit (s); a params= run over a single run.
+#: Targets: the warm 30 s run, start to exit (s); a params= run over a single run; the
+#: 9-bus report, start to exit (s).
 TARGET_WARM_S = 3.0
 TARGET_PARAMS_RATIO = 1.5
+TARGET_REPORT_S = 180.0
 BENCH_PARAMS = Path(__file__).with_name("bench_params.py")
 
 _COMPILE_SCRIPT = """
@@ -237,6 +250,25 @@ def bench_params(work: Path, cache_dir: Path, runs: int) -> list[dict[str, Any]]
     return rows
 
 
+def _report_cmd(out: Path) -> list[str]:
+    return _command() + ["report", "--case", "wscc9", "--quiet", "--out", str(out)]
+
+
+def bench_report(work: Path) -> list[dict[str, Any]]:
+    """``etadesign report --case wscc9`` in a fresh process with an empty cache."""
+    out = work / "report"
+    load = os.getloadavg()[0]
+    w, c, _ = _timed(_report_cmd(out), _env(work / "cache_report"))
+    data = json.loads((out / "report.json").read_text())
+    row = {"case": REPORT_CASE, "engine": "fast", "cache": "cold", "wall_s_median": w,
+           "wall_s_all": [w], "cpu_s_median": c, "rhs_evals": None, "jac_evals": None,
+           "max_abs_diff": None, "load_avg_start": load, "load_avg": os.getloadavg()[0],
+           "delay_gain_map": bool(data.get("delay_gain_map")), "sections": sorted(data)}
+    print(f"\netadesign report --case wscc9 (empty cache): {w:.1f} s wall, {c:.1f} s CPU, "
+          f"load average {load:.1f} -> {row['load_avg']:.1f}")
+    return [row]
+
+
 def targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The target rows: each target, its measured value and whether it is met."""
     out = []
@@ -248,16 +280,33 @@ def targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     f"{TARGET_WARM_S:g} s start to exit", "value": r["wall_s_min"],
                     "cpu_s": r["cpu_s_median"], "limit": TARGET_WARM_S,
                     "met": r["wall_s_min"] < TARGET_WARM_S, "load_avg": r["load_avg"]})
+    ratios = [r["speedup_vs_python_control"] for r in rows if r.get("case") == CASE
+              and r.get("cache") == "warm" and "speedup_vs_python_control" in r]
+    if ratios:
+        out.append({"case": "target", "target": "warm etadesign simulate faster than "
+                    "--engine python-control at every horizon (smallest wall ratio)",
+                    "value": min(ratios), "limit": 1.0, "met": min(ratios) > 1.0,
+                    "load_avg": os.getloadavg()[0]})
     sweep = [r for r in rows if r.get("case") == PARAMS_CASE and r.get("mode") == "sweep_params"]
     if sweep:
         r = sweep[0]
         out.append({"case": "target", "target": f"a params= run within "
                     f"{TARGET_PARAMS_RATIO:g}x of a single run", "value": r["ratio_to_single"],
-                    "limit": TARGET_PARAMS_RATIO,
+                    "cpu_ratio": r.get("cpu_ratio_to_single"), "limit": TARGET_PARAMS_RATIO,
                     "met": r["ratio_to_single"] <= TARGET_PARAMS_RATIO,
                     "load_avg": r["load_avg"]})
+    report = [r for r in rows if r.get("case") == REPORT_CASE]
+    if report:
+        r = report[0]
+        out.append({"case": "target", "target": f"etadesign report --case wscc9 < "
+                    f"{TARGET_REPORT_S:g} s start to exit (empty cache)",
+                    "value": r["wall_s_median"], "cpu_s": r["cpu_s_median"],
+                    "limit": TARGET_REPORT_S, "met": r["wall_s_median"] < TARGET_REPORT_S,
+                    "load_avg": r["load_avg"]})
     for r in out:
-        print(f"target: {r['target']}: {r['value']:.3g} ({'met' if r['met'] else 'NOT met'})")
+        cpu = f", CPU {r['cpu_s']:.3g} s" if r.get("cpu_s") is not None else ""
+        print(f"target: {r['target']}: {r['value']:.3g} ({'met' if r['met'] else 'NOT met'}"
+              f"{cpu}, load average {r['load_avg']:.1f})")
     return out
 
 
@@ -284,6 +333,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--json", type=Path, default=None, help="write the rows here")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile table")
     ap.add_argument("--runs", type=int, default=20, help="params= runs (0: skip that table)")
+    ap.add_argument("--no-report", action="store_true",
+                    help="skip the 9-bus report row (etadesign report --case wscc9)")
     args = ap.parse_args(argv)
     try:
         tfs = [float(t) for t in args.tfs.split(",") if t]
@@ -301,6 +352,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             rows += bench_params(work, warm_dir, args.runs)
         if not args.no_compile:
             rows += bench_compile(work)
+        if not args.no_report:
+            rows += bench_report(work)
         rows += targets(rows)
     print()
     for r in rows:

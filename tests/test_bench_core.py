@@ -47,10 +47,14 @@ def test_diff_scales_each_column_by_its_peak(tmp_path):
 @pytest.mark.slow
 def test_rows_of_a_short_run(tmp_path, capsys):
     out = tmp_path / "out.json"
-    _bench().main(["--tfs", "0.5", "--no-compile", "--json", str(out)])
+    _bench().main(["--tfs", "0.5", "--no-compile", "--runs", "0", "--no-report", "--json",
+                   str(out)])
     rows = json.loads(out.read_text())
+    targets = [r for r in rows if r["case"] == "target"]
+    rows = [r for r in rows if r["case"] != "target"]
     assert [(r["engine"], r["cache"]) for r in rows] == [("fast", "cold"), ("fast", "warm"),
                                                          ("python-control", None)]
+    assert [t["limit"] for t in targets] == [1.0]       # faster than python-control
     for r in rows:
         assert {"case", "engine", "wall_s_median", "rhs_evals", "jac_evals",
                 "max_abs_diff", "cpu_s_median", "t_end"} <= set(r)
@@ -62,12 +66,24 @@ def test_rows_of_a_short_run(tmp_path, capsys):
 def test_targets_are_judged_on_the_rows(capsys):
     bench = _bench()
     rows = [{"case": bench.CASE, "cache": "warm", "t_end": 30.0, "wall_s_min": 2.9,
-             "cpu_s_median": 2.5, "load_avg": 0.5},
+             "cpu_s_median": 2.5, "load_avg": 0.5, "speedup_vs_python_control": 4.0},
             {"case": bench.CASE, "cache": "warm", "t_end": 5.0, "wall_s_min": 9.0,
-             "cpu_s_median": 2.5, "load_avg": 0.5},
+             "cpu_s_median": 2.5, "load_avg": 0.5, "speedup_vs_python_control": 0.9},
+            {"case": bench.CASE, "cache": "cold", "t_end": 5.0, "wall_s_min": 9.0,
+             "cpu_s_median": 2.5, "load_avg": 0.5, "speedup_vs_python_control": 0.1},
             {"case": bench.PARAMS_CASE, "mode": "sweep_params", "ratio_to_single": 1.6,
-             "load_avg": 0.5}]
-    warm, params = bench.targets(rows)
+             "cpu_ratio_to_single": 1.2, "load_avg": 0.5},
+            {"case": bench.REPORT_CASE, "wall_s_median": 170.0, "cpu_s_median": 150.0,
+             "load_avg": 1.5}]
+    warm, faster, params, report = bench.targets(rows)
     assert (warm["value"], warm["met"]) == (2.9, True)          # the 30 s row only
-    assert (params["value"], params["met"]) == (1.6, False)
+    assert (faster["value"], faster["met"]) == (0.9, False)     # the warm rows' smallest
+    assert (params["value"], params["cpu_ratio"], params["met"]) == (1.6, 1.2, False)
+    assert (report["value"], report["cpu_s"], report["met"]) == (170.0, 150.0, True)
     assert "NOT met" in capsys.readouterr().out
+
+
+def test_the_report_row_runs_the_9_bus_report(tmp_path):
+    cmd = _bench()._report_cmd(tmp_path)
+    assert cmd[cmd.index("report"):] == ["report", "--case", "wscc9", "--quiet", "--out",
+                                         str(tmp_path)]
