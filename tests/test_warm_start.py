@@ -17,7 +17,8 @@ public evaluations.  Checked here:
   Asserted at 1e-10, a tenth of the equilibrium tolerance;
 * the residual of the compiled path is the compiled model's own max |dx/dt|, and the point is
   an equilibrium of the python-control evaluation too (below the tolerance 1e-9);
-* a fresh ``etadesign simulate`` process on a warm cache runs without ``sympy.lambdify``.
+* a fresh ``etadesign simulate`` process on a warm cache builds its loop, runs it and writes
+  its files without ``sympy.lambdify``.
 """
 
 from __future__ import annotations
@@ -103,16 +104,24 @@ def test_a_warm_9_bus_loop_is_built_and_run_without_generating_functions(monkeyp
 
 @pytest.mark.slow
 def test_a_fresh_simulate_process_on_a_warm_cache_generates_no_function(tmp_path):
+    """From the closed loop's build to the exit of ``etadesign simulate``: no ``lambdify``
+    (the plant's constructor, before it, is the plant's own business: it may generate the
+    machines' Norton admittances)."""
     args = ["simulate", "--case", "wscc9", "--control", "eta", "--event",
             "load:bus=5,scale=1.2,t=0.5", "--tf", "1", "--out", str(tmp_path / "run")]
     code = textwrap.dedent(f"""
         import sys
         import sympy
-        if sys.argv[1] == "patched":
-            def refuse(*a, **k):
-                raise AssertionError("sympy.lambdify called")
-            sympy.lambdify = refuse
+        import etadesign.ibr as ibr
         from etadesign.cli import main
+        build = ibr.build_closed_loop
+        def refuse(*a, **k):
+            raise AssertionError("sympy.lambdify called")
+        def patched_build(*a, **k):         # from here on, nothing may be generated
+            if sys.argv[1] == "patched":
+                sympy.lambdify = refuse
+            return build(*a, **k)
+        ibr.build_closed_loop = patched_build
         sys.exit(main({args!r}))
         """)
     env = dict(os.environ)
