@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from etadesign.analysis.delay import delay_eigenvalues
+from etadesign.analysis.delay_gain import rightmost_root
 from etadesign.fast import compile_system
 from etadesign.fast.integrate import check_tolerances
 from etadesign.ibr import ClosedLoop
@@ -188,7 +189,10 @@ def _initial_rightmost(op: _Opened, x: np.ndarray, u: np.ndarray) -> complex:
     :math:`\dot x = A_0 x + \sum_j A_j x(t - \tau_j)` with :math:`A_0 = f_x` and
     :math:`A_j = f_{w_j} g_{j,x}` (the opened loop's Jacobian and a central
     difference of the delayed source :math:`z_j = g_j(x)`); structural zero roots
-    (``|s| < 1e-3`` rad/s) excluded.  NaN if the roots cannot be resolved.
+    (``|s| < 1e-3`` rad/s) excluded.  One delay: the root of the delay-gain map
+    (:func:`etadesign.analysis.delay_gain.rightmost_root`); several: the rightmost of
+    :func:`etadesign.analysis.delay.delay_eigenvalues` (:func:`rightmost_of`).  NaN if the
+    roots cannot be resolved.
     """
     fused = op.fused
     A0 = fused.jac_x(x, u)
@@ -205,6 +209,9 @@ def _initial_rightmost(op: _Opened, x: np.ndarray, u: np.ndarray) -> complex:
     for j, lk in enumerate(op.links):
         terms[lk.tau] = terms.get(lk.tau, 0.0) + np.outer(Bw[:, j], G[j])
     try:
+        if len(terms) == 1:         # the delay-gain map's rule (one delay)
+            ((tau, A1),) = terms.items()
+            return rightmost_root(A0, A1, tau)
         roots = delay_eigenvalues(A0, list((A, tau) for tau, A in terms.items()), n_roots=8)
     except (RuntimeError, ValueError, np.linalg.LinAlgError):
         return complex(math.nan, math.nan)
