@@ -24,6 +24,7 @@ other two eigenvalues are the common rotation (0, structural) and the centre-of-
 from __future__ import annotations
 
 import cmath
+import importlib.util
 import json
 import math
 import subprocess
@@ -279,7 +280,8 @@ def test_ieee39_all_machine_modes(ieee39):
     assert dom.groups[1] == ("G39",) and dom.top(1)[0][0] == "G39"
     for m in s.modes:
         assert sum(m.participation.values()) == pytest.approx(1.0, abs=1e-12)
-    assert ieee39.machine_areas["G39"] == 1 and ieee39.machine_areas["G30"] == 2
+    assert ieee39.machine_areas["G39"] == 1 and ieee39.machine_areas["G37"] == 2
+    assert "G30" not in ieee39.machine_areas              # the IBR's unit is no machine
 
 
 @pytest.mark.slow
@@ -301,7 +303,7 @@ def test_ieee39_against_finite_differences_and_sparse(ieee39):
     assert len(modes) == len(exact)
     for a, b in zip(sorted(exact, key=lambda m: m.frequency_hz),
                     sorted(modes, key=lambda m: m.frequency_hz), strict=True):
-        assert abs(a.eigenvalue - b.eigenvalue) <= 1e-6 * abs(a.eigenvalue)
+        assert abs(a.eigenvalue - b.eigenvalue) <= 1e-7 * abs(a.eigenvalue)   # 1.9e-9
     sparse = system_modes("ieee39", method="sparse")
     sm = sparse.system("original").modes
     assert sparse.system("original").method == "sparse" and len(sm) == len(exact)
@@ -335,3 +337,45 @@ def test_report_section_renders_each_system(two_machine):
     assert {ln.count(" | ") for ln in tables if not ln.startswith("|---")} == {3, 4}
     with pytest.raises(ValueError, match="n_top"):
         system_modes_markdown(res, n_top=0)
+
+
+# ---- ANDES 2.0.0's eigenvalue analysis of the same files (tests/data/andes/ieee39_eig.json)
+ANDES_DATA = Path(__file__).resolve().parents[1] / "data" / "andes"
+
+
+def _ieee39_files(tmp: Path):
+    spec = importlib.util.spec_from_file_location("make_ieee39_eig",
+                                                  ANDES_DATA / "make_ieee39_eig.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.ieee39_files(tmp)
+
+
+def _nearest(modes, lam):
+    return min(modes, key=lambda m: abs(m.eigenvalue - lam))
+
+
+@pytest.mark.slow
+def test_ieee39_against_andes(tmp_path):
+    ref = json.loads((ANDES_DATA / "ieee39_eig.json").read_text())
+    assert ref["andes_version"] == "2.0.0"
+    raw, shipped, variant = _ieee39_files(tmp_path)
+    # G30 a regular GENROU on both sides: every band mode, same count, within 5e-7 relative
+    tk = system_modes(str(raw), dyr=str(variant)).system("original").modes
+    ref_modes = ref["g30_genrou"]["modes"]
+    assert len(tk) == len(ref_modes) == 9
+    for m in ref_modes:
+        lam = complex(m["re"], m["im"])
+        assert abs(_nearest(tk, lam).eigenvalue - lam) <= 5e-7 * abs(lam)
+    # the shipped record has T'q0 = 0 for G30, modelled here as GENSAL: the modes G30 takes
+    # (almost) no part in agree within 5e-3, the two where it takes part do not
+    tk = system_modes(str(raw), dyr=str(shipped)).system("original").modes
+    far = 0
+    for m in ref["shipped_dyr"]["modes"]:
+        lam = complex(m["re"], m["im"])
+        rel = abs(_nearest(tk, lam).eigenvalue - lam) / abs(lam)
+        if m["participation"].get("G30", 0.0) < 0.05:
+            assert rel <= 5e-3
+        else:
+            far += rel > 1e-2
+    assert far == 2
