@@ -228,11 +228,15 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     (["--case", "ieee39", "--ibr", "G99"], "--ibr"),
     (["--case", "ieee39", "--ibr", "G30", "--control", "regfm_a1"], "regfm_a1"),
     (["--case", "ieee39", "--json", "/nonexistent/dir/x.json"], "--json")])
-def test_cli_one_line_errors(args, match):
-    r = _cli(*args)
-    assert r.returncode == 2, r.stderr
-    assert match in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert "Traceback" not in r.stderr
+def test_cli_one_line_errors(args, match, capsys):
+    from etadesign.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["modes", *args])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2, err
+    assert match in err and len(err.strip().splitlines()) == 1
+    assert err.startswith("etadesign modes: error: ")
 
 
 @pytest.mark.slow
