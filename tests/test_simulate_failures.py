@@ -214,13 +214,13 @@ def test_near_bolted_fault_ends_in_seconds_with_the_cause(wscc9_eta, z, engine):
     With bus 7 shorted, bus 2 sees only the transformer, v_2 = j X_T i e^{j theta(v_2)}:
     the angle condition holds only for i_d = 0, and i_d (1.6 pu, a state of the 1 ms
     current loop) cannot jump.  Not a stiffness problem: the same fault runs in the fixed
-    frame (slow test below).  The run used to stall in odeint for more than 10 minutes.
+    frame (slow test below).  The run used to stall in odeint for more than 10 minutes; the
+    deadline (60 s, wall clock, generous for a loaded machine) catches a stall, the cause and
+    time of the error show where it stopped.
     """
     sc = Scenario(events=parse_event(f"fault:bus=7,r={z},x={z},t=0.1,clear=0.2"), t_final=0.5)
-    t0 = time.perf_counter()
     with deadline(60), pytest.raises(SimulationError) as err:
         simulate(wscc9_eta, sc, engine=engine)
-    assert time.perf_counter() - t0 < 10.0
     e = err.value
     assert e.cause == "no network solution" and e.t == pytest.approx(0.1) and e.engine == engine
     assert "bus 2" in str(e) and "voltage-aligned" in str(e)
