@@ -3,8 +3,8 @@
 ::
 
     python benchmarks/bench_andes.py --andes-python /work/andes-venv/bin/python \
-        [--case npcc|kundur|ieee39|FILE.raw] [--dyr FILE.dyr] [--event SPEC ...] [--tf S] \
-        [--json OUT.json] [--traj DIR]
+        [--case npcc|kundur|kundur-gencls|activsg2000|FILE.raw] [--dyr FILE.dyr] \
+        [--event SPEC ...] [--tf S] [--json OUT.json] [--traj DIR]
 
 Each side runs in its own process:
 
@@ -29,10 +29,12 @@ warm process wall over ANDES's, beside the target (NPCC: 0.1; a 2000-bus case: 0
 exists, so only the toolkit side runs) waits for the sparse network trace: today its model
 takes hours to compile.
 
-Cases: ``npcc`` and ``kundur`` are ANDES's own files (``andes/cases/``; ``kundur`` with its
-DYR reduced to GENROU + TGOV1, the EXDC2 exciters, which the toolkit does not have, dropped on
-both sides), ``ieee39`` is ANDES's ``ieee39.raw`` with the toolkit's shipped ``ieee39.dyr``
-(GENROU only).
+Cases, all ANDES's own files (``andes/cases/``): ``npcc`` (``npcc.raw``, ``npcc_full.dyr``:
+GENROU, GENCLS, IEEEX1, TGOV1), ``kundur`` (``kundur.raw`` with ``kundur_full.dyr`` reduced to
+GENROU + TGOV1: the EXDC2 exciters, which the toolkit does not have, dropped on both sides) and
+``kundur-gencls`` (the GENCLS records of ``kundur_gencls.dyr`` with the TGOV1 records of
+``kundur_full.dyr``).  ANDES's IEEE 39-bus case has its dynamic data only in ``.xlsx`` and
+numbers its generators unlike ``case39.m``: no same-files comparison of it.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ DRIVER = HERE / "andes_driver.py"
 CASE_EVENTS = {
     "npcc": ("trip:gen=G21,t=1", "fault:bus=30,r=0,x=0.05,t=1,clear=1.1"),
     "kundur": ("trip:gen=G4,t=1", "fault:bus=8,r=0,x=0.05,t=1,clear=1.1"),
-    "ieee39": ("trip:gen=G39,t=1", "fault:bus=16,r=0,x=0.05,t=1,clear=1.1"),
+    "kundur-gencls": ("trip:gen=G4,t=1", "fault:bus=8,r=0,x=0.05,t=1,clear=1.1"),
     "activsg2000": ("trip:gen=G1,t=1", None),
 }
 TARGET_RATIO = {"npcc": 0.1, "activsg2000": 0.25}
@@ -88,7 +90,13 @@ def andes_case_files(andes_python: str, case: str, tmp: Path) -> tuple[str, str]
     root = subprocess.run([andes_python, "-c", "import andes, os; print(os.path.dirname("
                            "andes.__file__))"], capture_output=True, text=True, check=True
                           ).stdout.strip()
-    cases = Path(root) / "cases"
+    return case_pair(Path(root) / "cases", case, tmp)
+
+
+def case_pair(cases: Path, case: str, tmp: Path) -> tuple[str, str]:
+    """RAW and DYR paths of ``case`` under ANDES's ``cases`` folder; a reduced or composed
+    DYR (``kundur``, ``kundur-gencls``) is written into ``tmp``."""
+    cases = Path(cases)
     if case == "npcc":
         return str(cases / "npcc" / "npcc.raw"), str(cases / "npcc" / "npcc_full.dyr")
     if case == "kundur":
@@ -96,10 +104,15 @@ def andes_case_files(andes_python: str, case: str, tmp: Path) -> tuple[str, str]
         dyr.write_text(reduce_dyr((cases / "kundur" / "kundur_full.dyr").read_text(),
                                   keep=("GENROU", "TGOV1")))
         return str(cases / "kundur" / "kundur.raw"), str(dyr)
-    if case == "ieee39":
-        from etadesign.cases.builtin import BUILTIN_DYR
-        return str(cases / "ieee39" / "ieee39.raw"), str(BUILTIN_DYR["ieee39"])
-    raise ValueError(f"bench_andes: case {case!r}; accepted: npcc, kundur, ieee39 or a .raw")
+    if case == "kundur-gencls":
+        dyr = tmp / "kundur_gencls_tgov1.dyr"
+        dyr.write_text(reduce_dyr((cases / "kundur" / "kundur_gencls.dyr").read_text(),
+                                  keep=("GENCLS",))
+                       + reduce_dyr((cases / "kundur" / "kundur_full.dyr").read_text(),
+                                    keep=("TGOV1",)))
+        return str(cases / "kundur" / "kundur.raw"), str(dyr)
+    raise ValueError(f"bench_andes: case {case!r}; accepted: npcc, kundur, kundur-gencls or a "
+                     ".raw file")
 
 
 def reduce_dyr(text: str, keep: tuple[str, ...]) -> str:
@@ -384,6 +397,9 @@ def main(argv: list[str] | None = None) -> int:
                  "dyr": {"name": _case_name(dyr), "sha256": _sha256(dyr)}}
         if label == "kundur":
             files["dyr"]["name"] = "kundur/kundur_full.dyr reduced to GENROU, TGOV1"
+        elif label == "kundur-gencls":
+            files["dyr"]["name"] = ("kundur/kundur_gencls.dyr GENCLS + kundur/kundur_full.dyr "
+                                    "TGOV1")
         command = ("python benchmarks/bench_andes.py --andes-python ANDES_PYTHON --case "
                    f"{case} --tf {args.tf:g} --andes-tstep {args.andes_tstep!r} "
                    + " ".join(f"--event '{e}'" for e in events) + f" --reference {args.reference}")

@@ -37,6 +37,9 @@ TOLERANCE = {
     # measured: 1.85e-6 pu (G3, 1.01 s; swings of 3.6e-3 pu), 3.0e-5 pu (bus 3, 1.13 s),
     # 1.15e-4 pu (bus 3, 1.01 s)
     "andes_kundur_fault": (5e-6, 1e-4, 1e-3),
+    # GENCLS + TGOV1, G4 (700 MW) trips: measured 2.4e-6 pu (G3, 9.25 s; swings of 8.5e-3
+    # pu), 2.7e-5 pu (bus 4, 8.61 s)
+    "andes_kundur-gencls_trip": (1e-5, 1e-4, None),
 }
 
 
@@ -53,26 +56,23 @@ def _reference(name: str) -> tuple[dict, dict]:
     return arrays, json.loads(str(arrays.pop("meta")))
 
 
-def _case_files(meta: dict, tmp_path: Path) -> tuple[str, str]:
+def _case_files(name: str, meta: dict, tmp_path: Path) -> tuple[str, str]:
     """The reference's input files from ``ETADESIGN_ANDES_CASES``, checked by SHA-256."""
     root = os.environ.get("ETADESIGN_ANDES_CASES")
     if not root:
         pytest.skip("ETADESIGN_ANDES_CASES (ANDES's andes/cases folder) is not set")
     bench = _bench()
-    raw = Path(root) / meta["files"]["raw"]["name"]
-    dyr_name = meta["files"]["dyr"]["name"]
-    if dyr_name.startswith("kundur/kundur_full.dyr reduced"):
-        dyr = tmp_path / "kundur_genrou_tgov1.dyr"
-        dyr.write_text(bench.reduce_dyr((Path(root) / "kundur" / "kundur_full.dyr").read_text(),
-                                        keep=("GENROU", "TGOV1")))
-    else:
-        dyr = Path(root) / dyr_name
+    case = name.removeprefix("andes_").rsplit("_", 1)[0]
+    try:
+        raw, dyr = bench.case_pair(Path(root), case, tmp_path)
+    except FileNotFoundError as err:
+        pytest.skip(f"{err.filename} not found under ETADESIGN_ANDES_CASES")
     for which, path in (("raw", raw), ("dyr", dyr)):
-        if not path.exists():
+        if not Path(path).exists():
             pytest.skip(f"{path} not found under ETADESIGN_ANDES_CASES")
         assert bench._sha256(path) == meta["files"][which]["sha256"], \
             f"{path} is not the file the reference was computed from"
-    return str(raw), str(dyr)
+    return raw, dyr
 
 
 pytestmark = pytest.mark.skipif(not REFERENCES, reason="no stored ANDES reference")
@@ -96,7 +96,7 @@ def test_power_flow_agrees_with_andes_and_the_stored_solution(name, tmp_path):
     from etadesign.network import read_raw, solve_power_flow
 
     arrays, meta = _reference(name)
-    raw, _ = _case_files(meta, tmp_path)
+    raw, _ = _case_files(name, meta, tmp_path)
     cf = read_raw(raw)
     pf = solve_power_flow(cf.case, tol=1e-12)
     idx = {b.number: k for k, b in enumerate(cf.case.buses)}
@@ -119,7 +119,7 @@ def test_trajectories_agree_with_andes(name, tmp_path):
         pytest.skip(f"no tolerance stated for {name}")
     tol_w, tol_v, tol_v_fault = TOLERANCE[name]
     arrays, meta = _reference(name)
-    raw, dyr = _case_files(meta, tmp_path)
+    raw, dyr = _case_files(name, meta, tmp_path)
     bench = _bench()
     _, cl, lc = bench.toolkit_closed_loop(raw, dyr)
     tk = bench.toolkit_trajectories(cl, lc, meta["events"], meta["tf_s"])
