@@ -568,8 +568,11 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
       point does not depend on earlier evaluations and no run on the compiled engine
       starts from the initialisation's warm start.
 
-    The rule is the same, and so is the point, to the rounding of the network solve
-    (within 1e-12 on the 9-bus loops, ``tests/test_warm_start.py``).
+    The rule is the same, and so is the point, to the rounding of the evaluations
+    (1.1e-11 on the 9-bus eta loop, 3.3e-12 on the Thevenin one; ``tests/test_warm_start.py``).
+    On the compiled model a point the rule leaves above ``tol`` is polished by Newton's
+    method with the exact Jacobian (:meth:`~etadesign.fast.FusedSystem.equilibrium`,
+    least-squares steps from it) before the check.
     """
     if engine not in INIT_ENGINES:
         raise ValueError(f"initialise: parameter 'engine' = {engine!r} is not one of "
@@ -615,6 +618,14 @@ def initialise(cl: ClosedLoop, seed: Mapping[str, float] | None = None, tol: flo
         if np.max(np.abs(x - x_old)) < 1e-15:
             break
     res = np.abs(rhs(x))
+    if engine == "fast" and res.size and not res.max() <= tol:
+        # the network's solve stops at max|h| <= 1e-12, and a 1 ms lag turns that into
+        # 1e-9 of dx/dt: polish by Newton's method with the compiled model's exact Jacobian
+        try:
+            x, _ = model.equilibrium(x, u0, tol=tol)
+        except RuntimeError:            # EquilibriumError: the check below names the state
+            pass
+        res = np.abs(rhs(x))
     if engine == "fast":
         model.refresh_parameters(reseed=True)
     worst = int(np.argmax(res)) if res.size else 0

@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 import sympy
 
+from blocks.core import Block
 from etadesign.ibr import INIT_ENGINES, IBRConfig, build_closed_loop, initialise
 from etadesign.plants import thevenin_plant, wscc9_plant
 from etadesign.plants.network import NetworkPlant
@@ -66,6 +67,39 @@ def test_a_warm_thevenin_loop_is_built_and_run_without_generating_functions(monk
     assert _scaled(cl.x0, ref.x0) < 1e-10
     assert cl.residual == float(np.max(np.abs(cl.fused().rhs(cl.x0, cl.u0))))
     assert np.max(np.abs(ref.rhs(cl.x0))) < 1e-9      # an equilibrium of either model
+
+
+def test_a_point_the_rule_leaves_above_tolerance_is_polished_by_newton(monkeypatch):
+    """The droop filter's steady-state rule made 1e-6 wrong: on the compiled model Newton's
+    method with the exact Jacobian brings the point back to the equilibrium; the
+    python-control path, which has no such step, refuses the point."""
+    ref = build_closed_loop(thevenin_plant(), IBRConfig(control="eta"), engine="fast")
+    rule = Block.initial_state
+
+    def off_by_1e_6(self, u):
+        x = rule(self, u)
+        return x + 1e-6 if self.name == "droop" else x
+
+    monkeypatch.setattr(Block, "initial_state", off_by_1e_6)
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta"), engine="fast")
+    assert cl.residual < 1e-9
+    assert _scaled(cl.x0, ref.x0) < 1e-10
+    with pytest.raises(RuntimeError, match=r"no equilibrium; max \|dx/dt\| = 0\.001 at "
+                       "state 'inner_i_d'"):          # 1e-6 of current through the 1 ms lag
+        build_closed_loop(thevenin_plant(), IBRConfig(control="eta"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("control", ["standard", "eta"])
+def test_the_classical_machine_loops_start_from_one_point(control):
+    """The 9-bus loops with classical machines: where the compiled network solve (stopped at
+    max|h| <= 1e-12) left the block rule 2.2e-9 above the tolerance on an earlier network
+    residual, the Newton polish brings it below."""
+    pc = build_closed_loop(wscc9_plant(machine="classical"), IBRConfig(control=control))
+    fast = build_closed_loop(wscc9_plant(machine="classical"), IBRConfig(control=control),
+                             engine="fast")
+    assert fast.residual < 1e-9 and np.max(np.abs(pc.rhs(fast.x0))) < 1e-9
+    assert _scaled(fast.x0, pc.x0) < 1e-10
 
 
 @pytest.mark.slow
