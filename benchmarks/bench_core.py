@@ -19,8 +19,9 @@ compiling or loading the model, the run, writing ``result.csv``):
 Each row also gives the smallest wall time of the repeats, the process's CPU time (user +
 system, from ``getrusage`` of the children; on a shared machine the wall time includes
 waiting for a core, the CPU time does not), the run's own ``wall_time_s`` from
-``run.json`` (the ``simulate`` call, compilation included), the load average when it
-ran, and ``max_abs_diff``: the largest difference of
+``run.json`` (the ``simulate`` call; the compiled model is compiled or loaded before it,
+when the loop is built for the compiled engine), the load average when it ran, and
+``max_abs_diff``: the largest difference of
 any ``result.csv`` column from the python-control run of the same horizon, scaled by
 max(1, the column's peak).
 
