@@ -27,8 +27,9 @@ case above ``--dense-budget`` of them (activsg2000: 16 million) skips the stages
 plant, and its rows say why.
 
 Rows (``--json OUT.json``: a list): ``case, buses, branches, machines, states, nz, y_nnz,
-dense_hz, stage, wall_s`` (or ``skipped``) per stage, then one ``fit`` row per stage with the
-exponent b of wall ~ a n^b (least squares on log-log over the cases that finished it).
+dense_hz, stage, wall_s, cpu_s`` (or ``skipped``) per stage, then ``fit`` rows per stage (``of``
+wall and CPU time) with the exponent b of t ~ a n^b (least squares on log-log over the cases
+that finished it).  On a shared machine the CPU times are the steadier measure.
 
 Usage::
 
@@ -81,13 +82,14 @@ def run_one(name: str, profile: str | None, dense_budget: int) -> None:
 
     def stage(label: str, fn):
         prof = cProfile.Profile() if profile == label else None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if prof:
             prof.enable()
         out = fn()
         if prof:
             prof.disable()
-        row = {**info, "stage": label, "wall_s": time.perf_counter() - t0}
+        row = {**info, "stage": label, "wall_s": time.perf_counter() - t0,
+               "cpu_s": time.process_time() - c0}
         if prof:
             row["profile"] = _top(prof)
         _emit(row)
@@ -142,11 +144,11 @@ def run_one(name: str, profile: str | None, dense_budget: int) -> None:
     stage("simulate", lambda: simulate(objs["cl"], sc, engine="fast"))
 
 
-def _fit(rows: list[dict]) -> list[dict]:
+def _fit(rows: list[dict], what: str = "wall_s") -> list[dict]:
     out = []
     for st in STAGES:
-        pts = [(r["buses"], r["wall_s"]) for r in rows if r.get("stage") == st
-               and r.get("wall_s") and "buses" in r]
+        pts = [(r["buses"], r[what]) for r in rows if r.get("stage") == st
+               and r.get(what) and "buses" in r]
         if len(pts) < 2:
             continue
         xs = [math.log(n) for n, _ in pts]
@@ -154,8 +156,8 @@ def _fit(rows: list[dict]) -> list[dict]:
         mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
         sxx = sum((x - mx) ** 2 for x in xs)
         b = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx
-        out.append({"case": "fit", "stage": st, "exponent": b, "points": len(pts),
-                    "buses": [n for n, _ in pts]})
+        out.append({"case": "fit", "of": what, "stage": st, "exponent": b,
+                    "points": len(pts), "buses": [n for n, _ in pts]})
     return out
 
 
@@ -207,8 +209,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         print(f"{name:12s} {row['stage']:12s} skipped: {row['skipped']}",
                               flush=True)
                     else:
-                        print(f"{name:12s} {row['stage']:12s} {row['wall_s']:10.3f} s",
-                              flush=True)
+                        print(f"{name:12s} {row['stage']:12s} {row['wall_s']:10.3f} s "
+                              f"(CPU {row.get('cpu_s', math.nan):.3f} s)", flush=True)
                     for ln in row.get("profile", []):
                         print("    " + ln)
             elif time.perf_counter() - last > args.stage_timeout:
@@ -224,10 +226,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
                    else f"exit {proc.returncode}: {' '.join(err)}"}
             rows.append(row)
             print(f"{name:12s} {nxt:12s} stopped ({row['stopped']})", flush=True)
-    rows += _fit(rows)
+    rows += _fit(rows) + _fit(rows, "cpu_s")
     for r in rows:
         if r["case"] == "fit":
-            print(f"fit {r['stage']:12s} wall ~ n^{r['exponent']:.2f} over {r['buses']}")
+            print(f"fit {r['stage']:12s} {r['of'][:-2]:4s} ~ n^{r['exponent']:.2f} over "
+                  f"{r['buses']}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=2)

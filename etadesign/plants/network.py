@@ -45,7 +45,8 @@ equations exists.
   The rotor-invariant part :math:`a` of its Norton admittance (:math:`1/(\jmath x'')` with
   :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) serves one check: a network state
   whose matrix :math:`Y - \mathrm{diag}(a)` (every bus kept, no Kron reduction) is
-  singular is refused when it is made (``scipy.sparse.linalg.splu``, once per state).
+  singular is refused when it is made (``scipy.sparse.linalg.splu``, once per state), and
+  :math:`|a|` enters the row scale of its bus.
 * :class:`NetworkState` assembles :math:`Y` per branch
   (:func:`~etadesign.plants.network_trace.stamp_branches`) and maps it onto the pattern:
   every event is a change of parameter values, never of the form.
@@ -1094,8 +1095,8 @@ class NetworkPlant(ct.NonlinearIOSystem):
         """The network matrices of ``state`` (cached by state) and the DAE form's ``p``.
 
         ``p``: the values of :math:`Y` on the fixed pattern (real and imaginary part of
-        each entry, CSR order), the row scales :math:`1/\\max(1, \\sum_j|Y_{bj}|/Y_s)`
-        (:data:`~etadesign.plants.network_trace.Y_ROW_SCALE`), the
+        each entry, CSR order), the row scales :math:`1/\\max(1, (\\sum_j|Y_{bj}| +
+        \\sum_{m@b}|a_m|)/Y_s)` (:data:`~etadesign.plants.network_trace.Y_ROW_SCALE`), the
         h-k branch coefficients, the in-service flags of the machines and the IBR, the data
         of the voltage-dependent loads (:mod:`etadesign.plants.network_trace`).
         """
@@ -1135,7 +1136,11 @@ class NetworkPlant(ct.NonlinearIOSystem):
         rev = on & (ba.f == rk) & (ba.t == rh)
         c_h = complex(ba.yff[fwd].sum() + ba.ytt[rev].sum())
         c_k = complex(ba.yft[fwd].sum() + ba.ytf[rev].sum())
+        # row scales: what a row's rounding grows with, |Y| and the machines' admittances
         row_sum = np.add.reduceat(np.abs(vals), pat.indptr[:-1])
+        for sl, m_on in zip(self._slots, state.machines, strict=True):
+            if m_on:
+                row_sum[sl.row] += abs(sl.a_fold)
         yv = np.empty((pat.nnz, 2))
         yv[:, 0], yv[:, 1] = vals.real, vals.imag
         out = [yv.ravel(), 1.0 / np.maximum(1.0, row_sum / Y_ROW_SCALE),

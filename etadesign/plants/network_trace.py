@@ -25,7 +25,7 @@ bus order.  The parameters :math:`p` are everything an event changes, in this or
 ``G_<i>_<j>, B_<i>_<j>``  :math:`Y_{ij} = G_{ij} + \jmath B_{ij}` on a fixed structural
                        pattern: every bus diagonal and both off-diagonal entries of every
                        branch of the case, in service or not (CSR order)
-``r_<b>``              row scale of bus b, :math:`1/\max(1, \sum_j|Y_{bj}|/Y_s)`
+``r_<b>``              row scale of bus b, :math:`1/\max(1, s_b/Y_s)` (below)
 ``ch_*, ck_*``         :math:`c_h, c_k` of the branch current :math:`\bar\imath_{hk} =
                        c_h\bar v_h + c_k\bar v_k` (the h-k branches in service)
 ``on_<G>, on_ibr``     in-service flags :math:`s` of the machines and the IBR
@@ -52,10 +52,13 @@ flag alone and :math:`Y` does not depend on the rotor), each IBR interface's cur
 ``dG_load``, ``dB_load`` input at ``load_input_bus``, and :math:`\phi = f_Z/V_0^2 + f_I/(V_0
 |v|) + f_P/\max(|v|, 0.7)^2` of the ZIP and constant-power loads.  The residual is a current (pu):
 :math:`\max|h| \le 10^{-12}` bounds the voltage error by the driving-point impedances
-(below 1 pu) times :math:`10^{-12}`.  Where rounding alone would exceed that -- a bus
-whose row sum :math:`\sum_j|Y_{bj}|` passes :math:`Y_s` = :data:`Y_ROW_SCALE` = 1000 pu,
-a bolted fault or a very short line -- the row scale :math:`r_b` brings the row back to
-:math:`Y_s` (elsewhere :math:`r_b = 1`).  Every bus-voltage output is :math:`z` itself,
+(below 1 pu) times :math:`10^{-12}`.  A row's rounding grows with
+:math:`s_b = \sum_j|Y_{bj}| + \sum_{m@b}|a_m|` (:math:`a_m` a machine's rotor-invariant
+admittance, :math:`1/x''`); where it would come near the tolerance -- :math:`s_b` above
+:math:`Y_s` = :data:`Y_ROW_SCALE` = 100 pu: a short line or bus tie, a machine of
+:math:`x'' = 10^{-4}` (npcc140 has both), a very large unit -- the row scale :math:`r_b`
+brings the row back to :math:`Y_s`, a rounding floor near :math:`10^{-13}`; elsewhere
+:math:`r_b = 1` (all rows of the 9-bus case).  Every bus-voltage output is :math:`z` itself,
 the branch current h-k is :math:`c_h\bar v_h + c_k\bar v_k`, and the symbolic size of
 :math:`h` is
 :math:`O(n_{bus} + n_{branch} + n_{device})` (:math:`\partial h/\partial z` has the
@@ -108,8 +111,9 @@ V_BREAK = 0.7
 NEWTON_TOL = 1e-12
 #: Newton iterations before the restart from the operating-point solution.
 NEWTON_MAXIT = 30
-#: Row sum of |Y| (pu) above which a bus's residual is scaled down to it (module docstring).
-Y_ROW_SCALE = 1e3
+#: Row sum of |Y| and the machine admittances (pu) above which a bus's residual is scaled
+#: down to it (module docstring).
+Y_ROW_SCALE = 100.0
 
 
 @dataclass
