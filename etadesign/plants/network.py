@@ -43,13 +43,14 @@ equations exists.
   the block's trace); the residual carries its whole law :math:`\bar\imath_m(x, \bar v)`,
   and its admittance is not folded into :math:`Y` (a trip is its in-service flag alone).
   The rotor-invariant part :math:`a` of its Norton admittance (:math:`1/(\jmath x'')` with
-  :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) serves one check: a network state
+  :math:`2/x'' = 1/x'_d + 1/x'_q` for :math:`R_s = 0`) serves two ends: a network state
   whose matrix :math:`Y - \mathrm{diag}(a)` (every bus kept, no Kron reduction) is
   singular is refused when it is made (``scipy.sparse.linalg.splu``, once per state), and
   :math:`|a|` enters the row scale of its bus.
-* :class:`NetworkState` assembles :math:`Y` per branch
-  (:func:`~etadesign.plants.network_trace.stamp_branches`) and maps it onto the pattern:
-  every event is a change of parameter values, never of the form.
+* The numeric :math:`Y` of a :class:`NetworkState` (``scipy.sparse``) is assembled per
+  branch (:func:`~etadesign.plants.network_trace.stamp_branches`) on the fixed pattern and
+  its values are the form's parameters (:meth:`NetworkPlant.network_parameters`, once per
+  state, cached): every event is a change of parameter values, never of the form.
 
 The IBR:
 
