@@ -106,14 +106,16 @@ import numpy as np
 from etadesign.fast.integrate import NoiseSpec, Trajectory
 from etadesign.fast.ou import check_rate
 from etadesign.scenario import Scenario
+from etadesign.simulation.checks import UNSTABLE_REAL_PART, rightmost_mode
 from etadesign.simulation.driver import run_segments
-from etadesign.simulation.result import SimulationError, SimulationResult
+from etadesign.simulation.result import DivergenceWarning, SimulationError, SimulationResult
 from etadesign.simulation.segments import EulerMaruyamaSegments
 
 __all__ = ["LoadNoise", "load_noise_spec", "simulate_load_noise", "StochasticRun",
            "EM_SETTINGS", "SIGMA_REL", "DT", "NOISE_SPEEDS", "NOISE_CONTROLS",
            "available_controls", "NoiseTask", "run_summary", "pool_rows", "noise_study",
-           "NoiseStudyResult", "sweep_task"]
+           "NoiseStudyResult", "sweep_task", "loop_stability", "StabilityBoundary",
+           "pll_stability_boundary", "BOUNDARY_PARAMETERS", "BOUNDARY_SEARCHES"]
 
 #: Standard deviation of the load noise, fraction of the load's power.
 SIGMA_REL = 0.05
@@ -243,6 +245,50 @@ def load_noise_spec(cl: Any, speed: float, sigma_rel: float = SIGMA_REL) -> Nois
                      input_tau=tau)
 
 
+#: The loops whose stability was computed: id -> (loop, record) (:func:`loop_stability`).
+_STABILITY: dict[int, tuple[Any, dict[str, Any]]] = {}
+
+
+def _stability_record(lam: complex) -> dict[str, Any]:
+    """JSON fields of a rightmost eigenvalue: the root, the verdict, the status text."""
+    finite = math.isfinite(lam.real)
+    unstable = bool(finite and lam.real > UNSTABLE_REAL_PART)
+    text = (f"linearly unstable at t = 0 (rightmost eigenvalue {lam.real:.4g}"
+            f"{lam.imag:+.4g}j 1/s)" if unstable else
+            f"linearly stable at t = 0 (rightmost eigenvalue {lam.real:.4g}{lam.imag:+.4g}j "
+            "1/s)" if finite else "stability at t = 0 not computed")
+    return {"rightmost_eigenvalue": [lam.real, lam.imag] if finite else None,
+            "linearly_unstable": unstable,
+            "stability": "linearly unstable" if unstable else "stable" if finite else
+            "not computed", "stability_text": text}
+
+
+def loop_stability(cl: Any) -> dict[str, Any]:
+    r"""The closed loop's linear stability at its equilibrium, computed once per loop.
+
+    The rightmost eigenvalue of the exact Jacobian :math:`A = \partial f/\partial x` of the
+    compiled loop at :math:`(x_0, u_0)` (the driver's start check,
+    :func:`etadesign.simulate.rightmost_mode`: the structural zero modes,
+    :math:`|s| < 10^{-3}`, excluded); linearly unstable above ``UNSTABLE_REAL_PART``.  The
+    load noise is an input: it does not move the equilibrium, so one value holds for every
+    speed and seed of the loop.
+
+    Returns
+    -------
+    dict
+        ``rightmost_eigenvalue`` ([re, im], 1/s, None if not computable),
+        ``linearly_unstable`` (bool), ``stability`` ("stable", "linearly unstable"),
+        ``stability_text`` (one line with the root) and ``rightmost`` (the complex root).
+    """
+    hit = _STABILITY.get(id(cl))
+    if hit is not None and hit[0] is cl:
+        return dict(hit[1])
+    lam = rightmost_mode(np.asarray(cl.fused().jac_x(cl.x0, cl.u0), dtype=float))
+    rec = {**_stability_record(lam), "rightmost": lam}
+    _STABILITY[id(cl)] = (cl, rec)
+    return dict(rec)
+
+
 @dataclass(frozen=True)
 class StochasticRun:
     """A stochastic run: its noise, where it acted and the run's result.
@@ -283,23 +329,27 @@ class StochasticRun:
         return self.result.output(name)
 
 
-def simulate_load_noise(cl: Any, noise: LoadNoise) -> StochasticRun:
+def simulate_load_noise(cl: Any, noise: LoadNoise, *,
+                        check_stability: bool = True) -> StochasticRun:
     """Integrate the closed loop under the load noise from its equilibrium.
 
     One run of the simulation driver (:func:`etadesign.simulation.driver.run_segments`) with
     the semi-implicit Euler-Maruyama integrator
     (:class:`etadesign.simulation.segments.EulerMaruyamaSegments`, :data:`EM_SETTINGS` or
     ``noise.settings``): the checks of every run (the divergence bound, the network's
-    solvability, the operating bounds at the end).  The rightmost eigenvalue at the start is
-    not computed (``rightmost_eigenvalue`` NaN): the 9-bus eta loops of the study keep their
-    barely damped electromechanical mode, at +0.0697 +- 4.812j 1/s for ``eta_pll``, and every
-    run would be flagged by it.
+    solvability, the operating bounds at the end) and the loop's linear stability at the
+    start, :func:`loop_stability` (computed once per loop, not per run): the result's
+    ``rightmost_eigenvalue`` and ``linearly_unstable`` (with its ``DivergenceWarning``).  The
+    9-bus ``eta_pll`` loop is linearly unstable (+0.0697 +- 4.812j 1/s): its runs grow from
+    the noise instead of holding a stationary spread.
 
     Parameters
     ----------
     cl : ClosedLoop
         Closed loop around a network plant (its fused model is compiled or loaded).
     noise : LoadNoise
+    check_stability : bool
+        Compute (or reuse) the rightmost eigenvalue at the start; False: NaN, not checked.
 
     Returns
     -------
@@ -322,9 +372,10 @@ def simulate_load_noise(cl: Any, noise: LoadNoise) -> StochasticRun:
                                        save_every=noise.save_every, settings=noise.settings)
     scenario = Scenario(t_final=noise.n_steps * noise.dt,
                         name=f"load noise {noise.speed:g} 1/s, seed {noise.seed}")
+    lam = complex(loop_stability(cl)["rightmost"]) if check_stability else None
     try:
         res = run_segments(cl, scenario, integrator, grid=None, derived=False,
-                           owner="simulate_load_noise",
+                           rightmost=lam, owner="simulate_load_noise",
                            record={"excitation": spec, "seed": noise.seed, "step": noise.dt},
                            started=started)
     except SimulationError as err:
@@ -391,6 +442,9 @@ def _estimator_errors(cl: Any, run: StochasticRun, eta_exact: Mapping[str, np.nd
 def run_summary(cl: Any, run: StochasticRun, est_every: int = EST_EVERY) -> dict[str, Any]:
     """The JSON numbers of one stochastic run (stored every step).
 
+    The run's status (``status``: "normal", "linearly unstable", "diverged", ...;
+    ``status_text``) and the loop's stability at t = 0 (:func:`loop_stability`:
+    ``rightmost_eigenvalue``, ``linearly_unstable``, ``stability``, ``stability_text``).
     Moments (count, mean, sum of squared deviations, min, max) of |v_h| (pu) and of the
     bus-h frequency by its 10 ms meter and by the IBR's estimator (Hz); the estimators'
     errors against the exact CF on the step grid (count, mean, sum of squares); exact
@@ -423,7 +477,11 @@ def run_summary(cl: Any, run: StochasticRun, est_every: int = EST_EVERY) -> dict
         mu_meas += float(cumulative_mu(tr.t, tr.output(f"rho_meas_{bus}"),
                                        tr.output(f"omega_meas_{bus}") - omega_o)[-1])
     st = tr.stats
-    return {"status": "normal", "noise_speed": run.noise.speed, "seed": run.noise.seed,
+    lam = run.result.rightmost_eigenvalue
+    stab = _stability_record(lam) if math.isfinite(lam.real) else \
+        {k: v for k, v in loop_stability(cl).items() if k != "rightmost"}
+    return {"status": run.result.status, "status_text": run.result.status_text(),
+            **stab, "noise_speed": run.noise.speed, "seed": run.noise.seed,
             "t_final_s": float(tr.t[-1] - tr.t[0]), "dt_s": h, "load_bus": run.load_bus,
             "sigma_dG_pu": float(run.spec.input_sigma["dG_load"]),
             "sigma_dB_pu": float(run.spec.input_sigma["dB_load"]),
@@ -513,12 +571,16 @@ class NoiseTask:
         self.model().fused()
 
     def __call__(self, point: Mapping[str, Any]) -> dict[str, Any]:
+        import warnings
+
         cl = self.model()
         seed = point.get("seed")
         noise = LoadNoise(speed=point["params"]["noise_speed"],
                           seed=0 if seed is None else seed, t_final=self.t_final,
                           dt=self.dt, sigma_rel=self.sigma_rel)
-        return run_summary(cl, simulate_load_noise(cl, noise))
+        with warnings.catch_warnings():     # the flag is in the summary (status, stability)
+            warnings.simplefilter("ignore", DivergenceWarning)
+            return run_summary(cl, simulate_load_noise(cl, noise))
 
 
 def _pool(parts: Sequence[Mapping[str, float]]) -> dict[str, float]:
@@ -536,12 +598,23 @@ def _pool_errors(parts: Sequence[Mapping[str, float]]) -> tuple[float, float]:
             math.sqrt(sum(p["sq"] for p in parts) / n))
 
 
-def pool_rows(control: str, records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+_STAB_KEYS = ("rightmost_eigenvalue", "linearly_unstable", "stability", "stability_text")
+
+
+def pool_rows(control: str, records: Sequence[Mapping[str, Any]],
+              stability: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """One row per noise speed from a control's sweep records (module docstring's fields).
 
     The seeds are pooled: mean and standard deviation over every step of every run;
     ``*_std_se`` is the standard error of the per-seed standard deviation (its spread
     over the seeds over sqrt(seeds); None for one seed).
+
+    The loop's stability at t = 0 (from the runs' summaries, else ``stability``, a
+    :func:`loop_stability` record): ``rightmost_eigenvalue``, ``linearly_unstable``,
+    ``stability``, ``stability_text``.  A linearly unstable loop's row has ``status``
+    "linearly unstable" (``status_note``: the root and any failed runs): its moments are
+    those of a growing response over the horizon, not stationary statistics, and are kept
+    in the row only as data.
     """
     by_speed: dict[float, list[Mapping[str, Any]]] = {}
     for rec in records:
@@ -556,6 +629,18 @@ def pool_rows(control: str, records: Sequence[Mapping[str, Any]]) -> list[dict[s
                                f"{len(recs) - len(ok)} of {len(recs)} runs failed: " +
                                "; ".join(str((r.get("error") or {}).get("message", ""))
                                          for r in recs if r["status"] != "ok")}
+        stab = next(({k: r[k] for k in _STAB_KEYS} for r in ok
+                     if r.get("rightmost_eigenvalue") is not None), None)
+        if stab is None and stability is not None:
+            stab = {k: stability.get(k) for k in _STAB_KEYS}
+        stab = stab or {"rightmost_eigenvalue": None, "linearly_unstable": False,
+                        "stability": "not computed",
+                        "stability_text": "stability at t = 0 not computed"}
+        row.update(stab)
+        if stab["linearly_unstable"]:
+            row["status_note"] = "; ".join([stab["stability_text"]] + (
+                [row["status"]] if row["status"] != "normal" else []))
+            row["status"] = "linearly unstable"
         if not ok:
             rows.append(row)
             continue
@@ -582,6 +667,150 @@ def pool_rows(control: str, records: Sequence[Mapping[str, Any]]) -> list[dict[s
     return rows
 
 
+#: The parameters :func:`pll_stability_boundary` moves: name -> (what it scales, the
+#: run-time parameters and their nominal values are read from the loop).
+BOUNDARY_PARAMETERS: Mapping[str, str] = MappingProxyType({
+    "omega_pll_gain": "factor k on the omega-PLL gains Kp_w, Ki_w of both CF estimators "
+                      "(est_h at bus 2, est_k at bus 7; the method's 0.05, 0.1 at k = 1)",
+    "K_eta": "eta.K_eta, the eta-control gain"})
+
+
+@dataclass(frozen=True)
+class StabilityBoundary:
+    """Where the loop's rightmost root crosses the imaginary axis (:func:`pll_stability_boundary`).
+
+    Attributes
+    ----------
+    parameter : str
+        A key of :data:`BOUNDARY_PARAMETERS`.
+    value : float
+        The crossing (the factor k for ``omega_pll_gain``, K_eta for ``K_eta``).
+    bracket : (float, float)
+        The interval bisected, one end stable and one unstable.
+    stable_side : str
+        ``"above"`` or ``"below"`` the crossing (within the bracket).
+    params : dict
+        The run-time parameters at the crossing (``"<block>.<param>"`` -> value).
+    root_at, root_low, root_high : list of float
+        Rightmost eigenvalue [re, im] (1/s) at the crossing and at the bracket's ends.
+    tol : float
+        Relative width of the final interval.
+    """
+
+    parameter: str
+    value: float
+    bracket: tuple[float, float]
+    stable_side: str
+    params: dict[str, float]
+    root_at: list[float]
+    root_low: list[float]
+    root_high: list[float]
+    tol: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return {**asdict(self), "bracket": list(self.bracket)}
+
+
+def _boundary_params(cl: Any, parameter: str, value: float) -> dict[str, float]:
+    names = {p.name: p.value for p in cl.parameters()}
+    if parameter == "K_eta":
+        if "eta.K_eta" not in names:
+            raise ValueError("pll_stability_boundary: the loop has no parameter 'eta.K_eta' "
+                             "(an eta-control loop is needed)")
+        return {"eta.K_eta": float(value)}
+    out = {n: float(value) * float(names[n]) for n in names
+           if n.split(".")[0] in ("est_h", "est_k") and n.split(".")[1] in ("Kp_w", "Ki_w")}
+    if not out:
+        raise ValueError("pll_stability_boundary: the loop has no omega-PLL gains "
+                         "(est_h/est_k.Kp_w, Ki_w): it needs IBRConfig(estimator='pll')")
+    return out
+
+
+def pll_stability_boundary(cl: Any = None, parameter: str = "omega_pll_gain",
+                           bracket: tuple[float, float] = (1.0, 8.0), *,
+                           tol: float = 1e-4) -> StabilityBoundary:
+    r"""The value of a loop parameter at which its rightmost root crosses the imaginary axis.
+
+    Bisection on the sign of :math:`\max\operatorname{Re} s` (:func:`loop_stability`'s rule:
+    the rightmost eigenvalue of the exact Jacobian at the equilibrium, zero modes excluded)
+    with the parameters set at run time on the compiled loop (``FusedSystem.with_params``;
+    the equilibrium solved again if they move it).
+
+    Parameters
+    ----------
+    cl : ClosedLoop, optional
+        The loop (default: the study's ``eta_pll`` loop, 9-bus, noise at bus 5).
+    parameter : str
+        A key of :data:`BOUNDARY_PARAMETERS`: ``"omega_pll_gain"`` (a factor on the
+        omega-PLL gains of both estimators) or ``"K_eta"``.
+    bracket : (float, float)
+        The interval (low < high, low > 0 for the gain factor, >= 0 for K_eta); one end
+        stable and the other unstable.
+    tol : float
+        Relative width of the final interval, in (0, 0.1].
+
+    Returns
+    -------
+    StabilityBoundary
+
+    Raises
+    ------
+    ValueError
+        Unknown parameter, a bad bracket, or both ends on the same side of the axis.
+    """
+    owner = "pll_stability_boundary"
+    if parameter not in BOUNDARY_PARAMETERS:
+        raise ValueError(f"{owner}: parameter 'parameter' = {parameter!r} is not one of "
+                         f"{list(BOUNDARY_PARAMETERS)}")
+    if not isinstance(bracket, Sequence) or len(bracket) != 2:
+        raise TypeError(f"{owner}: parameter 'bracket' = {bracket!r} is not a pair of "
+                        "numbers (low, high)")
+    lo = _real(owner, "bracket[0]", bracket[0], 0.0, low_open=parameter != "K_eta")
+    hi = _real(owner, "bracket[1]", bracket[1], lo, low_open=True)
+    tol = _real(owner, "tol", tol, 0.0, 0.1, low_open=True)
+    if cl is None:
+        cl = NoiseTask(control="eta_pll").model()
+    base = cl.fused()
+    x0, u0 = np.asarray(cl.x0, dtype=float), np.asarray(cl.u0, dtype=float)
+
+    def root(v: float) -> complex:
+        f = base.with_params(_boundary_params(cl, parameter, v))
+        f.refresh_parameters(reseed=True)
+        x = x0
+        if float(np.max(np.abs(f.rhs(x0, u0)))) > 1e-8:
+            x, _ = f.equilibrium(x0, u0)
+        lam = rightmost_mode(np.asarray(f.jac_x(x, u0), dtype=float))
+        base.refresh_parameters(reseed=True)
+        return lam
+
+    r_lo, r_hi = root(lo), root(hi)
+    if (r_lo.real > 0) == (r_hi.real > 0):
+        raise ValueError(f"{owner}: parameter 'bracket' = {(lo, hi)!r}: the rightmost root is "
+                         f"on the same side of the axis at both ends ({r_lo:.4g}, "
+                         f"{r_hi:.4g} 1/s)")
+    a, b, ra = lo, hi, r_lo
+    while b - a > tol * max(abs(a), abs(b)):
+        m = 0.5 * (a + b)
+        rm = root(m)
+        if (rm.real > 0) == (ra.real > 0):
+            a, ra = m, rm
+        else:
+            b = m
+    v = 0.5 * (a + b)
+    r_v = root(v)
+    return StabilityBoundary(parameter=parameter, value=v, bracket=(lo, hi),
+                             stable_side="below" if r_lo.real < 0 else "above",
+                             params=_boundary_params(cl, parameter, v),
+                             root_at=[r_v.real, r_v.imag], root_low=[r_lo.real, r_lo.imag],
+                             root_high=[r_hi.real, r_hi.imag], tol=tol)
+
+
+#: The crossings :func:`noise_study` reports for ``eta_pll``: (parameter, bracket).
+BOUNDARY_SEARCHES: tuple[tuple[str, tuple[float, float]], ...] = (
+    ("omega_pll_gain", (1.0, 8.0)), ("K_eta", (0.05, 1.0)), ("K_eta", (1.0, 10.0)))
+
+
 @dataclass(frozen=True)
 class NoiseStudyResult:
     """What :func:`noise_study` returns (``to_dict()``: its JSON).
@@ -601,6 +830,11 @@ class NoiseStudyResult:
         Whether the package offers the Kalman estimator (the ``eta_kalman`` control).
     wall_s : float
         Wall time of the study (s).
+    stability : dict
+        Control -> the loop's stability at t = 0 (:func:`loop_stability`, JSON fields).
+    boundaries : list of dict
+        For ``eta_pll``: the crossings of :data:`BOUNDARY_SEARCHES`
+        (:meth:`StabilityBoundary.to_dict`, with ``control``).
     """
 
     controls: tuple[str, ...]
@@ -611,6 +845,8 @@ class NoiseStudyResult:
     points: list[dict[str, Any]] = field(default_factory=list)
     kalman_available: bool = False
     wall_s: float = 0.0
+    stability: dict[str, dict[str, Any]] = field(default_factory=dict)
+    boundaries: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON-ready numbers (a deep copy)."""
@@ -620,7 +856,8 @@ class NoiseStudyResult:
                               "seeds": list(self.seeds), "settings": self.settings,
                               "rows": self.rows, "points": self.points,
                               "kalman_available": self.kalman_available,
-                              "wall_s": self.wall_s})
+                              "wall_s": self.wall_s, "stability": self.stability,
+                              "boundaries": self.boundaries})
 
     def row(self, control: str, speed: float) -> dict[str, Any]:
         """The row of one control at one speed."""
@@ -651,7 +888,8 @@ def noise_study(speeds: Sequence[float] = NOISE_SPEEDS, seeds: int | Sequence[in
                 controls: Sequence[str] | None = None, *, t_final: float = 100.0,
                 dt: float = DT, sigma_rel: float = SIGMA_REL, load_bus: int = 5,
                 store: str | Path | None = None, scheduler: str | None = "serial",
-                workers: int | None = None, progress: bool = False) -> NoiseStudyResult:
+                workers: int | None = None, progress: bool = False,
+                boundaries: bool = True) -> NoiseStudyResult:
     """Controls x noise speeds x seeds of the load noise on the 9-bus IBR (module docstring).
 
     Parameters
@@ -670,6 +908,12 @@ def noise_study(speeds: Sequence[float] = NOISE_SPEEDS, seeds: int | Sequence[in
     scheduler, workers, progress
         Of :func:`etadesign.sweep.run_sweep` (``"serial"``: this process; None: a local
         dask cluster; an address: that cluster).
+    boundaries : bool
+        Compute the ``eta_pll`` loop's stability crossings (:func:`pll_stability_boundary`,
+        :data:`BOUNDARY_SEARCHES`).
+
+    Each loop's stability at t = 0 is computed once in this process (:func:`loop_stability`)
+    and carried by every row and run.
 
     Returns
     -------
@@ -680,6 +924,7 @@ def noise_study(speeds: Sequence[float] = NOISE_SPEEDS, seeds: int | Sequence[in
     from etadesign.sweep import run_sweep
 
     owner = "noise_study"
+    boundaries_ = bool(boundaries)
     if isinstance(speeds, (str, bytes)) or not isinstance(speeds, Iterable):
         raise TypeError(f"{owner}: parameter 'speeds' = {speeds!r} is not a sequence of noise "
                         "speeds (1/s, >= 0)")
@@ -695,13 +940,20 @@ def noise_study(speeds: Sequence[float] = NOISE_SPEEDS, seeds: int | Sequence[in
                        sigma_rel=sigma_rel, load_bus=load_bus) for c in ctrl]
     points = [{"params": {"noise_speed": s}, "seed": k} for s in sp for k in sd]
     start = time.perf_counter()
-    rows, summaries = [], []
+    rows, summaries, stability, boundaries = [], [], {}, []
     with tempfile.TemporaryDirectory(prefix="etadesign-noise-") as tmp:
         root = Path(store) if store is not None else Path(tmp)
         for task in tasks:
+            cl = task.model()
+            stab = loop_stability(cl)        # once per loop: the noise does not move it
+            stability[task.control] = {k: stab[k] for k in _STAB_KEYS}
+            if task.control == "eta_pll" and boundaries_:
+                boundaries += [{"control": task.control,
+                                **pll_stability_boundary(cl, name, br).to_dict()}
+                               for name, br in BOUNDARY_SEARCHES]
             res = run_sweep(task, points, store=root / task.control, scheduler=scheduler,
                             workers=workers, progress=progress)
-            rows += pool_rows(task.control, res.records)
+            rows += pool_rows(task.control, res.records, stability[task.control])
             summaries += [{"control": task.control, "status": r["status"],
                            "error": r.get("error"), **(r.get("results") or {})}
                           for r in res.records]
@@ -715,7 +967,8 @@ def noise_study(speeds: Sequence[float] = NOISE_SPEEDS, seeds: int | Sequence[in
     return NoiseStudyResult(controls=ctrl, speeds=sp, seeds=sd, settings=settings, rows=rows,
                             points=summaries,
                             kalman_available="eta_kalman" in available_controls(),
-                            wall_s=time.perf_counter() - start)
+                            wall_s=time.perf_counter() - start, stability=stability,
+                            boundaries=boundaries)
 
 
 def sweep_task(spec: Any) -> NoiseTask:

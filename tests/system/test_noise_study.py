@@ -23,7 +23,9 @@ from etadesign.studies.noise import (
     NoiseTask,
     available_controls,
     load_noise_spec,
+    loop_stability,
     noise_study,
+    pll_stability_boundary,
     pool_rows,
     run_summary,
     simulate_load_noise,
@@ -161,13 +163,129 @@ def test_sweep_task_factory():
 @pytest.mark.slow
 def test_the_study_on_the_pll_loops():
     """Standard and eta with their PLLs, 20 s, speeds 0, 2, 20, two seeds, through the
-    sweep runner: every run normal, no width at speed 0, widths growing with the speed."""
+    sweep runner: Standard's runs normal, every eta run and row flagged linearly unstable
+    with the loop's root (+0.0697 +- 4.812j 1/s), no width at speed 0, widths growing with
+    the speed."""
     res = noise_study(speeds=(0.0, 2.0, 20.0), seeds=2, controls=("standard_pll", "eta_pll"),
                       t_final=20.0)
-    assert len(res.rows) == 6 and all(r["status"] == "normal" for r in res.rows)
+    assert len(res.rows) == 6
+    for s in (0.0, 2.0, 20.0):
+        std, eta = res.row("standard_pll", s), res.row("eta_pll", s)
+        assert std["status"] == "normal" and not std["linearly_unstable"]
+        assert std["rightmost_eigenvalue"][0] == pytest.approx(-0.0287, abs=1e-4)
+        assert eta["status"] == "linearly unstable" and eta["linearly_unstable"]
+        assert eta["rightmost_eigenvalue"] == pytest.approx([0.0697, 4.812], abs=1e-3)
+        assert "0.06966+4.812j" in eta["status_note"]
+    assert res.stability["eta_pll"]["linearly_unstable"]
+    assert not res.stability["standard_pll"]["linearly_unstable"]
+    pts = [p for p in res.points if p["control"] == "eta_pll"]
+    assert len(pts) == 6 and all(p["status"] == "linearly unstable" for p in pts)
+    assert [b["parameter"] for b in res.boundaries] == ["omega_pll_gain", "K_eta", "K_eta"]
     for c in ("standard_pll", "eta_pll"):
         w = [res.row(c, s)["v2_std"] for s in (0.0, 2.0, 20.0)]
         assert w[0] < 1e-9 and 0 < w[1] and 0 < w[2], (c, w)
         assert res.row(c, 20.0)["f2_std_hz"] > res.row(c, 2.0)["f2_std_hz"]
     d = res.to_dict()
     assert d["rows"] == res.rows and len(d["points"]) == 12
+
+
+# --------------------------------------------------------------- the eta_pll loop's stability
+@cache
+def _eta_pll_loop():
+    return NoiseTask(control="eta_pll").model()
+
+
+def _rightmost_built(cl, **config):
+    """The rightmost eigenvalue of a loop built afresh on ``cl``'s plant (python-control
+    route: the exact Jacobian of ``cl.sys``, not the compiled model), zero modes excluded."""
+    from etadesign.analysis.linear import jacobians
+
+    other = build_closed_loop(cl.plant, IBRConfig(control="eta", estimator="pll", **config))
+    lam = np.linalg.eigvals(jacobians(other.sys, other.x0, other.u0)[0])
+    lam = lam[np.abs(lam) >= 1e-3]
+    return lam[np.argmax(lam.real)]
+
+
+def test_the_eta_pll_loop_is_linearly_unstable_and_every_run_says_so():
+    """loop_stability against numpy's eigenvalues of the exact python-control linearisation
+    (1e-9 1/s); a run carries it (result, DivergenceWarning, summary); computed once."""
+    from etadesign.simulate import DivergenceWarning
+
+    cl = _eta_pll_loop()
+    st = loop_stability(cl)
+    ref = _rightmost_built(cl)
+    assert st["rightmost"] == pytest.approx(ref, abs=1e-9)
+    assert st["rightmost_eigenvalue"] == pytest.approx([0.06966, 4.8120], abs=1e-4)
+    assert st["linearly_unstable"] and st["stability"] == "linearly unstable"
+    assert loop_stability(cl) == st                     # the cached record
+    with pytest.warns(DivergenceWarning, match="linearly unstable at t = 0"):
+        run = simulate_load_noise(cl, LoadNoise(speed=20.0, seed=1, t_final=0.05))
+    assert run.result.linearly_unstable and run.result.rightmost_eigenvalue == st["rightmost"]
+    s = run_summary(cl, run)
+    assert s["status"] == "linearly unstable" and s["linearly_unstable"]
+    assert s["rightmost_eigenvalue"] == st["rightmost_eigenvalue"]
+    assert "0.06966+4.812j" in s["status_text"]
+    # the sweep task records the flag in the summary instead of warning per run
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DivergenceWarning)
+        rec = NoiseTask(control="eta_pll", t_final=0.05)({"params": {"noise_speed": 2.0},
+                                                          "seed": 0})
+    assert rec["status"] == "linearly unstable" and rec["linearly_unstable"]
+
+
+def test_the_omega_pll_gain_boundary_against_loops_built_at_plus_minus_one_percent():
+    """The crossing of the omega-PLL gains (factor k on K_P = 0.05, K_I = 0.1 of both
+    estimators): bisected on the compiled loop at run time, checked on loops built with
+    estimator_params at 0.99 k (unstable) and 1.01 k (stable)."""
+    cl = _eta_pll_loop()
+    b = pll_stability_boundary(cl, "omega_pll_gain", (1.0, 8.0))
+    assert 4.0 < b.value < 4.4 and b.stable_side == "above"
+    assert abs(b.root_at[0]) < 1e-4 and b.root_low[0] == pytest.approx(0.06966, abs=1e-4)
+    assert b.params["est_k.Kp_w"] == pytest.approx(0.05 * b.value, rel=1e-12)
+    assert b.params["est_h.Ki_w"] == pytest.approx(0.1 * b.value, rel=1e-12)
+    for f, unstable in ((0.99, True), (1.01, False)):
+        k = f * b.value
+        lam = _rightmost_built(cl, estimator_params={"Kp_w": 0.05 * k, "Ki_w": 0.1 * k})
+        assert bool(lam.real > 0) is unstable, (f, lam)
+        assert abs(lam.imag - b.root_at[1]) < 0.01
+    with pytest.raises(ValueError, match="same side of the axis"):
+        pll_stability_boundary(cl, "omega_pll_gain", (5.0, 8.0))
+    with pytest.raises(ValueError, match="'parameter' = 'T_wo'"):
+        pll_stability_boundary(cl, "T_wo")
+    with pytest.raises(ValueError, match=r"'bracket\[1\]'"):
+        pll_stability_boundary(cl, "K_eta", (1.0, 0.5))
+
+
+def test_pool_rows_flag_an_unstable_loop():
+    """An unstable loop's row: status 'linearly unstable', the root in status_note (with the
+    failed runs), the stability fields; from the argument when no run finished."""
+    def mom(x):
+        x = np.asarray(x, dtype=float)
+        return {"n": x.size, "mean": float(np.mean(x)),
+                "m2": float(np.sum((x - np.mean(x)) ** 2)), "min": float(np.min(x)),
+                "max": float(np.max(x))}
+
+    stab = {"rightmost_eigenvalue": [0.0697, 4.812], "linearly_unstable": True,
+            "stability": "linearly unstable",
+            "stability_text": "linearly unstable at t = 0 (rightmost eigenvalue "
+                              "0.0697+4.812j 1/s)"}
+    res = {"v2": mom([1.0, 1.1]), "f2_hz": mom([60.0, 60.1]), "f2_est_hz": mom([60, 60.2]),
+           "errors": {}, "mu": 1.0, "mu_ibr": 0.5, "mu_meas": 0.8,
+           "integration": {"wall_s": 1.0}, **stab}
+    recs = [{"params": {"noise_speed": 2.0}, "seed": 0, "status": "ok", "results": res},
+            {"params": {"noise_speed": 2.0}, "seed": 1, "status": "error",
+             "error": {"message": "boom"}, "results": None},
+            {"params": {"noise_speed": 5.0}, "seed": 0, "status": "error",
+             "error": {"message": "boom"}, "results": None}]
+    r2, r5 = pool_rows("eta_pll", recs, stab)
+    for r in (r2, r5):
+        assert r["status"] == "linearly unstable" and r["linearly_unstable"]
+        assert r["rightmost_eigenvalue"] == [0.0697, 4.812]
+        assert "0.0697+4.812j" in r["status_note"] and "boom" in r["status_note"]
+    assert r2["v2_std"] == pytest.approx(0.05)           # kept as data, flagged
+    stable = dict(stab, rightmost_eigenvalue=[-0.02, 0.0], linearly_unstable=False,
+                  stability="stable", stability_text="linearly stable")
+    (row,) = pool_rows("standard_pll", [dict(recs[0], results={**res, **stable})])
+    assert row["status"] == "normal" and "status_note" not in row
