@@ -89,6 +89,17 @@ program of its own (``"sig"``, :meth:`FusedSystem.signals`) evaluates them, so t
 loop can be initialised block by block on the compiled model (python-control's internal
 input vector, without its fixed-point sweep).
 
+**Algebraic unknowns.**  A DAE subsystem's residual ``h`` is compiled with the structural
+nonzeros of :math:`H_z = \\partial h/\\partial z` only (program ``"alg_z"``, CSC pattern
+``algebraic.patterns["hz"]``, like ``jac_pattern_x``): a nodal network's :math:`H_z` has the
+pattern of its admittance matrix.  The solver factorises it densely below
+``sparse_lu.SPARSE_NZ_MIN`` unknowns and by a sparse LU with a static fill-reducing order
+above (:mod:`etadesign.fast.sparse_lu`, :mod:`etadesign.fast.algebraic`).  The total
+Jacobians :math:`F_x - F_z H_z^{-1} H_x` (and for u and p) use the same factors: by a
+compiled dense elimination for small systems (``DENSE_ELIMINATION``), otherwise with
+:math:`F_z` and :math:`H` sparse (:class:`_Elimination`); their pattern couples the
+unknowns of each connected component of :math:`H_z`'s graph.
+
 No equation is written here: every expression comes from the block traces.
 """
 
@@ -106,6 +117,8 @@ import control as ct
 import numpy as np
 import scipy.sparse as sps
 import sympy as sp
+from scipy.sparse import csgraph
+from scipy.sparse.linalg import splu
 from sympy.functions.elementary.piecewise import ExprCondPair
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -123,6 +136,13 @@ BACKENDS = ("auto", "numba", "numba-source", "numpy")
 #: densities 0.05-0.26 and breaks even around 200.
 SPARSE_DENSITY = 0.1
 SPARSE_MIN_STATES = 150
+#: Largest nx * nz for which the total Jacobian with algebraic unknowns is formed by the
+#: compiled dense elimination (:func:`etadesign.fast.kernels.jac_total`: dense F_z and
+#: H, one solve per column of H, on the solver's factors, dense or sparse); above it F_z and
+#: H stay sparse and only the rows of F_z and the columns of H with a nonzero enter
+#: (:class:`_Elimination`).  Measured on the nodal ladder (``benchmarks/bench_sparse.py``):
+#: 0.04-0.3 ms against 0.25-0.6 ms up to nx * nz = 8000.
+DENSE_ELIMINATION = 10_000
 
 
 class AlgebraicLoopError(ValueError):
@@ -169,6 +189,12 @@ class CompileStats:
         Tape instructions (numba backend; 0 otherwise).
     nnz_jac_x, nnz_jac_u : int
         Structural nonzeros of the state and input Jacobians.
+    nnz_hz : int
+        Structural nonzeros of the algebraic Jacobian dh/dz (0 without algebraic unknowns).
+    alg_lu : str
+        The factors of dh/dz the algebraic solve starts with: ``"dense"`` or ``"sparse"``
+        (:mod:`etadesign.fast.sparse_lu`; empty without algebraic unknowns).  What ran is in
+        ``FusedSystem.algebraic.solver_stats()``.
     """
 
     backend: str = ""
@@ -186,6 +212,8 @@ class CompileStats:
     n_ops_jac: int = 0
     nnz_jac_x: int = 0
     nnz_jac_u: int = 0
+    nnz_hz: int = 0
+    alg_lu: str = ""
     cache: str = "off"
     key: str = ""
     t_key: float = 0.0
@@ -201,7 +229,9 @@ class CompileStats:
                 f"{self.t_substitute:.2f}, cse {self.t_cse:.2f}, jacobian {self.t_jacobian:.2f}, "
                 f"codegen {self.t_codegen:.2f}, backend {self.t_backend:.2f}); assignments rhs="
                 f"{self.n_assign_rhs} out={self.n_assign_out} jac={self.n_assign_jac}{ops}; "
-                f"nnz(df/dx)={self.nnz_jac_x} nnz(df/du)={self.nnz_jac_u}{cached}")
+                f"nnz(df/dx)={self.nnz_jac_x} nnz(df/du)={self.nnz_jac_u}"
+                + (f" nnz(dh/dz)={self.nnz_hz} ({self.alg_lu} LU)" if self.alg_lu else "")
+                + cached)
 
 
 # --------------------------------------------------------------------------- the product
@@ -951,6 +981,22 @@ def _pattern(rows: Sequence[dict[int, sp.Expr]], ncols: int
     return pat, [e for _, _, e in entries]
 
 
+def _total_pattern(base: sps.csc_matrix, fz: sps.csc_matrix, hz: sps.csc_matrix,
+                   h: sps.csc_matrix) -> sps.csc_matrix:
+    """Pattern of the total derivative :math:`F - F_z H_z^{-1} H` (ones, CSC, sorted).
+
+    :math:`H_z^{-1}` couples the unknowns of each connected component of the graph of
+    :math:`H_z` (the inverse of an irreducible block is structurally full), so the term
+    through z fills the rows of :math:`F_z` and the columns of :math:`H` of one component.
+    """
+    nz = hz.shape[0]
+    ncomp, labels = csgraph.connected_components(hz + hz.T, directed=False)
+    E = sps.csc_matrix((np.ones(nz), (np.arange(nz), labels)), shape=(nz, ncomp))
+    total = sps.csc_matrix(((base + (fz @ E) @ (E.T @ h)) != 0).astype(float))
+    total.sort_indices()
+    return total
+
+
 # --------------------------------------------------------------------------- tape backend
 #: Opcodes of the tape interpreter (:func:`etadesign.fast.kernels.tape_vm`), in their numeric
 #: order (roughly by frequency: the interpreter dispatches on a balanced if-tree).
@@ -1383,17 +1429,17 @@ def compile_system(sys: ct.InterconnectedSystem, *, backend: str = "auto",
         algebraic = None
         nz = len(sym.Z)
         pat_p = parts.pat_p
-        if nz and pat_p is not None:     # total df/dp: F_p + F_z dz/dp, any z couples
-            couple = sps.csc_matrix(np.ones((nz, nz)))
-            pat_p = sps.csc_matrix(((parts.pat_p + parts.alg_pats["fz"] @ couple
-                                     @ parts.alg_pats["hp"]) != 0).astype(float))
-            pat_p.sort_indices()
+        if nz and pat_p is not None:     # total df/dp: F_p + F_z dz/dp
+            pat_p = _total_pattern(parts.pat_p, parts.alg_pats["fz"], parts.alg_pats["hz"],
+                                   parts.alg_pats["hp"])
         if nz:
             from etadesign.fast.algebraic import AlgebraicPart
 
             algebraic = AlgebraicPart(
                 nu, nz, sym.p_sources, kernels["alg"], kernels["alg_z"],
+                parts.alg_pats["hz"],
                 tapes=(*tapes["alg"], *tapes["alg_z"]) if tapes else None)
+            stats.alg_lu = algebraic.lu_kind
             algebraic.seed(sym.z_seed())
             algebraic.patterns = parts.alg_pats
             kernels = _algebraic_kernels(kernels, algebraic, nx, nu, nz, parts.alg_pats,
@@ -1726,10 +1772,13 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
         alg_assign = _needed(reps, h_red)
         extra_h, rows_h = _forward_derivatives(alg_assign, X + U + Z + (TH if sens else []),
                                                h_red, sp.numbered_symbols("e_"))
-        hz_dense = [rows_h[i].get(nx + nu + j, sp.Integer(0)) for i in range(nz)
-                    for j in range(nz)]
+        # dh/dz: its structural nonzeros only, in CSC order (etadesign.fast.sparse_lu)
+        alg_pats["hz"], hz_entries = _pattern([{m - nx - nu: e for m, e in r.items()
+                                                if nx + nu <= m < nx + nu + nz}
+                                               for r in rows_h], nz)
+        stats.nnz_hz = alg_pats["hz"].nnz
         programs["alg"] = (alg_assign, h_red)
-        programs["alg_z"] = (_needed(alg_assign + extra_h, hz_dense), hz_dense)
+        programs["alg_z"] = (_needed(alg_assign + extra_h, hz_entries), hz_entries)
     if jacobian:
         t0 = time.perf_counter()
         extra, rows = _forward_derivatives(rhs_assign, X + U + Z + (TH if sens else []),
@@ -1748,13 +1797,9 @@ def _compile_parts(sys: ct.InterconnectedSystem, lay: _Layout, sym: _Symbols, ba
                                             if nx <= m < nx + nu} for r in rows_h], nu)
             alg_pats["fx"], alg_pats["fu"] = pat_x, pat_u
             programs["alg_jac"] = (_needed(alg_assign + extra_h, hx + hu), hx + hu)
-            # total derivative: F_x + F_z dz/dx, dz/dx = -H_z^-1 H_x (any z couples)
-            couple = sps.csc_matrix(np.ones((nz, nz)))
-            pat_x = ((pat_x + alg_pats["fz"] @ couple @ alg_pats["hx"]) != 0).astype(float)
-            pat_u = ((pat_u + alg_pats["fz"] @ couple @ alg_pats["hu"]) != 0).astype(float)
-            pat_x, pat_u = sps.csc_matrix(pat_x), sps.csc_matrix(pat_u)
-            pat_x.sort_indices()
-            pat_u.sort_indices()
+            # total derivative: F_x + F_z dz/dx, dz/dx = -H_z^-1 H_x
+            pat_x = _total_pattern(pat_x, alg_pats["fz"], alg_pats["hz"], alg_pats["hx"])
+            pat_u = _total_pattern(pat_u, alg_pats["fz"], alg_pats["hz"], alg_pats["hu"])
         jac_assign = _needed(rhs_assign + extra, jac_entries)
         if sens:
             k0 = nx + nu + nz                    # the parameter columns
@@ -1803,20 +1848,24 @@ def _warm(tapes: dict[str, tuple[np.ndarray, np.ndarray]], alg: Any, nx: int) ->
         return
     hc, hk, jc, jk = alg.tapes
     w = alg.w.copy()
-    HLU, hpiv, chord = alg.HLU.copy(), alg.hpiv.copy(), alg.chord.copy()
+    fac = alg.fac.copy()
     x = np.zeros(nx)
     kn.solve_z(hc, hk, jc, jk, x, w, alg.z_off, alg.nz, alg.ok_idx, alg.z_start.copy(), 0.0, 0,
-               HLU, hpiv, chord)
+               fac.S, fac.LU, fac.piv, fac.fst)
     kn.rows(hc, hk, jc, jk, hc, hk, np.zeros(0), np.zeros(0), w, alg.nu, alg.z_off, alg.nz,
-            alg.ok_idx, alg.z_start.copy(), 0.0, 0, nx, alg.nz, np.zeros(0), HLU, hpiv, chord)
+            alg.ok_idx, alg.z_start.copy(), 0.0, 0, nx, alg.nz, np.zeros(0), fac.S, fac.LU,
+            fac.piv, fac.fst)
+    kn.fac_solve_rows(fac.S, fac.LU, fac.piv, np.zeros((0, max(alg.nz, 1))))
     if "jac" in tapes:
         pats = alg.patterns
         nu, nz = alg.nu, alg.nz
         flat = [np.asarray(c, dtype=np.int64) for k in ("fx", "fu", "fz", "hx", "hu")
                 for c in _csc_coords(pats[k])]
-        kn.jac_total(np.zeros(sum(pats[k].nnz for k in ("fx", "fu", "fz"))),
-                     np.zeros(pats["hx"].nnz + pats["hu"].nnz), np.zeros(nz * nz), *flat,
-                     nx, nu, nz, np.empty((nx, nx)), np.empty((nx, nu)), HLU, hpiv, chord)
+        if nx * nz <= DENSE_ELIMINATION:
+            kn.jac_total(np.zeros(sum(pats[k].nnz for k in ("fx", "fu", "fz"))),
+                         np.zeros(pats["hx"].nnz + pats["hu"].nnz),
+                         np.zeros(pats["hz"].nnz), *flat, nx, nu, nz, np.empty((nx, nx)),
+                         np.empty((nx, nu)), fac.S, fac.LU, fac.piv, fac.fst)
 
 
 # --------------------------------------------------------------------------- disk cache
@@ -1824,7 +1873,7 @@ def _warm(tapes: dict[str, tuple[np.ndarray, np.ndarray]], alg: Any, nx: int) ->
 _STORED_STATS = ("n_assign_rhs", "n_assign_out", "n_assign_jac", "n_ops_rhs", "n_ops_out",
                  "n_ops_jac", "nnz_jac_x", "nnz_jac_u", "t_substitute", "t_cse", "t_jacobian",
                  "t_codegen")
-_ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu", "hp")
+_ALG_PATTERNS = ("fx", "fu", "fz", "hx", "hu", "hp", "hz")
 
 
 def model_key(sys: ct.InterconnectedSystem, *, backend: str = "auto",
@@ -1848,7 +1897,7 @@ def _model_key(sys: ct.InterconnectedSystem, lay: _Layout, backend: str,
     h = disk.ExprHasher()
     h.text(disk.package_stamp(), backend, bool(jacobian), sys.nstates, sys.ninputs,
            sys.noutputs, len(lay.blocks), "run-time block parameters 1", "signals 1",
-           "dae parameter sensitivity 1")
+           "dae parameter sensitivity 1", "sparse dh/dz 1")
     for b, sub in enumerate(lay.blocks):
         dae = b in lay.algebraic
         h.text("dae" if dae else "block", sub.nstates, sub.ninputs, sub.noutputs)
@@ -1927,6 +1976,8 @@ def _load_parts(key: str, sym: _Symbols, jacobian: bool, stats: CompileStats) ->
     for k, v in meta["stats"].items():
         if k in _STORED_STATS and k.startswith(("n_", "nnz_")):
             setattr(stats, k, int(v))
+    if "hz" in parts.alg_pats:
+        stats.nnz_hz = parts.alg_pats["hz"].nnz
     return parts
 
 
@@ -1963,7 +2014,11 @@ def _parts_from_arrays(meta: dict[str, Any], arrays: dict[str, np.ndarray], sym:
         | ({"jac_p"} if sens else set())
     if set(meta["programs"]) != names:
         raise ValueError("programs differ")
-    nout = {"rhs": nx, "out": sym.ny, "sig": sym.n_sig, "alg": nz, "alg_z": nz * nz}
+    if (nz and "hz" not in alg_pats) or ("hz" in alg_pats
+                                         and alg_pats["hz"].shape != (nz, nz)):
+        raise ValueError("dh/dz pattern missing")
+    nout = {"rhs": nx, "out": sym.ny, "sig": sym.n_sig, "alg": nz,
+            "alg_z": alg_pats["hz"].nnz if nz else 0}
     if jacobian:
         if nz:
             nout["jac"] = sum(alg_pats[k].nnz for k in ("fx", "fu", "fz"))
@@ -2028,10 +2083,112 @@ def check_tape(code: np.ndarray, consts: np.ndarray, nx: int, nu: int,
             raise ValueError("tape: an operand register is out of range")
 
 
+class _Elimination:
+    r"""The total derivative :math:`F - F_z H_z^{-1} H` on a target pattern, with sparse
+    F_z and H (implicit function theorem; ``H`` is :math:`[H_x\ H_u]` or :math:`H_p`).
+
+    Only the rows of :math:`F_z` and the columns of :math:`H` with a nonzero enter:
+    :math:`T = F_z[r] H_z^{-1} H[:, c]` is formed from solves with the factors of
+    :math:`H_z`, ``CHUNK`` columns at a time, and gathered into the target's entries.
+    """
+
+    CHUNK = 256
+
+    def __init__(self, fz: sps.csc_matrix, h_rows: np.ndarray, h_cols: np.ndarray,
+                 base: sps.csc_matrix, target_rows: np.ndarray, target_cols: np.ndarray
+                 ) -> None:
+        nz = fz.shape[1]
+        self.nz = nz
+        fz_r, fz_c = _csc_coords(fz)
+        self.frows = np.unique(fz_r)
+        self.fz_ri = np.searchsorted(self.frows, fz_r)
+        self.fz_c = fz_c
+        self.hcols = np.unique(h_cols)
+        hj = np.searchsorted(self.hcols, h_cols)
+        order = np.argsort(hj, kind="stable")
+        self.h_order, self.h_j, self.h_r = order, hj[order], np.asarray(h_rows)[order]
+        self.h_starts = np.searchsorted(self.h_j, np.arange(0, self.hcols.size + self.CHUNK,
+                                                            self.CHUNK))
+        # target entries: their value in the base (F's values, in base's CSC order) and in T
+        lookup = sps.csc_matrix((np.arange(1, base.nnz + 1, dtype=float), base.indices,
+                                 base.indptr), shape=base.shape)
+        idx = np.asarray(lookup[target_rows, target_cols]).ravel().astype(np.intp) - 1
+        self.t_base = np.flatnonzero(idx >= 0)
+        self.base_idx = idx[self.t_base]
+        ti = np.searchsorted(self.frows, target_rows)
+        tj = np.searchsorted(self.hcols, target_cols)
+        hit = (ti < self.frows.size) & (tj < self.hcols.size)
+        hit[hit] &= (self.frows[ti[hit]] == target_rows[hit]) \
+            & (self.hcols[tj[hit]] == target_cols[hit])
+        self.t_hit = np.flatnonzero(hit)
+        self.t_flat = ti[hit] * self.hcols.size + tj[hit]
+        self.n_target = target_rows.size
+
+    def total(self, fv: np.ndarray, fz_vals: np.ndarray, h_vals: np.ndarray,
+              solver: Callable[[], Callable[[np.ndarray], None]]) -> np.ndarray:
+        """The target's values; ``solver()`` factorises H_z and returns the in-place solve
+        of the rows of an (m, nz) array (called only when H has a nonzero value)."""
+        vals = np.zeros(self.n_target)
+        vals[self.t_base] = fv[self.base_idx]
+        if not self.t_hit.size or not np.any(h_vals):
+            return vals
+        solve = solver()
+        nfr, nhc = self.frows.size, self.hcols.size
+        Fz = sps.csr_matrix((fz_vals, (self.fz_ri, self.fz_c)), shape=(nfr, self.nz))
+        T = np.empty((nfr, nhc))
+        hv = h_vals[self.h_order]
+        for c0 in range(0, nhc, self.CHUNK):
+            c1 = min(c0 + self.CHUNK, nhc)
+            k = c0 // self.CHUNK
+            e0, e1 = self.h_starts[k], self.h_starts[k + 1]
+            M = np.zeros((c1 - c0, self.nz))
+            M[self.h_j[e0:e1] - c0, self.h_r[e0:e1]] = hv[e0:e1]
+            solve(M)
+            T[:, c0:c1] = Fz @ M.T
+        vals[self.t_hit] -= T.ravel()[self.t_flat]
+        return vals
+
+
+def _hz_solver(alg: Any, x: np.ndarray, w: np.ndarray, hz_k: Kernel
+               ) -> Callable[[], Callable[[np.ndarray], None]]:
+    """A factoriser of H_z at ``(x, w)`` for :class:`_Elimination` (the solver's factors on
+    the tape backend, SuperLU otherwise)."""
+    def factorise() -> Callable[[np.ndarray], None]:
+        from etadesign.fast import kernels as kn
+        from etadesign.fast import sparse_lu
+
+        p = alg.hz_pattern
+        hz = np.empty(p.nnz)
+        hz_k(x, w, hz)
+        if alg._k is not None:
+            f = alg.fac
+            code = kn.fac_factor(hz, f.S, f.LU, f.piv, f.fst)
+            if code == kn.FAC_PIVOT and sparse_lu.analyse(f, p, hz):
+                alg.n_reorder += 1
+                code = kn.fac_factor(hz, f.S, f.LU, f.piv, f.fst)
+            if code != kn.FAC_OK:
+                raise np.linalg.LinAlgError("algebraic Jacobian dh/dz is singular")
+
+            def solve(M: np.ndarray) -> None:
+                kn.fac_solve_rows(f.S, f.LU, f.piv, M)
+            return solve
+        try:
+            lu = splu(sps.csc_matrix((hz, p.indices, p.indptr), shape=p.shape))
+        except RuntimeError:
+            raise np.linalg.LinAlgError("algebraic Jacobian dh/dz is singular") from None
+
+        def solve_py(M: np.ndarray) -> None:
+            M[:] = lu.solve(np.ascontiguousarray(M.T)).T
+        return solve_py
+    return factorise
+
+
 def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, nz: int,
                        pats: dict[str, sps.csc_matrix], pat_x: Any, pat_u: Any,
                        pat_fp: Any = None, pat_p: Any = None) -> dict[str, Kernel]:
     """Kernels of (x, u) that solve the algebraic unknowns first (``alg.solve``)."""
+    from etadesign.fast.kernels import FAC_PIVOT
+
     rhs_k, out_k, jac_k = kernels["rhs"], kernels["out"], kernels.get("jac")
     sig_k = kernels["sig"]
     alg.raw_out, alg.raw_rhs = out_k, rhs_k
@@ -2052,15 +2209,18 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
     coords = {k: _csc_coords(p) for k, p in pats.items()}
     n_f = [pats[k].nnz for k in ("fx", "fu", "fz")]
     n_h = [pats[k].nnz for k in ("hx", "hu")]
+    n_hz = pats["hz"].nnz
     rx, cx = _csc_coords(pat_x)
     ru, cu = _csc_coords(pat_u)
     flat = [np.asarray(c, dtype=np.int64) for k in ("fx", "fu", "fz", "hx", "hu")
             for c in coords[k]]
-
-    def dense(k: str, vals: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-        M = np.zeros(shape)
-        M[coords[k][0], coords[k][1]] = vals
-        return M
+    b = n_f[0] + n_f[1]                      # F_z's values in fv
+    # [F_x F_u] - F_z H_z^-1 [H_x H_u] on the total patterns (the sparse solver's path)
+    # (hstack keeps each part's CSC order: the base's entries in the order of fv)
+    elim_xu = _Elimination(pats["fz"], np.concatenate([coords["hx"][0], coords["hu"][0]]),
+                           np.concatenate([coords["hx"][1], nx + coords["hu"][1]]),
+                           sps.csc_matrix(sps.hstack([pats["fx"], pats["fu"]], format="csc")),
+                           np.concatenate([rx, ru]), np.concatenate([cx, nx + cu]))
 
     def jac(x: np.ndarray, u: np.ndarray, vals: np.ndarray) -> None:
         w = alg.solve(x, u)
@@ -2068,49 +2228,44 @@ def _algebraic_kernels(kernels: dict[str, Kernel], alg: Any, nx: int, nu: int, n
         jac_k(x, w, fv)
         hv = np.empty(sum(n_h))
         hj_k(x, w, hv)
-        hz = np.empty(nz * nz)
-        hz_k(x, w, hz)
-        if alg._k is not None:
+        if alg._k is not None and nx * nz <= DENSE_ELIMINATION:
+            hz = np.empty(n_hz)
+            hz_k(x, w, hz)
             A, B = np.empty((nx, nx)), np.empty((nx, nu))
-            if not alg._k["jac_total"](fv, hv, hz, *flat, nx, nu, nz, A, B, alg.HLU,
-                                       alg.hpiv, alg.chord):
+            f = alg.fac
+            if not f.ordered:
+                alg.choose_order(x)
+            ok = alg._k["jac_total"](fv, hv, hz, *flat, nx, nu, nz, A, B, f.S, f.LU, f.piv,
+                                     f.fst)
+            if not ok and f.fst[1] == FAC_PIVOT and alg.choose_order(x):
+                alg.n_reorder += 1
+                ok = alg._k["jac_total"](fv, hv, hz, *flat, nx, nu, nz, A, B, f.S, f.LU,
+                                         f.piv, f.fst)
+            if not ok:
                 raise np.linalg.LinAlgError("algebraic Jacobian dh/dz is singular")
-        else:
-            a, b = n_f[0], n_f[0] + n_f[1]
-            Fx, Fu = dense("fx", fv[:a], (nx, nx)), dense("fu", fv[a:b], (nx, nu))
-            Fz = dense("fz", fv[b:], (nx, nz))
-            Hxu = np.hstack([dense("hx", hv[:n_h[0]], (nz, nx)),
-                             dense("hu", hv[n_h[0]:], (nz, nu))])
-            S = np.linalg.solve(hz.reshape(nz, nz), Hxu)
-            A = Fx - Fz @ S[:, :nx]
-            B = Fu - Fz @ S[:, nx:]
-        vals[:rx.size] = A[rx, cx]
-        vals[rx.size:] = B[ru, cu]
+            vals[:rx.size] = A[rx, cx]
+            vals[rx.size:] = B[ru, cu]
+            return
+        vals[:] = elim_xu.total(fv, fv[b:], hv, _hz_solver(alg, x, w, hz_k))
 
     new["jac"] = jac
     jp_k = kernels.get("jac_p")
     if jp_k is None or pat_fp is None:
         return new
-    nth = pat_fp.shape[1]
-    coords["fp"] = _csc_coords(pat_fp)
-    n_fp, n_hp = pat_fp.nnz, pats["hp"].nnz
+    n_fp = pat_fp.nnz
     rp, cp = _csc_coords(pat_p)
+    hp_r, hp_c = _csc_coords(pats["hp"])
+    elim_p = _Elimination(pats["fz"], hp_r, hp_c, pat_fp, rp, cp)
 
     def jac_p(x: np.ndarray, u: np.ndarray, vals: np.ndarray) -> None:
         """F_p - F_z H_z^-1 H_p at the network solution (implicit function theorem)."""
         w = alg.solve(x, u)
-        pv = np.empty(n_fp + n_hp)
+        pv = np.empty(n_fp + pats["hp"].nnz)
         jp_k(x, w, pv)
         fv = np.empty(sum(n_f))
         jac_k(x, w, fv)
-        hz = np.empty(nz * nz)
-        hz_k(x, w, hz)
-        total = dense("fp", pv[:n_fp], (nx, nth))
-        Hp = dense("hp", pv[n_fp:], (nz, nth))
-        if np.any(Hp):
-            Fz = dense("fz", fv[n_f[0] + n_f[1]:], (nx, nz))
-            total -= Fz @ np.linalg.solve(hz.reshape(nz, nz), Hp)
-        vals[:] = total[rp, cp]
+        vals[:] = elim_p.total(pv, fv[b:], pv[n_fp:], _hz_solver(alg, x, w, hz_k))
 
     new["jac_p"] = jac_p
     return new
+

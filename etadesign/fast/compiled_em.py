@@ -52,6 +52,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sps
+
+from etadesign.fast.sparse_lu import dense_factors
 
 __all__ = ["compiled_em_available", "run_compiled_em"]
 
@@ -95,8 +98,12 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         w = alg.w.copy()
         nz, z_off, ok_idx, z_start = alg.nz, alg.z_off, alg.ok_idx, alg.z_start
         w[z_off:z_off + nz] = z_start
-        HLU, hpiv = np.eye(max(nz, 1)), np.zeros(max(nz, 1), dtype=np.int64)
-        chord = np.zeros(1, dtype=np.bool_)
+        # the solver's factors of H_z: their kind and order (chosen now if not yet), no
+        # values (a pivot of the order that fails its test ends the loop as a failed solve)
+        if not alg.fac.ordered:
+            alg.choose_order(x0)
+        fac = alg.fac.copy()
+        fac.fst[:] = 0
         from etadesign.fast.algebraic import NEWTON_MAXIT, NEWTON_TOL
         tol = NEWTON_TOL if network_tol is None else float(network_tol)
         maxit = NEWTON_MAXIT
@@ -110,20 +117,20 @@ def run_compiled_em(fused: Any, x0: np.ndarray, umean: np.ndarray, in_idx: np.nd
         nz = z_off = ok_idx = 0
         z_start = np.zeros(0)
         tol, maxit = 0.0, 0
-        HLU, hpiv, chord = np.eye(1), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.bool_)
+        fac = dense_factors(sps.csc_matrix((1, 1)))
     nkeep = int(np.sum(keep))
     Xs = np.empty((nkeep, fused.nx))
     Us = np.empty((nkeep, fused.nu))
     counts = np.zeros(1, dtype=np.int64)
+    args = (rhs_code, rhs_c, jac_code, jac_c, alg is not None, h_code, h_c, hz_code, hz_c,
+            hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx[0], fx[1], fu[0], fu[1],
+            fz[0], fz[1], hx[0], hx[1], hu[0], hu[1], np.ascontiguousarray(x0, dtype=float))
     failed, n_jac, n_fail = em(
-        rhs_code, rhs_c, jac_code, jac_c, alg is not None, h_code, h_c, hz_code, hz_c,
-        hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx[0], fx[1], fu[0], fu[1],
-        fz[0], fz[1], hx[0], hx[1], hu[0], hu[1], np.ascontiguousarray(x0, dtype=float), w,
-        fused.nu, np.ascontiguousarray(umean, dtype=float), in_idx.astype(np.int64),
+        *args, w, fused.nu, np.ascontiguousarray(umean, dtype=float), in_idx.astype(np.int64),
         a_ou.astype(float), b_ou.astype(float), st_idx.astype(np.int64),
         st_sig.astype(float), np.ascontiguousarray(noise, dtype=float), float(dt),
-        int(n_steps), float(theta), int(jac_every), keep.astype(np.bool_), Xs, Us, HLU, hpiv,
-        chord, bool(predict), counts)
+        int(n_steps), float(theta), int(jac_every), keep.astype(np.bool_), Xs, Us, fac.S,
+        fac.LU, fac.piv, fac.fst, bool(predict), counts)
     if alg is not None:
         alg.w[alg.z_off:alg.z_off + alg.nz] = w[alg.z_off:alg.z_off + alg.nz]
     return Xs, Us, int(failed), int(n_jac), int(n_fail), int(counts[0])

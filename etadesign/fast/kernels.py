@@ -1,9 +1,12 @@
 r"""The compiled kernels of the fast engine, cached on disk by numba.
 
 Every numba function of :mod:`etadesign.fast` is here, at module level, over arrays only:
-the tape interpreter :func:`tape_vm` that runs every compiled program, the dense LU and the
-Newton/chord solver of the algebraic unknowns (:mod:`etadesign.fast.algebraic`), the total
-Jacobian by the implicit function theorem, and the semi-implicit Euler-Maruyama loop
+the tape interpreter :func:`tape_vm` that runs every compiled program, the dense LU, the
+sparse LU with a static pivot order (:func:`lu_symbolic`, :func:`sparse_factor`,
+:func:`sparse_solve`; the analysis is :mod:`etadesign.fast.sparse_lu`) and the
+Newton/chord solver of the algebraic unknowns on either (:func:`fac_factor`,
+:func:`fac_solve`; :mod:`etadesign.fast.algebraic`), the total Jacobian by the implicit
+function theorem, and the semi-implicit Euler-Maruyama loop
 (:mod:`etadesign.fast.compiled_em`).  None depends on a model: a model is data (the
 integer code and float constants of its tapes), so the machine code is compiled once and
 reused by every model and every process.
@@ -42,6 +45,8 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 __all__ = ["tape_vm", "lu_factor", "lu_solve", "newton", "solve_z", "jac_total",
            "jac_total_z", "rows", "euler_maruyama_loop", "lu_compress", "lu_solve_compressed",
+           "lu_symbolic", "sparse_factor", "sparse_solve", "fac_factor", "fac_solve",
+           "fac_solve_rows", "FAC_HEADER", "FAC_OK", "FAC_SINGULAR", "FAC_PIVOT", "PIVOT_TOL",
            "numba_cache_location", "KERNELS"]
 
 _OPTS = dict(error_model="numpy", boundscheck=False)
@@ -261,14 +266,214 @@ def max_abs(v):  # pragma: no cover - compiled
     return m
 
 
+# --------------------------------------------------------------------------- sparse algebra
+#: Words of the header of a factor structure ``S`` (:mod:`etadesign.fast.sparse_lu`).
+FAC_HEADER = 16
+#: Factorisation results: done; singular or not finite; a pivot of the static order failed
+#: the threshold test (or no order chosen yet): the order must be chosen again.
+FAC_OK = 0
+FAC_SINGULAR = 1
+FAC_PIVOT = 2
+#: Threshold of the static pivot order: a pivot below this fraction of the largest entry
+#: below it in its column (the entry partial pivoting would have taken) fails.
+PIVOT_TOL = 0.01
+
+
+@_jit
+def _grow(a, need):  # pragma: no cover - compiled
+    """``a`` with room for ``need`` entries (a copy twice as long when it has not)."""
+    if need <= a.shape[0]:
+        return a
+    b = np.empty(max(need, 2 * a.shape[0]), dtype=a.dtype)
+    b[:a.shape[0]] = a
+    return b
+
+
+@_jit
+def lu_symbolic(n, bptr, bidx):  # pragma: no cover - compiled
+    """The structure of the LU factors of B (CSC ``bptr``, ``bidx``) without pivoting.
+
+    Column j of L + U is the reach of B's column j through the columns of L before it:
+    row k < j of the pattern (visited in increasing order) adds the rows of L's column k.
+    Returns ``(lptr, lrow, uptr, urow)``: L strictly below the diagonal and U strictly
+    above it, by columns, U's rows of each column in increasing order (the order the
+    numeric factorisation uses them in).  Cost: the envelope of the pattern.
+    """
+    flag = np.full(n, -1, dtype=np.int64)
+    lptr = np.zeros(n + 1, dtype=np.int64)
+    uptr = np.zeros(n + 1, dtype=np.int64)
+    lrow = np.empty(max(16, 2 * bidx.shape[0]), dtype=np.int64)
+    urow = np.empty(max(16, 2 * bidx.shape[0]), dtype=np.int64)
+    nl = 0
+    nu = 0
+    for j in range(n):
+        lo = j
+        for p in range(bptr[j], bptr[j + 1]):
+            i = bidx[p]
+            if flag[i] != j:
+                flag[i] = j
+                if i < lo:
+                    lo = i
+                elif i > j:
+                    lrow = _grow(lrow, nl + 1)
+                    lrow[nl] = i
+                    nl += 1
+        for k in range(lo, j):
+            if flag[k] != j:
+                continue
+            urow = _grow(urow, nu + 1)
+            urow[nu] = k
+            nu += 1
+            for q in range(lptr[k], lptr[k + 1]):
+                i = lrow[q]
+                if flag[i] != j:
+                    flag[i] = j
+                    if i > j:
+                        lrow = _grow(lrow, nl + 1)
+                        lrow[nl] = i
+                        nl += 1
+        lptr[j + 1] = nl
+        uptr[j + 1] = nu
+    return lptr, lrow[:nl].copy(), uptr, urow[:nu].copy()
+
+
+@_jit
+def sparse_factor(hz, S, LU):  # pragma: no cover - compiled
+    """Numeric LU of B = P_r H_z P_c in the structure of ``S`` (left-looking, by columns).
+
+    ``hz``: the values of H_z in its CSC pattern; ``LU`` receives L's values, U's strictly
+    upper values and U's diagonal, in that order.  Each pivot is checked against the
+    largest entry below it (:data:`PIVOT_TOL`).  Returns a ``FAC_*`` code.
+    """
+    n = S[1]
+    if S[3] == 0:
+        return FAC_PIVOT
+    nnz = S[2]
+    nL = S[4]
+    nU = S[5]
+    aptr = S[S[8]:S[8] + n + 1]
+    brow = S[S[9]:S[9] + nnz]
+    pc = S[S[10]:S[10] + n]
+    lptr = S[S[12]:S[12] + n + 1]
+    lrow = S[S[13]:S[13] + nL]
+    uptr = S[S[14]:S[14] + n + 1]
+    urow = S[S[15]:S[15] + nU]
+    x = np.zeros(n)
+    for j in range(n):
+        c = pc[j]
+        for e in range(aptr[c], aptr[c + 1]):
+            x[brow[e]] = hz[e]
+        for q in range(uptr[j], uptr[j + 1]):
+            k = urow[q]
+            xk = x[k]
+            x[k] = 0.0
+            LU[nL + q] = xk
+            if xk != 0.0:
+                for r in range(lptr[k], lptr[k + 1]):
+                    x[lrow[r]] -= LU[r] * xk
+        d = x[j]
+        x[j] = 0.0
+        big = 0.0
+        for r in range(lptr[j], lptr[j + 1]):
+            a = abs(x[lrow[r]])
+            if not a <= big:
+                big = a
+        if not (np.isfinite(d) and np.isfinite(big)):
+            return FAC_SINGULAR
+        if d == 0.0 or abs(d) < PIVOT_TOL * big:
+            return FAC_PIVOT
+        LU[nL + nU + j] = d
+        for r in range(lptr[j], lptr[j + 1]):
+            i = lrow[r]
+            LU[r] = x[i] / d
+            x[i] = 0.0
+    return FAC_OK
+
+
+@_jit
+def sparse_solve(S, LU, b):  # pragma: no cover - compiled
+    """Solve H_z v = b in place with the factors of :func:`sparse_factor`."""
+    n = S[1]
+    nL = S[4]
+    nU = S[5]
+    pc = S[S[10]:S[10] + n]
+    pr = S[S[11]:S[11] + n]
+    lptr = S[S[12]:S[12] + n + 1]
+    lrow = S[S[13]:S[13] + nL]
+    uptr = S[S[14]:S[14] + n + 1]
+    urow = S[S[15]:S[15] + nU]
+    t = np.empty(n)
+    for i in range(n):
+        t[i] = b[pr[i]]
+    for j in range(n):
+        tj = t[j]
+        if tj != 0.0:
+            for r in range(lptr[j], lptr[j + 1]):
+                t[lrow[r]] -= LU[r] * tj
+    for j in range(n - 1, -1, -1):
+        tj = t[j] / LU[nL + nU + j]
+        t[j] = tj
+        if tj != 0.0:
+            for q in range(uptr[j], uptr[j + 1]):
+                t[urow[q]] -= LU[nL + q] * tj
+    for j in range(n):
+        b[pc[j]] = t[j]
+
+
+@_jit
+def fac_factor(hz, S, LU, piv, fst):  # pragma: no cover - compiled
+    """Factorise H_z from the values ``hz`` of its pattern: dense (``S[0] == 0``: scattered
+    into ``LU`` as an n x n array, :func:`lu_factor`) or sparse (:func:`sparse_factor`).
+
+    ``fst``: ``[factors valid (chord steps may use them), last FAC_* code,
+    factorisations, pivot failures]``.  Returns the ``FAC_*`` code.
+    """
+    n = S[1]
+    nnz = S[2]
+    if S[0] == 0:
+        M = LU.reshape((n, n))
+        M[:, :] = 0.0
+        hr = S[S[6]:S[6] + nnz]
+        hc = S[S[7]:S[7] + nnz]
+        for e in range(nnz):
+            M[hr[e], hc[e]] += hz[e]
+        code = FAC_OK if lu_factor(M, piv) else FAC_SINGULAR
+    else:
+        code = sparse_factor(hz, S, LU)
+    fst[0] = 1 if code == FAC_OK else 0
+    fst[1] = code
+    fst[2] += 1
+    if code == FAC_PIVOT:
+        fst[3] += 1
+    return code
+
+
+@_jit
+def fac_solve(S, LU, piv, b):  # pragma: no cover - compiled
+    """Solve H_z v = b in place with the factors of :func:`fac_factor`."""
+    if S[0] == 0:
+        n = S[1]
+        lu_solve(LU.reshape((n, n)), piv, b)
+    else:
+        sparse_solve(S, LU, b)
+
+
+@_jit
+def fac_solve_rows(S, LU, piv, M):  # pragma: no cover - compiled
+    """:func:`fac_solve` of every row of ``M`` (shape (m, n)), in place."""
+    for r in range(M.shape[0]):
+        fac_solve(S, LU, piv, M[r])
+
+
 # --------------------------------------------------------------------------- algebraic solve
 @_jit
-def newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit, HLU, hpiv,
-           chord):  # pragma: no cover - compiled
-    """Newton with step halving; leaves the last factorised H_z in HLU."""
+def newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit, S, LU, piv,
+           fst):  # pragma: no cover - compiled
+    """Newton with step halving; leaves the last factorised H_z in (S, LU, piv) and stops
+    when a factorisation fails (its code in ``fst[1]``)."""
     hv = np.empty(nz)
     hn = np.empty(nz)
-    jz = np.empty(nz * nz)
+    jz = np.empty(S[2])
     z0 = np.empty(nz)
     dz = np.empty(nz)
     tape_vm(hcode, hconst, x, w, hv)
@@ -276,15 +481,11 @@ def newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit, HLU, hpiv,
     it = 0
     while err > tol and it < maxit:
         tape_vm(jcode, jconst, x, w, jz)
-        for i in range(nz):
-            for j in range(nz):
-                HLU[i, j] = jz[i * nz + j]
-        chord[0] = lu_factor(HLU, hpiv)
-        if not chord[0]:
+        if fac_factor(jz, S, LU, piv, fst) != FAC_OK:
             break
         for i in range(nz):
             dz[i] = -hv[i]
-        lu_solve(HLU, hpiv, dz)
+        fac_solve(S, LU, piv, dz)
         for i in range(nz):
             z0[i] = w[z_off + i]
         t = 1.0
@@ -310,18 +511,23 @@ def newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit, HLU, hpiv,
 
 @_jit
 def solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start, tol, maxit,
-            HLU, hpiv, chord):  # pragma: no cover - compiled
+            S, LU, piv, fst):  # pragma: no cover - compiled
     """z at x: chord steps on the last factorised H_z (one residual each) while they
-    contract, then Newton from there, then Newton from the operating-point solution."""
+    contract, then Newton from there, then Newton from the operating-point solution.
+
+    A pivot of the static sparse order that fails its test ends the solve unsolved with
+    ``fst[1] == FAC_PIVOT``: the caller chooses the order again and repeats it.
+    """
     hv = np.empty(nz)
     tape_vm(hcode, hconst, x, w, hv)
     err = max_abs(hv)
     it = 0
-    if chord[0]:
+    fst[1] = FAC_OK
+    if fst[0] != 0:
         for _ in range(8):
             if err <= tol:
                 break
-            lu_solve(HLU, hpiv, hv)
+            fac_solve(S, LU, piv, hv)
             for i in range(nz):
                 w[z_off + i] -= hv[i]
             tape_vm(hcode, hconst, x, w, hv)
@@ -333,13 +539,13 @@ def solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start, tol,
                 break
     if not err <= tol:
         it2, err = newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit,
-                          HLU, hpiv, chord)
+                          S, LU, piv, fst)
         it += it2
-    if not err <= tol:
+    if not err <= tol and fst[1] != FAC_PIVOT:
         for i in range(nz):
             w[z_off + i] = z_start[i]
         it2, err = newton(hcode, hconst, jcode, jconst, x, w, z_off, nz, tol, maxit,
-                          HLU, hpiv, chord)
+                          S, LU, piv, fst)
         it += it2
     w[ok_idx] = 1.0 if err <= tol else 0.0
     return it, err
@@ -347,9 +553,11 @@ def solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start, tol,
 
 @_jit
 def jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
-                nx, nu, nz, A, B, HLU, hpiv, chord, Z):  # pragma: no cover - compiled
+                nx, nu, nz, A, B, S, LU, piv, fst, Z):  # pragma: no cover - compiled
     """A = F_x + F_z Z_x and B = F_u + F_z Z_u from the sparse values, with
-    Z = dz/d(x, u) = -H_z^-1 [H_x H_u] written into ``Z`` (shape (nz, nx + nu))."""
+    Z = dz/d(x, u) = -H_z^-1 [H_x H_u] written into ``Z`` (shape (nz, nx + nu)); H_z
+    factorised into (S, LU, piv) from its values ``hz``.  Dense A, B, F_z and Z: for
+    the systems the dense solver serves (the sparse ones: :mod:`etadesign.fast.compile`)."""
     A[:, :] = 0.0
     B[:, :] = 0.0
     Z[:, :] = 0.0
@@ -369,11 +577,7 @@ def jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r
         H[hx_r[e], hx_c[e]] = hv[e]
     for e in range(hu_r.shape[0]):
         H[hu_r[e], nx + hu_c[e]] = hv[hx_r.shape[0] + e]
-    for i in range(nz):
-        for j in range(nz):
-            HLU[i, j] = hz[i * nz + j]
-    chord[0] = lu_factor(HLU, hpiv)
-    if not chord[0]:
+    if fac_factor(hz, S, LU, piv, fst) != FAC_OK:
         return False
     col = np.empty(nz)
     for j in range(nx + nu):
@@ -383,7 +587,7 @@ def jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r
             nonzero = nonzero or col[i] != 0.0
         if not nonzero:
             continue
-        lu_solve(HLU, hpiv, col)
+        fac_solve(S, LU, piv, col)
         for k in range(nz):
             Z[k, j] = -col[k]
         for i in range(nx):
@@ -399,17 +603,18 @@ def jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r
 
 @_jit
 def jac_total(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c,
-              nx, nu, nz, A, B, HLU, hpiv, chord):  # pragma: no cover - compiled
+              nx, nu, nz, A, B, S, LU, piv, fst):  # pragma: no cover - compiled
     """A = F_x - F_z H_z^-1 H_x and B = F_u - F_z H_z^-1 H_u from the sparse values."""
     return jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r,
-                       hu_c, nx, nu, nz, A, B, HLU, hpiv, chord, np.empty((nz, nx + nu)))
+                       hu_c, nx, nu, nz, A, B, S, LU, piv, fst, np.empty((nz, nx + nu)))
 
 
 @_jit
 def rows(hcode, hconst, jcode, jconst, code, consts, X, U, w, nu, z_off, nz, ok_idx,
-         z_start, tol, maxit, nx, nout, out, HLU, hpiv, chord):  # pragma: no cover
+         z_start, tol, maxit, nx, nout, out, S, LU, piv, fst):  # pragma: no cover
     """A program row by row (flattened X, U, out), the algebraic unknowns solved per row;
-    returns the number of rows whose solve failed."""
+    returns the number of rows whose solve failed, or ``-1 - row`` when a pivot of the
+    static sparse order failed at ``row`` (rows before it are done)."""
     nrow = out.shape[0] // max(nout, 1)
     res = np.empty(nout)
     fails = 0
@@ -418,8 +623,10 @@ def rows(hcode, hconst, jcode, jconst, code, consts, X, U, w, nu, z_off, nz, ok_
             w[i] = U[row * nu + i]
         x = X[row * nx:(row + 1) * nx].copy()
         it, err = solve_z(hcode, hconst, jcode, jconst, x, w, z_off, nz, ok_idx, z_start,
-                          tol, maxit, HLU, hpiv, chord)
+                          tol, maxit, S, LU, piv, fst)
         if not err <= tol:
+            if fst[1] == FAC_PIVOT:
+                return -1 - row
             fails += 1
         tape_vm(code, consts, x, w, res)
         for i in range(nout):
@@ -474,7 +681,7 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
                         hz_c, hj_code, hj_c, nz, z_off, ok_idx, z_start, tol, maxit, fx_r,
                         fx_c, fu_r, fu_c, fz_r, fz_c, hx_r, hx_c, hu_r, hu_c, x0, w, nu,
                         umean, in_idx, a_ou, b_ou, st_idx, st_sig, noise, dt, n_steps,
-                        theta, jac_every, keep, Xs, Us, HLU, hpiv, chord, predict,
+                        theta, jac_every, keep, Xs, Us, S, LU_z, piv_z, fst, predict,
                         counts):  # pragma: no cover - compiled
     """The semi-implicit Euler-Maruyama loop (:mod:`etadesign.fast.compiled_em`).
 
@@ -482,6 +689,8 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
     z_n + Z_x (x_n - x_{n-1}) + Z_u (u_n - u_{n-1}) (Z = dz/d(x, u) of the last Jacobian
     refresh) instead of z_{n-1}.  ``counts[0]`` receives the iterations of the network
     solves (chord and Newton steps; one residual evaluation each, plus one per solve).
+    ``(S, LU_z, piv_z, fst)``: the factors of H_z (:func:`fac_factor`); a failed solve
+    with ``fst[1] == FAC_PIVOT`` ends the loop (returned as a failure at that step).
     """
     nx = x0.shape[0]
     n_in = in_idx.shape[0]
@@ -492,7 +701,7 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
     f = np.empty(nx)
     fv = np.empty(fx_r.shape[0] + fu_r.shape[0] + fz_r.shape[0])
     hv = np.empty(max(hx_r.shape[0] + hu_r.shape[0], 1))
-    hz = np.empty(max(nz * nz, 1))
+    hz = np.empty(max(S[2], 1))
     A = np.zeros((nx, nx))
     B = np.zeros((nx, nu))
     LU = np.eye(nx)
@@ -539,10 +748,13 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
                         acc += Z[r, nx + j] * (u[j] - u_prev[j])
                     w[z_off + r] = acc
             it, err = solve_z(h_code, h_c, hz_code, hz_c, x, w, z_off, nz, ok_idx,
-                              z_start, tol, maxit, HLU, hpiv, chord)
+                              z_start, tol, maxit, S, LU_z, piv_z, fst)
             n_it += it
             if not err <= tol:
                 n_fail += 1
+                if fst[1] == FAC_PIVOT:
+                    counts[0] = n_it
+                    return k + 1, n_jac, n_fail
         tape_vm(rhs_code, rhs_c, x, w, f)
         if k % jac_every == 0:
             tape_vm(jac_code, jac_c, x, w, fv)
@@ -550,7 +762,8 @@ def euler_maruyama_loop(rhs_code, rhs_c, jac_code, jac_c, has_alg, h_code, h_c, 
                 tape_vm(hj_code, hj_c, x, w, hv)
                 tape_vm(hz_code, hz_c, x, w, hz)
                 if not jac_total_z(fv, hv, hz, fx_r, fx_c, fu_r, fu_c, fz_r, fz_c, hx_r,
-                                   hx_c, hu_r, hu_c, nx, nu, nz, A, B, HLU, hpiv, chord, Z):
+                                   hx_c, hu_r, hu_c, nx, nu, nz, A, B, S, LU_z, piv_z, fst,
+                                   Z):
                     counts[0] = n_it
                     return k + 1, n_jac, n_fail + 1
             else:
@@ -599,7 +812,10 @@ KERNELS = {"tape_vm": tape_vm, "lu_factor": lu_factor, "lu_solve": lu_solve,
            "max_abs": max_abs, "newton": newton, "solve_z": solve_z, "jac_total": jac_total,
            "rows": rows, "euler_maruyama_loop": euler_maruyama_loop,
            "jac_total_z": jac_total_z, "lu_compress": lu_compress,
-           "lu_solve_compressed": lu_solve_compressed}
+           "lu_solve_compressed": lu_solve_compressed, "apply_pivots": apply_pivots,
+           "lu_symbolic": lu_symbolic, "sparse_factor": sparse_factor,
+           "sparse_solve": sparse_solve, "fac_factor": fac_factor, "fac_solve": fac_solve,
+           "fac_solve_rows": fac_solve_rows, "_grow": _grow}
 
 
 # --------------------------------------------------------------------------- caching
