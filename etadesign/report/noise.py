@@ -12,6 +12,14 @@ Everything here reads the study's ``to_dict()`` (a mapping), so a stored
   by how much, at which speeds);
 * :func:`noise_section`: the Markdown section (verdict, table, figure), and
   :func:`write_noise_report` the files.
+
+A control whose loop is linearly unstable at its equilibrium (``linearly_unstable`` in its
+rows, :func:`etadesign.studies.noise.loop_stability`) has no stationary statistics: its
+runs grow from the noise over the horizon.  Its pooled numbers are not printed (the table's
+cells hold the status word, :func:`etadesign.report.tables.number_cell`, the status column
+the root), the verdict gives no ratio for it, and the figure draws it dashed in grey,
+labelled "linearly unstable" with its root, without an envelope band.  The study's
+stability crossings (``boundaries``) are stated in the verdict.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from etadesign.report.tables import markdown_table
+from etadesign.report.tables import markdown_table, number_cell, status_cell
 
 __all__ = ["NOISE_LABELS", "plot_noise_envelopes", "noise_table", "noise_verdict",
            "noise_section", "write_noise_report", "NOISE_FIGURE"]
@@ -37,6 +45,20 @@ _COLORS = {"standard_pll": "tab:blue", "eta_pll": "tab:red", "eta_kalman": "tab:
 def _rows(study: Mapping[str, Any], control: str) -> list[Mapping[str, Any]]:
     return sorted((r for r in study["rows"] if r["control"] == control
                    and r.get("n_seeds", 0) > 0), key=lambda r: r["noise_speed"])
+
+
+def _unstable(study: Mapping[str, Any], control: str) -> Mapping[str, Any] | None:
+    """The stability record of a control whose loop is linearly unstable, else None."""
+    rec = (study.get("stability") or {}).get(control)
+    if rec is None:
+        rec = next((r for r in study["rows"] if r["control"] == control
+                    and r.get("linearly_unstable")), None)
+    return rec if rec is not None and rec.get("linearly_unstable") else None
+
+
+def _root(rec: Mapping[str, Any]) -> str:
+    lam = rec.get("rightmost_eigenvalue")
+    return "not computed" if lam is None else f"{lam[0]:+.4f} ± {abs(lam[1]):.3f}j 1/s"
 
 
 def _label(control: str) -> str:
@@ -55,23 +77,32 @@ def plot_noise_envelopes(study: Mapping[str, Any]) -> Any:
             continue
         s = [r["noise_speed"] for r in rows]
         col = _COLORS.get(c)
+        bad = _unstable(study, c)
+        name = _label(c) if bad is None else \
+            f"{_label(c)} LINEARLY UNSTABLE ({_root(bad)}), not stationary"
+        if bad is not None:     # marked: grey, dashed, no band
+            col = "0.5"
+        ls_main = "-" if bad is None else "--"
         for ax, key, unit in ((av, "v2", ""), (af, "f2", "_hz")):
-            ax.fill_between(s, [r[f"{key}_env_low{unit}"] for r in rows],
-                            [r[f"{key}_env_high{unit}"] for r in rows], color=col,
-                            alpha=0.18, lw=0)
+            if bad is None:
+                ax.fill_between(s, [r[f"{key}_env_low{unit}"] for r in rows],
+                                [r[f"{key}_env_high{unit}"] for r in rows], color=col,
+                                alpha=0.18, lw=0)
             ax.plot(s, [r[f"{key}_mean{unit}"] for r in rows], color=col, marker="o",
-                    ms=3, label=f"{_label(c)}: mean ± 3σ")
-            ax.plot(s, [r[f"{key}_env_low{unit}"] for r in rows], color=col, lw=0.8)
-            ax.plot(s, [r[f"{key}_env_high{unit}"] for r in rows], color=col, lw=0.8)
+                    ms=3, ls=ls_main, label=f"{name}: mean ± 3σ")
+            ax.plot(s, [r[f"{key}_env_low{unit}"] for r in rows], color=col, lw=0.8,
+                    ls=ls_main)
+            ax.plot(s, [r[f"{key}_env_high{unit}"] for r in rows], color=col, lw=0.8,
+                    ls=ls_main)
         for est, ls in (("rho_k", "-"), ("omega_k", "--"), ("omega_h", ":")):
             vals = [r.get(f"{est}_err_rms") for r in rows]
             if any(v is not None for v in vals):
                 ae.plot(s, [math.nan if v is None else v for v in vals], color=col, ls=ls,
-                        marker="o", ms=3, label=f"{_label(c)}: {est.replace('_', ' ')}")
-        am.plot(s, [r["mu"] for r in rows], color=col, marker="o", ms=3,
-                label=f"{_label(c)}: exact")
+                        marker="o", ms=3, label=f"{name}: {est.replace('_', ' ')}")
+        am.plot(s, [r["mu"] for r in rows], color=col, marker="o", ms=3, ls=ls_main,
+                label=f"{name}: exact")
         am.plot(s, [r["mu_meas"] for r in rows], color=col, ls="--", marker="s", ms=3,
-                label=f"{_label(c)}: measured")
+                label=f"{name}: measured")
     av.set(ylabel="|v₂| (pu)", title="Bus-2 voltage magnitude: envelope mean ± 3σ")
     af.set(ylabel="f₂ (Hz, 10 ms meter)", title="Bus-2 frequency: envelope mean ± 3σ")
     ae.set(ylabel="rms error (1/s for ρ, rad/s for ω)",
@@ -98,24 +129,39 @@ def noise_table(study: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     header = ["control", "noise speed (1/s)", "seeds", "|v₂| mean (pu)", "|v₂| σ (pu)",
               "|v₂| ± 3σ (pu)", "f₂ σ (mHz)", "f₂ ± 3σ (Hz)", "f̂₂ σ by the IBR (mHz)",
               "ρ̂₇ − ρ₇ rms (1/s)", "ω̂₇ − ω₇ rms (rad/s)", "ω̂₂ − ω₂ rms (rad/s)", "μ exact",
-              "μ meas.", "run status"]
+              "μ meas.", "rightmost eigenvalue at t = 0", "run status"]
     out = []
     for c in study["controls"]:
         for r in sorted((r for r in study["rows"] if r["control"] == c),
                         key=lambda r: r["noise_speed"]):
+            root = _root(r) if "rightmost_eigenvalue" in r else "—"
             if not r.get("n_seeds"):
                 out.append([_label(c), _f(r["noise_speed"], "g"), "0",
-                            *["—"] * 11, r["status"]])
+                            *["—"] * 11, root, status_cell(r)])
                 continue
+
+            gate = {"status": "linearly unstable" if r.get("linearly_unstable") else
+                    "normal"}       # an unstable loop's pooled numbers are not printed
+
+            def n(v: Any, spec: str, gate: Mapping[str, Any] = gate) -> str:
+                return _f(v, spec) if gate["status"] == "normal" else \
+                    number_cell(gate, v, spec)
+
+            def band(lo: str, hi: str, spec: str, r: Mapping[str, Any] = r,
+                     gate: Mapping[str, Any] = gate) -> str:
+                if gate["status"] != "normal":
+                    return number_cell(gate, r[lo], spec)
+                return f"{r[lo]:{spec}}–{r[hi]:{spec}}"
+
             out.append([
                 _label(c), _f(r["noise_speed"], "g"), str(r["n_seeds"]),
-                _f(r["v2_mean"], ".4f"), _f(r["v2_std"], ".2e"),
-                f"{r['v2_env_low']:.4f}–{r['v2_env_high']:.4f}",
-                _f(1e3 * r["f2_std_hz"], ".2f"),
-                f"{r['f2_env_low_hz']:.3f}–{r['f2_env_high_hz']:.3f}",
-                _f(1e3 * r["f2_pll_std_hz"], ".2f"), _f(r.get("rho_k_err_rms"), ".3g"),
-                _f(r.get("omega_k_err_rms"), ".3g"), _f(r.get("omega_h_err_rms"), ".3g"),
-                _f(r["mu"], ".4g"), _f(r["mu_meas"], ".4g"), r["status"]])
+                n(r["v2_mean"], ".4f"), n(r["v2_std"], ".2e"),
+                band("v2_env_low", "v2_env_high", ".4f"),
+                n(1e3 * r["f2_std_hz"], ".2f"),
+                band("f2_env_low_hz", "f2_env_high_hz", ".3f"),
+                n(1e3 * r["f2_pll_std_hz"], ".2f"), n(r.get("rho_k_err_rms"), ".3g"),
+                n(r.get("omega_k_err_rms"), ".3g"), n(r.get("omega_h_err_rms"), ".3g"),
+                n(r["mu"], ".4g"), n(r["mu_meas"], ".4g"), root, status_cell(r)])
     return header, out
 
 
@@ -124,18 +170,31 @@ def noise_verdict(study: Mapping[str, Any]) -> list[str]:
     Standard's at each noise speed above 0, and at which speeds eta varies less."""
     out = []
     std = {r["noise_speed"]: r for r in _rows(study, "standard_pll")}
-    bad = [r for r in study["rows"] if r["status"] != "normal"]
+    unstable = {c: rec for c in study["controls"] if (rec := _unstable(study, c))}
+    t_end = float(study["settings"].get("t_final_s", math.nan))
+    for c, rec in unstable.items():
+        lam = rec.get("rightmost_eigenvalue")
+        grow = (f", growing as e^({lam[0]:.4f} t): × {math.exp(lam[0] * t_end):.3g} over "
+                f"{t_end:g} s" if lam is not None and math.isfinite(t_end) else "")
+        out.append(f"{_label(c)} is linearly unstable at its equilibrium (rightmost "
+                   f"eigenvalue {_root(rec)}{grow}): its runs are the noise building up an "
+                   "unstable mode, not stationary statistics; no σ, envelope, error or "
+                   "ratio is given for it.")
+    out += _boundary_sentences(study)
+    bad = [r for r in study["rows"] if r.get("n_errors", 0) > 0
+           or (r["status"] != "normal" and not r.get("linearly_unstable"))]
     if bad:
         out.append(f"{len(bad)} of {len(study['rows'])} points have failed runs: " +
                    "; ".join(f"{_label(r['control'])} at {r['noise_speed']:g} 1/s"
                              for r in bad) + ".")
-    zero = [r for r in study["rows"] if r["noise_speed"] == 0 and r.get("n_seeds")]
+    zero = [r for r in study["rows"] if r["noise_speed"] == 0 and r.get("n_seeds")
+            and r["control"] not in unstable]
     if zero:
         w = max(r["v2_std"] for r in zero)
         out.append(f"At noise speed 0 the runs stay at their equilibrium (largest σ of |v₂| "
                    f"{w:.1e} pu): the envelope has no width.")
     for c in study["controls"]:
-        if c == "standard_pll":
+        if c == "standard_pll" or c in unstable or "standard_pll" in unstable:
             continue
         pairs = [(r, std[r["noise_speed"]]) for r in _rows(study, c)
                  if r["noise_speed"] > 0 and r["noise_speed"] in std]
@@ -162,6 +221,27 @@ def noise_verdict(study: Mapping[str, Any]) -> list[str]:
     if not study.get("kalman_available") and "eta_kalman" not in study["controls"]:
         out.append("The Kalman estimator is not part of this run (IBRConfig(estimator="
                    "'kalman') not available).")
+    return out
+
+
+def _boundary_sentences(study: Mapping[str, Any]) -> list[str]:
+    """The stability crossings of the study (``boundaries``), one sentence each."""
+    out = []
+    for b in study.get("boundaries") or ():
+        side = "≥" if b["stable_side"] == "above" else "≤"
+        lo, hi = b["bracket"]
+        root = f"the rightmost root crosses the axis at ±{abs(b['root_at'][1]):.3f}j 1/s"
+        if b["parameter"] == "omega_pll_gain":
+            kp = b["params"].get("est_k.Kp_w")
+            ki = b["params"].get("est_k.Ki_w")
+            what = (f"with ω-PLL gains {side} {b['value']:.3f} × the method's in both "
+                    f"estimators (K_P {side} {kp:.4g}, K_I {side} {ki:.4g} pu, frequency "
+                    "in pu of ω_o)")
+        else:
+            what = f"with {b['parameter']} {side} {b['value']:.4g}"
+        out.append(f"{_label(b.get('control', 'eta_pll'))} is stable {what}, within "
+                   f"[{lo:g}, {hi:g}] ({root}; exact linearisation, bisected to "
+                   f"{b['tol']:.0e}).")
     return out
 
 

@@ -80,3 +80,61 @@ def test_section_and_files(tmp_path):
     assert write_noise_report(_study(), tmp_path) == ["noise.md", NOISE_FIGURE]
     assert (tmp_path / NOISE_FIGURE).stat().st_size > 10_000
     assert (tmp_path / "noise.md").read_text() == md
+
+
+def _unstable_study() -> dict:
+    """_study() with the eta loop linearly unstable (as the 9-bus eta_pll loop is) and its
+    crossings."""
+    st = _study()
+    note = "linearly unstable at t = 0 (rightmost eigenvalue 0.06966+4.812j 1/s)"
+    for r in st["rows"]:
+        eta = r["control"] == "eta_pll"
+        r.update(rightmost_eigenvalue=[0.06966, 4.812] if eta else [-0.0287, 0.0],
+                 linearly_unstable=eta, stability="linearly unstable" if eta else "stable",
+                 stability_text=note if eta else "linearly stable")
+        if eta:
+            r.update(status="linearly unstable", status_note=note)
+    st["stability"] = {"eta_pll": {"rightmost_eigenvalue": [0.06966, 4.812],
+                                   "linearly_unstable": True},
+                       "standard_pll": {"rightmost_eigenvalue": [-0.0287, 0.0],
+                                        "linearly_unstable": False}}
+    st["boundaries"] = [
+        {"control": "eta_pll", "parameter": "omega_pll_gain", "value": 4.1662,
+         "bracket": [1.0, 8.0], "stable_side": "above", "tol": 1e-4,
+         "params": {"est_k.Kp_w": 0.20831, "est_k.Ki_w": 0.41662},
+         "root_at": [5e-7, 4.7883]},
+        {"control": "eta_pll", "parameter": "K_eta", "value": 0.05505,
+         "bracket": [0.05, 1.0], "stable_side": "below", "tol": 1e-4, "params": {},
+         "root_at": [-2e-7, 2.5524]}]
+    return st
+
+
+def test_an_unstable_loop_prints_its_status_and_root_not_its_statistics(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    st = _unstable_study()
+    header, rows = noise_table(st)
+    i_root, i_num = header.index("rightmost eigenvalue at t = 0"), slice(3, 14)
+    eta = [r for r in rows if r[0] == "η (PLLs)"]
+    std = [r for r in rows if r[0] == "Standard (PLL)"]
+    assert len(eta) == 3 and len(std) == 3
+    for r in eta:
+        assert set(r[i_num]) == {"unstable"}, r          # no pooled number at all
+        assert r[i_root] == "+0.0697 ± 4.812j 1/s"
+        assert r[-1].startswith("linearly unstable at t = 0") and "0.06966+4.812j" in r[-1]
+    assert std[1][4] == "1.00e-03" and std[1][-1] == "normal"     # the stable loop: numbers
+    v = " ".join(noise_verdict(st))
+    assert "η (PLLs) is linearly unstable at its equilibrium (rightmost eigenvalue " \
+           "+0.0697 ± 4.812j 1/s, growing as e^(0.0697 t): × 1.06e+03 over 100 s)" in v
+    assert "× Standard's" not in v and "failed runs" not in v
+    assert "stable with ω-PLL gains ≥ 4.166 × the method's in both estimators (K_P ≥ " \
+           "0.2083, K_I ≥ 0.4166 pu" in v
+    assert "η (PLLs) is stable with K_eta ≤ 0.05505, within [0.05, 1]" in v
+    md = noise_section(st)
+    assert "5.00e-04" not in md and "| unstable |" in md       # eta's sigma|v2| withheld
+    fig = plot_noise_envelopes(st)
+    labels = [t.get_text() for ax in fig.axes[:2] for t in ax.get_legend().get_texts()]
+    assert any("LINEARLY UNSTABLE (+0.0697 ± 4.812j 1/s)" in t for t in labels)
+    assert len(fig.axes[0].collections) == 1          # a band for Standard only
+    plt.close(fig)
