@@ -1,8 +1,10 @@
 """The full noisy-load study: controls x noise speeds x seeds, 100 s at 1 ms each.
 
 Writes ``OUT/noise_study.json`` (:meth:`etadesign.studies.noise.NoiseStudyResult.to_dict`)
-and, with the report renderer, ``OUT/noise.md`` and ``OUT/noise_envelopes.png``.  Points
-already in ``OUT/store`` are not run again.
+and, with the report renderer, ``OUT/noise.md`` and ``OUT/wscc9_noise_envelopes.png``.
+Points already in ``OUT/store`` are not run again.  Prints each loop's linear stability at
+its equilibrium (a linearly unstable loop's statistics are not stationary; the report
+withholds them) and the ``eta_pll`` loop's stability crossings.
 
 Usage::
 
@@ -44,6 +46,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"noise_study: error: {exc}", file=sys.stderr)
         return 2
     (out / "noise_study.json").write_text(json.dumps(res.to_dict(), indent=1))
+    for control, stab in res.stability.items():
+        print(f"{control}: {stab['stability_text']}")
+    for b in res.boundaries:
+        print(f"{b['control']}: stable {b['stable_side']} {b['parameter']} = "
+              f"{b['value']:.4g} (bisected in [{b['bracket'][0]:g}, {b['bracket'][1]:g}])")
     try:
         from etadesign.report.noise import write_noise_report
     except ImportError:                       # the renderer is optional here
