@@ -40,6 +40,13 @@ TOLERANCE = {
     # GENCLS + TGOV1, G4 (700 MW) trips: measured 2.4e-6 pu (G3, 9.25 s; swings of 8.5e-3
     # pu), 2.7e-5 pu (bus 4, 8.61 s)
     "andes_kundur-gencls_trip": (1e-5, 1e-4, None),
+    # NPCC 140-bus (GENROU, GENCLS, IEEEX1 with 14 self-excited fields on the falling branch,
+    # TGOV1), G21 trips: measured 1.5e-5 pu (G23_2, 1.73 s; swings of 1.8e-3 pu), 6.9e-5 pu
+    # (bus 23, 2.01 s)
+    "andes_npcc_trip": (5e-5, 2e-4, None),
+    # the fault at bus 30 (x = 0.05 pu, 100 ms): 1.9e-5 pu (G23_2, 2.01 s; swings of 2.6e-3
+    # pu), 1.04e-4 pu (bus 23, 1.21 s) after clearing, the same during the fault
+    "andes_npcc_fault": (5e-5, 3e-4, 3e-4),
 }
 
 
