@@ -53,14 +53,15 @@ Integration: the semi-implicit Euler-Maruyama scheme on the compiled loop
 (:func:`etadesign.fast.integrate.euler_maruyama`) with :data:`EM_SETTINGS`: trapezoidal in
 the drift (:math:`\theta = 1/2`), its Jacobian refreshed every 50 steps, the network solved
 to 1e-9 pu from the first-order prediction of its voltages.  Why :math:`\theta = 1/2`: the
-eta loop keeps a barely damped electromechanical mode, which the noise excites and which
-backward Euler (:math:`\theta = 1`) damps numerically by about :math:`h\omega/2` per unit
-of time.  Measured on one path (eta with its PLLs, 20 1/s, seed 1, 100 s; the same OU path
+eta loops keep their 0.76 Hz electromechanical mode lightly damped (``eta_kalman``,
+-0.0185 1/s) or growing (``eta_pll``, +0.0697 1/s), which backward Euler
+(:math:`\theta = 1`) damps numerically by about :math:`h\omega/2` per unit of time.
+Measured on one path (eta with its PLLs, 20 1/s, seed 1, 100 s; the same OU path
 sampled at 1, 0.5 and 0.25 ms, ``benchmarks/bench_noise.py``): at 1 ms, :math:`\theta = 1`
 gives a standard deviation of |v_2| 12 % below the 0.25 ms run, :math:`\theta = 1/2` 1 %;
 the bus-2 frequency's is 3-5 % above it with both.  Pointwise, the runs part after a few
-seconds (the phase of the barely damped mode drifts), so the comparisons are of
-statistics.  A run is reproducible from ``(control, speed, seed)``.
+seconds (the phase of the lightly damped or growing mode drifts), so the comparisons are
+of statistics.  A run is reproducible from ``(control, speed, seed)``.
 
 The study
 ---------
@@ -72,6 +73,21 @@ is mean :math:`\pm 3\sigma` over every step of every seed's run.  Controls
 ``eta_pll`` (eta-control, the SRF-PLL pair at bus 7 and at bus 2, the method's gains
 K_P = 0.05, K_I = 0.1 for omega, 250, 500 for rho) and, when the package has it,
 ``eta_kalman`` (the Kalman CF estimator, ``IBRConfig(estimator="kalman")``).
+
+Stability first.  Each loop's linear stability at its equilibrium (:func:`loop_stability`,
+once per loop: the noise is an input and does not move the equilibrium) is carried by every
+run's summary, every row and the result (``stability``).  On the 9-bus case ``eta_pll`` is
+linearly unstable, rightmost eigenvalue +0.0697 +- 4.812j 1/s (``standard_pll``
+-0.0287 1/s, ``eta_kalman`` -0.0185 +- 4.780j 1/s): its runs are the noise building up a
+mode that grows as :math:`e^{0.0697 t}` (x 1060 over 100 s), and its pooled numbers are
+not stationary statistics; the rows say "linearly unstable" and the report withholds them.
+What moves the root (:func:`pll_stability_boundary`, exact linearisation, bisection): the
+omega-PLL gains of the estimator at bus 7 (``est_k``; the one at bus 2 moves it by
+< 1e-4 1/s, the rho loops' gains by < 4e-4 1/s over x0.25-x4): the loop is stable for
+K_P, K_I >= 4.17 x the method's 0.05, 0.1 (pu of :math:`\omega_o`; the other reading of
+the method's gains, in rad/s, is 377 x slower and puts the root at +1.16 +- 1.80j 1/s);
+with the method's gains it is stable for K_eta <= 0.055 or K_eta >= 6.61 only (within
+[0.05, 10]).
 
 ======================  =======================================================  =======
 row field               meaning                                                  unit

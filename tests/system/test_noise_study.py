@@ -289,3 +289,17 @@ def test_pool_rows_flag_an_unstable_loop():
                   stability="stable", stability_text="linearly stable")
     (row,) = pool_rows("standard_pll", [dict(recs[0], results={**res, **stable})])
     assert row["status"] == "normal" and "status_note" not in row
+
+
+def test_the_k_eta_boundaries_against_loops_built_at_plus_minus_one_percent():
+    """With the method's PLL gains the loop is stable for K_eta below the lower crossing and
+    above the upper one; each checked on loops built with IBRConfig(eta={"K_eta": ...})."""
+    cl = _eta_pll_loop()
+    for bracket, side, lo, hi in (((0.05, 1.0), "below", 0.05, 0.06),
+                                  ((1.0, 10.0), "above", 6.4, 6.8)):
+        b = pll_stability_boundary(cl, "K_eta", bracket)
+        assert b.stable_side == side and lo < b.value < hi, b
+        for f in (0.99, 1.01):
+            lam = _rightmost_built(cl, eta={"K_eta": f * b.value})
+            stable = (f < 1) == (side == "below")
+            assert bool(lam.real < 0) is stable, (b.value, f, lam)
