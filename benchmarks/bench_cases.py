@@ -22,19 +22,19 @@ puts its 15 costliest functions (cumulative time) in the row.
 The plant's network trace (``etadesign.plants.network_trace``) is in sparse nodal form: the
 unknowns z are the voltages of every bus (``nz`` = 2 x buses), the residual is Kirchhoff's law
 at every bus over the fixed pattern of Y (``y_nnz`` complex products, linear in buses +
-branches).  The compiled engine's algebraic solve still forms a dense dh/dz of nz^2 entries; a
-case above ``--dense-budget`` of them (activsg2000: 16 million) skips the stages after the
-plant, and its rows say why.
+branches); the compiled engine compiles dh/dz as its nonzeros and factorises it sparse
+(``etadesign.fast``).  A case above ``--max-nz`` unknowns skips the stages after the plant,
+and its rows say why.
 
 Rows (``--json OUT.json``: a list): ``case, buses, branches, machines, states, nz, y_nnz,
-dense_hz, stage, wall_s, cpu_s`` (or ``skipped``) per stage, then ``fit`` rows per stage (``of``
+stage, wall_s, cpu_s`` (or ``skipped``) per stage, then ``fit`` rows per stage (``of``
 wall and CPU time) with the exponent b of t ~ a n^b (least squares on log-log over the cases
 that finished it).  On a shared machine the CPU times are the steadier measure.
 
 Usage::
 
     python benchmarks/bench_cases.py [--cases wscc9,ieee39,npcc140,activsg2000]
-        [--stage-timeout 1800] [--profile plant] [--dense-budget 1000000] [--json OUT.json]
+        [--stage-timeout 1800] [--profile plant] [--max-nz 10000] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def _top(prof: cProfile.Profile, n: int = 15) -> list[str]:
             if ln.strip() and ("(" in ln and ")" in ln) and "{" not in ln[:5]][-n:]
 
 
-def run_one(name: str, profile: str | None, dense_budget: int) -> None:
+def run_one(name: str, profile: str | None, max_nz: int) -> None:
     """Run the stages of one case in this process, one ROW line per stage."""
     from etadesign.cases.builtin import classical_machine_data, load_case
     from etadesign.ibr import IBRConfig, build_closed_loop
@@ -127,13 +127,11 @@ def run_one(name: str, profile: str | None, dense_budget: int) -> None:
 
     plant = stage("plant", build)
     nz = plant.operating_point.v.size * (4 if plant.source == "voltage" else 2)
-    info.update(states=len(plant.x0), nz=nz, y_nnz=plant._y_pattern().nnz, dense_hz=nz * nz)
-    if info["dense_hz"] > dense_budget:
+    info.update(states=len(plant.x0), nz=nz, y_nnz=plant._y_pattern().nnz)
+    if nz > max_nz:
         for label in STAGES[3:]:
             _emit({**info, "stage": label, "wall_s": None,
-                   "skipped": f"the compiled engine's algebraic solve would form a dense "
-                              f"dh/dz of {nz} x {nz} = {info['dense_hz']} entries; budget "
-                              f"{dense_budget}"})
+                   "skipped": f"{nz} algebraic unknowns; --max-nz {max_nz}"})
         return
     objs["cl"] = stage("closed_loop", lambda: build_closed_loop(plant, IBRConfig(
         control="none")))
@@ -166,14 +164,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--stage-timeout", type=float, default=1800.0)
     ap.add_argument("--profile", default=None, choices=STAGES)
-    ap.add_argument("--dense-budget", type=int, default=1_000_000,
-                    help="skip closed loop, compile and run when the compiled engine's dense "
-                         "dh/dz would have more entries than this")
+    ap.add_argument("--max-nz", type=int, default=10_000,
+                    help="skip closed loop, compile and run of a case with more algebraic "
+                         "unknowns than this")
     ap.add_argument("--json", default=None)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        run_one(args.one, args.profile, args.dense_budget)
+        run_one(args.one, args.profile, args.max_nz)
         return []
     names = [c for c in args.cases.split(",") if c]
     bad = [c for c in names if c not in CASES]
@@ -186,7 +184,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         cmd = [sys.executable, __file__, "--one", name]
         if args.profile:
             cmd += ["--profile", args.profile]
-        cmd += ["--dense-budget", str(args.dense_budget)]
+        cmd += ["--max-nz", str(args.max_nz)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=env)
         done: list[str] = []
