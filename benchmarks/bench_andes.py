@@ -54,7 +54,8 @@ DRIVER = HERE / "andes_driver.py"
 #: Default event per case: (generator trip, bus fault).
 CASE_EVENTS = {
     "npcc": ("trip:gen=G21,t=1", "fault:bus=30,r=0,x=0.05,t=1,clear=1.1"),
-    "kundur": ("trip:gen=G4,t=1", "fault:bus=8,r=0,x=0.05,t=1,clear=1.1"),
+    # with constant field voltages a G4 trip makes the GENROU system collapse: the fault first
+    "kundur": ("fault:bus=8,r=0,x=0.05,t=1,clear=1.1", None),
     "kundur-gencls": ("trip:gen=G4,t=1", "fault:bus=8,r=0,x=0.05,t=1,clear=1.1"),
     "activsg2000": ("trip:gen=G1,t=1", None),
 }
@@ -140,13 +141,26 @@ def toolkit_closed_loop(raw: str | None, dyr: str | None, builtin: str | None = 
 
     t0 = time.perf_counter()
     lc = load_case(builtin) if builtin else load_case(raw, dyr=dyr)
-    xdp = {}
-    if builtin is None:
-        zx = raw_source_reactances(raw)
-        gencls = {(int(r.bus), str(r.id).strip()) for r in lc.dynamic.records
-                  if r.model == "GENCLS"}
-        xdp = {nm: zx[u] for nm, u in lc.case_file.units.items() if u in zx and u in gencls}
-    plant = imported_plant(lc.case_file, lc.dynamic, gencls_x_d_prime=xdp or None)
+    if lc.dynamic is None:          # activsg2000: classical machines, as bench_cases.py
+        from etadesign.cases.builtin import classical_machine_data
+        from etadesign.plants import network_plant
+        case = lc.case_file.case
+        g0 = case.generators[0].bus
+        plant = network_plant(case, classical_machine_data(lc.case_file), machine="classical",
+                              exciters=False, governors=False, agc=False, ibr_bus=g0,
+                              ibr_adjacent_bus=next(b.to_bus if b.from_bus == g0 else b.from_bus
+                                                    for b in case.branches
+                                                    if g0 in (b.from_bus, b.to_bus)))
+        plant.notes = ()
+    else:
+        xdp = {}
+        if builtin is None:
+            zx = raw_source_reactances(raw)
+            gencls = {(int(r.bus), str(r.id).strip()) for r in lc.dynamic.records
+                      if r.model == "GENCLS"}
+            xdp = {nm: zx[u] for nm, u in lc.case_file.units.items()
+                   if u in zx and u in gencls}
+        plant = imported_plant(lc.case_file, lc.dynamic, gencls_x_d_prime=xdp or None)
     t_plant = time.perf_counter() - t0
     t0 = time.perf_counter()
     # built for the compiled engine: its equilibrium comes from the compiled model (compiled
