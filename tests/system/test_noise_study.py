@@ -200,12 +200,14 @@ def _rightmost_built(cl, **config):
     route: the exact Jacobian of ``cl.sys``, not the compiled model), zero modes excluded."""
     from etadesign.analysis.linear import jacobians
 
-    other = build_closed_loop(cl.plant, IBRConfig(control="eta", estimator="pll", **config))
+    config = {"control": "eta", "estimator": "pll", **config}
+    other = build_closed_loop(cl.plant, IBRConfig(**config))
     lam = np.linalg.eigvals(jacobians(other.sys, other.x0, other.u0)[0])
     lam = lam[np.abs(lam) >= 1e-3]
     return lam[np.argmax(lam.real)]
 
 
+@pytest.mark.slow       # compiles the 9-bus eta_pll loop (about 18 s of CPU)
 def test_the_eta_pll_loop_is_linearly_unstable_and_every_run_says_so():
     """loop_stability against numpy's eigenvalues of the exact python-control linearisation
     (1e-9 1/s); a run carries it (result, DivergenceWarning, summary); computed once."""
@@ -235,6 +237,7 @@ def test_the_eta_pll_loop_is_linearly_unstable_and_every_run_says_so():
     assert rec["status"] == "linearly unstable" and rec["linearly_unstable"]
 
 
+@pytest.mark.slow
 def test_the_omega_pll_gain_boundary_against_loops_built_at_plus_minus_one_percent():
     """The crossing of the omega-PLL gains (factor k on K_P = 0.05, K_I = 0.1 of both
     estimators): bisected on the compiled loop at run time, checked on loops built with
@@ -291,6 +294,7 @@ def test_pool_rows_flag_an_unstable_loop():
     assert row["status"] == "normal" and "status_note" not in row
 
 
+@pytest.mark.slow
 def test_the_k_eta_boundaries_against_loops_built_at_plus_minus_one_percent():
     """With the method's PLL gains the loop is stable for K_eta below the lower crossing and
     above the upper one; each checked on loops built with IBRConfig(eta={"K_eta": ...})."""
@@ -303,3 +307,45 @@ def test_the_k_eta_boundaries_against_loops_built_at_plus_minus_one_percent():
             lam = _rightmost_built(cl, eta={"K_eta": f * b.value})
             stable = (f < 1) == (side == "below")
             assert bool(lam.real < 0) is stable, (b.value, f, lam)
+
+
+def test_a_stable_loop_s_run_carries_its_root():
+    """The 9-bus eta loop with the derivative filter (stable, -0.0193 +- 4.780j 1/s against
+    the python-control linearisation to 1e-9): its run, summary and rows say 'stable'."""
+    cl = _eta_loop()
+    st = loop_stability(cl)
+    assert st["rightmost"] == pytest.approx(_rightmost_built(cl, estimator="filter"),
+                                            abs=1e-9)
+    assert st["rightmost_eigenvalue"] == pytest.approx([-0.01931, 4.7798], abs=1e-4)
+    assert not st["linearly_unstable"] and st["stability"] == "stable"
+    run = simulate_load_noise(cl, LoadNoise(speed=20.0, seed=1, t_final=0.05))
+    assert run.result.rightmost_eigenvalue == st["rightmost"]
+    assert not run.result.linearly_unstable
+    s = run_summary(cl, run)
+    assert s["status"] == "normal" and s["stability"] == "stable"
+    assert s["rightmost_eigenvalue"] == st["rightmost_eigenvalue"]
+    off = simulate_load_noise(cl, LoadNoise(speed=20.0, seed=1, t_final=0.05),
+                              check_stability=False)
+    assert math.isnan(off.result.rightmost_eigenvalue.real)
+    assert run_summary(cl, off)["rightmost_eigenvalue"] == st["rightmost_eigenvalue"]
+
+
+def test_the_k_eta_crossing_of_the_thevenin_eta_pll_loop():
+    """pll_stability_boundary on a small loop (the Thevenin eta loop with its PLLs, unstable
+    at K_eta = 1: +0.223 +- 5.92j 1/s): the crossing in K_eta, checked on loops built with
+    IBRConfig(eta={"K_eta": ...}) at -1 % (stable) and +1 % (unstable)."""
+    cl = build_closed_loop(thevenin_plant(), IBRConfig(control="eta", estimator="pll"))
+    assert loop_stability(cl)["rightmost_eigenvalue"] == pytest.approx([0.2229, 5.9244],
+                                                                       abs=1e-4)
+    b = pll_stability_boundary(cl, "K_eta", (0.05, 0.1))
+    assert b.stable_side == "below" and 0.05 < b.value < 0.1 and abs(b.root_at[0]) < 1e-4
+    for f, stable in ((0.99, True), (1.01, False)):
+        lam = _rightmost_built(cl, eta={"K_eta": f * b.value})
+        assert bool(lam.real < 0) is stable, (f, lam)
+        assert abs(lam.imag - b.root_at[1]) < 0.05
+    with pytest.raises(ValueError, match="same side of the axis"):
+        pll_stability_boundary(cl, "K_eta", (0.2, 1.0))
+    with pytest.raises(ValueError, match="'parameter' = 'T_wo'"):
+        pll_stability_boundary(cl, "T_wo")
+    with pytest.raises(ValueError, match=r"'bracket\[1\]'"):
+        pll_stability_boundary(cl, "K_eta", (1.0, 0.5))
