@@ -123,6 +123,10 @@ class AlgebraicPart:
         self.lu_kind = kind
         self.fac = (sparse_lu.sparse_factors if kind == "sparse"
                     else sparse_lu.dense_factors)(self.hz_pattern)
+        f = self.fac
+        # the dense solve's arguments, bound once (its arrays never change)
+        self._dense = (*self.tapes, f.S, f.LU, f.piv, f.fst) \
+            if kind == "dense" and self.tapes is not None else None
         self.n_reorder = 0
         self.n_splu = 0
 
@@ -229,18 +233,17 @@ class AlgebraicPart:
         self.w[:self.nu] = u
         o, n = self.z_off, self.nz
         if self._k is not None:
-            f = self.fac
-            if f.kind == "dense":                # the hot path: one compiled call
-                hc, hk, jc, jk = self.tapes
-                it, err = self._solve_z(hc, hk, jc, jk, x, self.w, o, n, self.ok_idx,
-                                        self.z_start, NEWTON_TOL, NEWTON_MAXIT, f.S, f.LU,
-                                        f.piv, f.fst)
+            d = self._dense
+            if d is not None:                    # the hot path: one compiled call
+                it, err = self._solve_z(d[0], d[1], d[2], d[3], x, self.w, o, n, self.ok_idx,
+                                        self.z_start, NEWTON_TOL, NEWTON_MAXIT, d[4], d[5],
+                                        d[6], d[7])
                 self.n_solve += 1
                 self.iterations += it
                 if not err <= NEWTON_TOL:
                     self.n_fail += 1
                 return self.w
-            if not f.ordered:
+            if not self.fac.ordered:
                 self.choose_order(x)
             z_in = self.w[o:o + n].copy()
             it, err = self._compiled(x)
