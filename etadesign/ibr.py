@@ -224,8 +224,8 @@ class ClosedLoop:
         missing = sorted(set(drop) - known)
         if missing:
             raise ValueError(f"interconnect: no such connection(s) {missing}")
-        return ct.interconnect(
-            self.systems, connections=conn,
+        return ct.interconnect(             # False: python-control reads [] as one empty link
+            self.systems, connections=conn or False,
             inplist=[[p] for p, _ in self.ext_inputs] + [list(d) for d, _ in extra_inputs],
             inputs=[n for _, n in self.ext_inputs] + [n for _, n in extra_inputs],
             outlist=[p for p, _ in self.ext_outputs] + [p for p, _ in extra_outputs],
@@ -507,8 +507,8 @@ def build_closed_loop(plant, config: IBRConfig | None = None, *,
             outs += [(f"meters.rho_{b}", f"rho_meas_{b}"),
                      (f"meters.omega_{b}", f"omega_meas_{b}")]
     ext_inputs = [("plant.dG_load", "dG_load"), ("plant.dB_load", "dB_load")]
-    sys = ct.interconnect(
-        systems, connections=conn,
+    sys = ct.interconnect(      # False: python-control reads [] as one empty connection
+        systems, connections=conn or False,
         inplist=[p for p, _ in ext_inputs], inputs=[n for _, n in ext_inputs],
         outlist=[o[0] for o in outs], outputs=[o[1] for o in outs],
         name=f"{cfg.control}_closed_loop", check_unused=False,
