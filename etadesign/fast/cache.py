@@ -38,7 +38,7 @@ equations when it is built, for python-control's own evaluation), so the key cos
 milliseconds; on a hit no sympy work is done at all.  A subsystem that is not a Block
 (the full-network plant) contributes the data its DAE form is built from, when it lists
 them (``algebraic_trace_inputs()``: for the network plant its device blocks' traces, the
-machines' constants and indices, the ports, the options and the source of the module that
+machines' constants and indices, the branch pattern, the options and the source of the module that
 writes the DAE form; :func:`etadesign.plants.network_trace.network_trace_inputs`), so that
 on a hit its DAE form is never built either (its run-time parameters and the start of the
 algebraic solve come from ``algebraic_runtime()``); a subsystem that does not list them

@@ -7,7 +7,9 @@
 * :mod:`~etadesign.network.rx` -- :func:`with_line_rx`, the lines' X/R changed at constant |Z|;
 * :mod:`~etadesign.network.io_psse`, :mod:`~etadesign.network.io_matpower`,
   :mod:`~etadesign.network.io_dyr` -- :func:`read_raw` (PSS/E RAW 32/33), :func:`read_matpower`
-  (MATPOWER ``.m``) into a :class:`CaseFile`, and :func:`read_dyr` (PSS/E dynamic data).
+  (MATPOWER ``.m``) into a :class:`CaseFile`, and :func:`read_dyr` (PSS/E dynamic data);
+* :mod:`~etadesign.network.siting` -- ``site_ibrs``: generators of a case replaced by IBRs on
+  terminal buses of their own behind step-up transformers (named, or a share of generation).
 """
 
 from .case import BUS_KINDS, Branch, Bus, BusKind, Case, Generator, Load, Shunt
