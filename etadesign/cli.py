@@ -654,7 +654,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     rep.add_argument("--include", type=_sections, default=(), metavar="SECTION,...",
                      help="optional sections, comma-separated: estimators (the CF estimators "
                           "compared, ~40 s), noise (wscc9: noisy loads, ~1 min), tuning (the "
-                          "design tuned for zeta >= 5 %% and a 50 ms delay, 1-4 min)")
+                          "design tuned for zeta >= 5 %% and a 50 ms delay, 1-4 min), modes "
+                          "(wscc9: the band modes of each control, ~30 s)")
     rep.set_defaults(func=_report, command_parser=rep)
 
     pf = sub.add_parser("powerflow", help="Newton-Raphson power flow of a case", **fmt,

@@ -1,6 +1,6 @@
-"""Optional report sections: the CF estimators, noisy loads and the tuned design.
+"""Optional report sections: the CF estimators, noisy loads, the tuned design, system modes.
 
-``etadesign report --include estimators,noise,tuning`` (``write_report(include=...)``) adds
+``etadesign report --include estimators,noise,tuning,modes`` (``write_report(include=...)``) adds
 them after the default report; each runs its study here and renders it with its own module:
 
 ============  ====================================================  ===================
@@ -11,6 +11,10 @@ noise         :func:`etadesign.studies.noise.noise_study` (wscc9     about 1 min
               only: 3 controls x 7 noise speeds x 2 seeds, 30 s)
 tuning        :func:`etadesign.design.tune` on the report's case:   4 min (wscc9),
               zeta >= 5 %, 50 ms delay in the aligned placement     1 min (thevenin)
+modes         :func:`etadesign.studies.system_modes.system_modes`   about 30 s
+              (wscc9 only: the band modes of the all-machine
+              system and of each control, participation by
+              machine, local or inter-area)
 ============  ====================================================  ===================
 """
 
@@ -24,14 +28,15 @@ __all__ = ["EXTRA_SECTIONS", "NOISE_REPORT_SEEDS", "NOISE_REPORT_T_FINAL", "chec
            "extra_sections"]
 
 #: The optional sections, in the order they are written.
-EXTRA_SECTIONS = ("estimators", "noise", "tuning")
+EXTRA_SECTIONS = ("estimators", "noise", "tuning", "modes")
 #: Seeds and horizon (s) of the report's noise study (the full study: scripts/noise_study.py).
 NOISE_REPORT_SEEDS = 2
 NOISE_REPORT_T_FINAL = 30.0
 
 
 def check_include(include: Sequence[str], case: str) -> tuple[str, ...]:
-    """The sections asked for, checked: known names, each once, ``noise`` on wscc9 only."""
+    """The sections asked for, checked: known names, each once, ``noise`` and ``modes`` on
+    wscc9 only."""
     if isinstance(include, str):
         raise TypeError(f"write_report: parameter 'include' = {include!r} is a string; accepted: "
                         f"a sequence of {list(EXTRA_SECTIONS)}")
@@ -46,6 +51,9 @@ def check_include(include: Sequence[str], case: str) -> tuple[str, ...]:
     if "noise" in names and case != "wscc9":
         raise ValueError(f"write_report: section 'noise' needs case 'wscc9' (the noisy bus-5 "
                          f"load), got case {case!r}")
+    if "modes" in names and case != "wscc9":
+        raise ValueError(f"write_report: section 'modes' needs case 'wscc9' (a network with "
+                         f"machines), got case {case!r}")
     return tuple(n for n in EXTRA_SECTIONS if n in names)
 
 
@@ -76,6 +84,14 @@ def extra_sections(out: Path, case: str, include: Sequence[str]
             data["noise"] = {k: v for k, v in study.items() if k != "points"}
             md += ["## CF estimation under noisy loads", "", noise_section(study), ""]
             figs.append(NOISE_FIGURE)
+        elif name == "modes":
+            from etadesign.report.system_modes import system_modes_section
+            from etadesign.studies.system_modes import system_modes
+
+            js, lines, files = system_modes_section(system_modes(case))
+            data["system_modes"] = js
+            md += ["## Modes of the whole system", "", *lines, ""]
+            figs += list(files)
         else:
             from etadesign.design import Requirements, tune
             from etadesign.report.tuning import tune_markdown
