@@ -113,7 +113,14 @@ def test_loaded_model_equals_a_fresh_compilation_bitwise(cache_dir):
 
 
 def test_loaded_network_model_equals_the_fresh_one_bitwise():
-    """The 9-bus eta loop (a DAE): tapes, patterns and evaluations from the same start."""
+    """The 9-bus eta loop (a DAE): tapes, patterns, parameters, start and evaluations.
+
+    The fresh model is shared with the network tests, which evaluate it: the solver's buffer
+    ``w = (u, z, p, ok)`` then holds the last evaluation's input, iterate and flag, and its
+    factors are those of the last point -- history by design (the warm start), not what the
+    cache stores.  Compared are what both models are given (the parameters ``p``, the restart
+    point) and their evaluations from the same start.
+    """
     from .test_network_fused import _loop as network_loop
 
     cl, fresh = network_loop("eta")          # shared with the network tests (compiled once)
@@ -126,14 +133,22 @@ def test_loaded_network_model_equals_the_fresh_one_bitwise():
         np.testing.assert_array_equal(loaded.tapes[k][1], consts)
     for k, p in fresh.algebraic.patterns.items():
         assert (loaded.algebraic.patterns[k] != p).nnz == 0, k
-    np.testing.assert_array_equal(loaded.algebraic.z_start, fresh.algebraic.z_start)
-    np.testing.assert_array_equal(loaded.algebraic.w, fresh.algebraic.w)
+    fa, la = fresh.algebraic, loaded.algebraic
+    assert (la.nu, la.nz, la.ok_idx, la.lu_kind) == (fa.nu, fa.nz, fa.ok_idx, fa.lu_kind)
+    p_part = slice(fa.nu + fa.nz, fa.ok_idx)
+    np.testing.assert_array_equal(la.w[p_part], fa.w[p_part])      # the plant's parameters
+    np.testing.assert_array_equal(la.z_start, fa.z_start)
+    # a loaded model starts where a compilation starts: at the restart point, nothing solved
+    np.testing.assert_array_equal(la.w[la.z_off:la.z_off + la.nz], la.z_start)
+    assert la.solver_stats()["solves"] == 0
     for x, u in _points(cl, 4, seed=12):
         vals = []
         for fs in (fresh, loaded):
-            # the same Newton start for both (the solve depends on its history below 1e-12)
+            # the same Newton start for both: the restart point, and no chord step on the
+            # factors of an earlier point (the solve depends on its history below 1e-12;
+            # reseeding alone keeps those factors, tests/fast/test_network_fused.py)
+            fs.refresh_parameters(reseed=True)
             fs.algebraic.chord[:] = False
-            fs.algebraic.seed(fs.algebraic.z_start)
             vals.append(np.concatenate([fs.rhs(x, u), fs.out(x, u), fs.jac_x(x, u).ravel()]))
         np.testing.assert_array_equal(vals[1], vals[0])
     fresh.refresh_parameters(reseed=True)

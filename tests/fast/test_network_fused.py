@@ -136,6 +136,32 @@ def test_equal_after_every_kind_of_event():
     assert ef < 1e-10 and ey < 1e-10
 
 
+@pytest.mark.xfail(strict=True, reason="refresh_parameters(reseed=True) restarts the iterate "
+                   "but keeps the chord factors of the last point (AlgebraicPart.seed does not "
+                   "clear the chord flag); drop this mark with that fix")
+def test_a_reseeded_evaluation_does_not_depend_on_earlier_ones():
+    """``refresh_parameters(reseed=True)`` makes a run independent of earlier runs: after it,
+    an evaluation at (x, u) gives the same bits whatever was evaluated before.  Reference: the
+    evaluation from the restart point with no factors kept (chord flag cleared)."""
+    cl, fs = _loop("eta")
+    (x, u), = _points(cl, 1, seed=30)
+
+    def evaluate():
+        return np.concatenate([fs.rhs(x, u), fs.out(x, u), fs.jac_x(x, u).ravel()])
+
+    try:
+        fs.refresh_parameters(reseed=True)
+        fs.algebraic.chord[:] = False
+        ref = evaluate()
+        for xh, uh in _points(cl, 3, seed=31, spread=0.1):
+            fs.rhs(xh, uh)                       # an earlier evaluation elsewhere
+            fs.refresh_parameters(reseed=True)
+            np.testing.assert_array_equal(evaluate(), ref)
+    finally:
+        fs.refresh_parameters(reseed=True)
+        fs.algebraic.chord[:] = False
+
+
 def test_unsolvable_network_is_flagged():
     """A bolted fault at the IBR bus (1e-8 pu) collapses its voltage below 1e-6 pu:
     'solvable' drops in both evaluations."""
