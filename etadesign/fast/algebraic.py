@@ -192,12 +192,18 @@ class AlgebraicPart:
         self.w[self.nu + self.nz:self.ok_idx] = p
 
     def seed(self, z: np.ndarray) -> None:
-        """Set the starting point and the restart point of the iteration."""
+        """Set the starting point and the restart point of the iteration.
+
+        The factors of an earlier point no longer serve chord steps (the chord flag is
+        cleared), so that an evaluation after a seed does not depend on what was evaluated
+        before it.
+        """
         z = np.asarray(z, dtype=float).ravel()
         if z.size != self.nz:
             raise ValueError(f"algebraic part: seed has {z.size} values, expected {self.nz}")
         self.z_start = z.copy()
         self.w[self.z_off:self.z_off + self.nz] = z
+        self.chord[:] = 0
 
     # -- the solve ---------------------------------------------------------------------
     def _compiled(self, x: np.ndarray) -> tuple[int, float]:

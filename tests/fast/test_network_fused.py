@@ -136,9 +136,6 @@ def test_equal_after_every_kind_of_event():
     assert ef < 1e-10 and ey < 1e-10
 
 
-@pytest.mark.xfail(strict=True, reason="refresh_parameters(reseed=True) restarts the iterate "
-                   "but keeps the chord factors of the last point (AlgebraicPart.seed does not "
-                   "clear the chord flag); drop this mark with that fix")
 def test_a_reseeded_evaluation_does_not_depend_on_earlier_ones():
     """``refresh_parameters(reseed=True)`` makes a run independent of earlier runs: after it,
     an evaluation at (x, u) gives the same bits whatever was evaluated before.  Reference: the
