@@ -53,16 +53,21 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 
 
 # --------------------------------------------------------------------------- argument types
-def _number_type(unit: str, *, positive: bool) -> Callable[[str], float]:
-    """An argparse type: a finite number > 0 (``positive``) or >= 0, in ``unit``."""
-    accepted = f"{'(0' if positive else '[0'}, inf) {unit}"
+def _number_type(unit: str, *, positive: bool, high: float = math.inf, inf_ok: bool = False,
+                 note: str = "") -> Callable[[str], float]:
+    """An argparse type: a number > 0 (``positive``) or >= 0, at most ``high``, in ``unit``;
+    finite unless ``inf_ok`` (then ``inf`` is accepted); ``note`` says what the range means."""
+    upper = ("inf]" if inf_ok else "inf)") if high == math.inf else f"{high:g}]"
+    accepted = (f"{'(0' if positive else '[0'}, {upper}" + (f" {unit}" if unit else "")
+                + (f" ({note})" if note else ""))
 
     def parse(text: str) -> float:
         try:
             v = read_number(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not (math.isfinite(v) and (v > 0 if positive else v >= 0)):
+        if not ((v > 0 if positive else v >= 0) and v <= high
+                and (math.isfinite(v) or (inf_ok and v == math.inf))):
             raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range "
                                              f"{accepted}")
         return v
@@ -134,28 +139,11 @@ def _names(text: str) -> tuple[str, ...]:
     return names
 
 
-def _share(text: str) -> float:
-    """``--ibr-share``: a number in (0, 1]."""
-    try:
-        v = read_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and 0.0 < v <= 1.0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, 1] (a "
-                                         "share of the dispatched generation)")
-    return v
-
-
-def _x_over_r(text: str) -> float:
-    """``--ibr-x-over-r``: a number > 0, ``inf`` for a lossless transformer."""
-    try:
-        v = read_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the accepted range (0, inf] "
-                                         "(inf: no resistance)")
-    return v
+#: ``--ibr-share``: a share of the dispatched generation in (0, 1].
+_share = _number_type("", positive=True, high=1.0,
+                      note="a share of the dispatched generation")
+#: ``--ibr-x-over-r``: X/R > 0, ``inf`` for a lossless transformer.
+_x_over_r = _number_type("", positive=True, inf_ok=True, note="inf: no resistance")
 
 
 def _add_ibr_options(p: argparse.ArgumentParser, *, by_share: bool) -> None:
